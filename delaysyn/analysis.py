@@ -1,0 +1,160 @@
+"""Theorem 1 as an analysis: decide stability and dissipativity for every r(t) in [r1, r2].
+
+``analyse`` is the library entry point under ``delaysyn analyse``: Problem ->
+Decomposition -> closed loop -> conditions (33)-(35) -> SDP -> certificate ->
+:class:`delaysyn.results.AnalysisResult`.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+
+from delaysyn.errors import DelaysynError
+from delaysyn.model import Decomposition, Problem
+from delaysyn.results import AnalysisResult
+
+
+def _check_gain(problem: Problem, K: Any) -> np.ndarray:
+    if K is None:
+        return np.asarray(problem.K, dtype=float)
+    K = np.atleast_2d(np.asarray(K, dtype=float))
+    if K.shape != (problem.p, problem.n):
+        raise DelaysynError(
+            f"has shape {K.shape[0]} x {K.shape[1]}, expected {problem.p} x {problem.n} (p x n)",
+            file=problem.file,
+            field="controller.K",
+        )
+    if not np.all(np.isfinite(K)):
+        raise DelaysynError("has entries that are not finite", file=problem.file, field="controller.K")
+    return K
+
+
+def analyse(
+    problem: Problem,
+    r1: float | None = None,
+    r2: float | None = None,
+    K: Any = None,
+    *,
+    solver: str | None = None,
+    margin: float | None = None,
+    gamma: float | None = None,
+    decomposition: Decomposition | None = None,
+) -> AnalysisResult:
+    """Theorem 1 for the gain ``K`` (default: the problem's, else zero) on [r1, r2].
+
+    Parameters
+    ----------
+    problem
+        A loaded problem (:func:`delaysyn.load_problem`).
+    r1, r2
+        The delay bounds; default the problem's ``delay``.
+    K
+        The state-feedback gain (p x n); default the problem's ``controller.K``.
+    solver, margin
+        The SDP solver (default Clarabel) and the margin of the strict LMIs.
+    gamma
+        For an L2-gain supply: check this level instead of minimising gamma.
+    decomposition
+        A precomputed Proposition 1 decomposition for [r1, r2] (sweeps reuse it).
+
+    Returns
+    -------
+    AnalysisResult
+        ``status`` is ``certified`` only when the certificate rebuilt in numpy holds.
+
+    Examples
+    --------
+    >>> import delaysyn
+    >>> pb = delaysyn.load_problem("problems/example_4_1.yaml")
+    >>> res = delaysyn.analyse(pb)            # doctest: +SKIP
+    >>> res.status, round(res.gamma, 4)       # doctest: +SKIP
+    ('certified', 0.5511)
+    """
+    from delaysyn import certificate, sdp
+    from delaysyn.decomposition import decompose
+    from delaysyn.lmi import theorem1 as th1
+    from delaysyn.lmi.closed_loop import closed_loop
+    from delaysyn.lmi.supply import supply_matrices
+
+    timing: dict[str, float] = {}
+    r1 = problem.r1 if r1 is None else float(r1)
+    r2 = problem.r2 if r2 is None else float(r2)
+    K = _check_gain(problem, K)
+    solver = (solver or sdp.DEFAULT_SOLVER).upper()
+    margin = sdp.DEFAULT_MARGIN if margin is None else float(margin)
+    if gamma is None and problem.supply.kind == "l2_gain":
+        gamma = problem.supply.gamma
+
+    t = time.perf_counter()
+    dec = decomposition if decomposition is not None else decompose(problem, r1, r2)
+    timing["decompose"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    try:
+        cl = closed_loop(problem, dec)
+    except DelaysynError as err:
+        raise err.with_context(file=problem.file) from None
+    lay = cl.layout
+    m_eff = problem.m if lay.dim("w") else 0
+    import cvxpy as cp
+
+    V = th1.make_cvx_variables(cl)
+    minimise = problem.supply.kind == "l2_gain" and gamma is None and m_eff > 0
+    mu = cp.Variable(name="mu") if minimise else (None if gamma is None else float(gamma) ** 2)
+    J = supply_matrices(problem.supply, m_eff, lay.dim("w"), mu)
+    conds = th1.conditions(cl, K, th1.variables_from(V), J)
+    variables = {**V, "mu": mu} if minimise else V
+    outcome = sdp.solve(variables, conds, mu if minimise else None, margin=margin, solver=solver, build_start=t)
+    timing["build"] = outcome.build_time
+    timing["solve"] = outcome.solve_time
+
+    t = time.perf_counter()
+    cert = None
+    status = {"infeasible": "infeasible", "unbounded": "solver_error"}.get(outcome.status, "solver_error")
+    gamma_out: float | None = None
+    if outcome.values:
+
+        def build(vals: dict[str, Any]) -> dict[str, tuple[Any, int]]:
+            mu_v = float(vals["mu"]) if minimise else mu
+            Jn = supply_matrices(problem.supply, m_eff, lay.dim("w"), mu_v)
+            return th1.conditions(cl, K, th1.variables_from(vals), Jn)
+
+        cert = certificate.check(build, outcome.values)
+        status = "certified" if cert.ok else "unverified"
+        if problem.supply.kind == "l2_gain" and m_eff > 0:
+            gamma_out = float(np.sqrt(outcome.values["mu"])) if minimise else float(gamma)
+        elif problem.supply.kind == "l2_gain":
+            gamma_out = 0.0  # no output or no disturbance: the L2 gain is 0
+    timing["verify"] = time.perf_counter() - t
+
+    return AnalysisResult(
+        problem=problem.name,
+        status=status,
+        gamma=gamma_out,
+        r1=r1,
+        r2=r2,
+        K=K,
+        supply=problem.supply.kind,
+        case=lay.case,
+        basis={
+            "d1": cl.d1,
+            "delta1": dec.near.delta if dec.near else 0,
+            "d2": cl.d2,
+            "delta2": dec.far.delta if dec.far else 0,
+        },
+        sdp={"n_vars": outcome.n_vars, "lmi_sizes": outcome.lmi_sizes, "margin": margin},
+        margins=dict(cert.margins) if cert else {},
+        solver={
+            "name": outcome.solver,
+            "status": outcome.status,
+            "iterations": outcome.iterations,
+            "solve_time": outcome.solve_time,
+            "attempts": outcome.attempts,
+            "message": outcome.message,
+        },
+        timing=timing,
+        values=outcome.values,
+    )

@@ -1,0 +1,57 @@
+"""Block-matrix helpers that work on numpy arrays and on cvxpy expressions alike.
+
+The LMI builders are written once, against these helpers; called with cvxpy
+variables they give the SDP, called with the solver's numbers they rebuild
+the same matrices in numpy for the certificate (:mod:`delaysyn.certificate`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+
+def is_symbolic(x: Any) -> bool:
+    """True for a cvxpy expression (checked without importing cvxpy)."""
+    return type(x).__module__.startswith("cvxpy")
+
+
+def bmat(rows: Sequence[Sequence[Any]]) -> Any:
+    """``np.block`` for numbers, ``cvxpy.bmat`` as soon as one block is symbolic."""
+    if any(is_symbolic(b) for row in rows for b in row):
+        import cvxpy as cp
+
+        return cp.bmat([list(r) for r in rows])
+    return np.block([[np.asarray(b, dtype=float) for b in row] for row in rows])
+
+
+def kron(A: np.ndarray, X: Any) -> Any:
+    """``A kron X`` with a constant ``A`` and a numeric or symbolic ``X``."""
+    if is_symbolic(X):
+        import cvxpy as cp
+
+        if X.shape == (0, 0) or A.size == 0:
+            return np.zeros((A.shape[0] * X.shape[0], A.shape[1] * X.shape[1]))
+        return cp.kron(A, X)
+    return np.kron(A, X)
+
+
+def sy(X: Any) -> Any:
+    """Sy(X) = X + X' (the paper's notation)."""
+    return X + X.T
+
+
+def congruence(E: np.ndarray, X: Any) -> Any:
+    """``E' X E`` for a constant ``E``."""
+    return E.T @ X @ E
+
+
+def sym(X: Any) -> Any:
+    """The symmetric part (X + X') / 2: hand only explicitly symmetric matrices to a PSD cone."""
+    return (X + X.T) / 2
+
+
+def zeros(rows: int, cols: int) -> np.ndarray:
+    return np.zeros((rows, cols))

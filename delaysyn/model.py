@@ -1,0 +1,161 @@
+"""Plain data types shared along the data path (see README, "Design").
+
+``Problem`` is what the YAML loader (:mod:`delaysyn.problem`) produces;
+``Segment`` and ``Decomposition`` are what Proposition 1
+(:mod:`delaysyn.decomposition`) produces.  They hold numbers and parsed
+expressions only; no module here does I/O or mathematics.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+if TYPE_CHECKING:  # pragma: no cover
+    from delaysyn.expr import Expr
+
+#: The four kernel names of system (1), with the paper's symbols and the
+#: (rows, cols) sizes they must have in terms of (n, p, q, m).
+KERNEL_NAMES = ("A2", "B2", "C2", "B5")
+#: The six constant matrices of system (1).
+CONSTANT_NAMES = ("A1", "B1", "C1", "B4", "D1", "D2")
+
+ExprMatrix = tuple[tuple["Expr", ...], ...]
+
+
+@dataclass(frozen=True)
+class Kernel:
+    """One distributed-delay kernel of (1), e.g. tilde-A2(tau).
+
+    ``near`` holds the formula matrix on [-r1, 0] and ``far`` the one on
+    [-r2, -r1].  When the user gave a single matrix, both are the same object
+    and ``split`` is False.  ``name`` is the YAML key (``A2``, ``B2``, ``C2``, ``B5``).
+    """
+
+    name: str
+    near: ExprMatrix
+    far: ExprMatrix
+    split: bool
+
+    def field(self, segment: str, i: int, j: int) -> str:
+        """The YAML field path of entry (i, j) of this kernel on ``segment``."""
+        if self.split:
+            return f"system.{self.name}.{segment}[{i}][{j}]"
+        return f"system.{self.name}[{i}][{j}]"
+
+
+@dataclass(frozen=True)
+class Supply:
+    """The quadratic supply rate (32).
+
+    ``kind`` is ``"l2_gain"``, ``"passivity"`` or ``"general"``.  For
+    ``l2_gain``, ``gamma`` is None to minimise it, or a fixed level to check.
+    For ``passivity`` and ``general`` the matrices J1 (m x m, negative
+    definite), Jt (the paper's tilde-J, m x m), J2 (m x q) and J3 (q x q) are
+    given (passivity: J1 = -epsilon I, Jt = 0, J2 = I, J3 = 0).
+    """
+
+    kind: str
+    gamma: float | None = None
+    J1: np.ndarray | None = None
+    Jt: np.ndarray | None = None
+    J2: np.ndarray | None = None
+    J3: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class BasisOptions:
+    """The ``basis:`` section: user-given f and phi per segment, or enrichment."""
+
+    user: dict[str, dict[str, tuple["Expr", ...]]] | None = None  # {"near": {"f": (...), "phi": (...)}, "far": ...}
+    extra_f: tuple["Expr", ...] = ()
+    degree: int = 0
+
+
+@dataclass(frozen=True)
+class Problem:
+    """A validated problem file: system (1), delay bounds, supply rate, gain."""
+
+    name: str
+    r1: float
+    r2: float
+    n: int
+    p: int
+    q: int
+    m: int
+    A1: np.ndarray  # n x n
+    B1: np.ndarray  # n x p
+    C1: np.ndarray  # m x n
+    B4: np.ndarray  # m x p
+    D1: np.ndarray  # n x q
+    D2: np.ndarray  # m x q
+    kernels: dict[str, Kernel]  # every name in KERNEL_NAMES is present (zero kernels as Const(0))
+    supply: Supply
+    K: np.ndarray  # p x n (zeros when absent)
+    K_given: bool = False
+    basis: BasisOptions = field(default_factory=BasisOptions)
+    synthesis: dict[str, Any] = field(default_factory=dict)
+    sweep: dict[str, Any] = field(default_factory=dict)
+    file: str | None = None
+
+
+@dataclass(frozen=True)
+class Segment:
+    """Proposition 1 on one segment: ``near`` = [-r1, 0] (index 1), ``far`` = [-r2, -r1] (index 2).
+
+    Attributes
+    ----------
+    name : "near" or "far"
+    a, b : the segment [a, b] (near: [-r1, 0]; far: [-r2, -r1])
+    f : the d differentiable basis functions f_i(tau), as expressions
+    phi : the delta functions phi_i(tau)
+    M : (d, kappa) array with f'(tau) = M fhat(tau), fhat = [phi; f]  (7), (10)
+    coeffs : {"A2": (n, kappa*n), "B2": (n, kappa*p), "C2": (m, kappa*n), "B5": (m, kappa*p)};
+        on ``far`` these are the paper's A3, B3, C3, B6.  Kernel = coeff @ (fhat(tau) kron I)  (3)-(6)
+    G : (kappa, kappa) Gram matrix of fhat on [a, b]  (8)-(9)
+    F : (d, d) Gram matrix of f on [a, b]  (Theorem 1)
+    f_a, f_b : f(a) and f(b), the values at the segment ends
+    """
+
+    name: str
+    a: float
+    b: float
+    f: tuple["Expr", ...]
+    phi: tuple["Expr", ...]
+    M: np.ndarray
+    coeffs: dict[str, np.ndarray]
+    G: np.ndarray
+    F: np.ndarray
+    f_a: np.ndarray
+    f_b: np.ndarray
+
+    @property
+    def d(self) -> int:
+        return len(self.f)
+
+    @property
+    def delta(self) -> int:
+        return len(self.phi)
+
+    @property
+    def kappa(self) -> int:
+        return self.d + self.delta
+
+
+@dataclass(frozen=True)
+class Decomposition:
+    """Proposition 1 for an interval [r1, r2]: the segments that exist for the delay case.
+
+    ``near`` is None when r1 = 0; ``far`` is None when r1 = r2.
+    """
+
+    r1: float
+    r2: float
+    n: int
+    p: int
+    q: int
+    m: int
+    near: Segment | None
+    far: Segment | None

@@ -1,0 +1,139 @@
+"""Results and their views: one object per run, JSON and CSV are views of it.
+
+JSON files are written atomically (temporary file + rename) and never contain
+NaN or Infinity (they are not JSON): such numbers become ``null``.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+#: The statuses of an analysis; only ``certified`` means "stable and dissipative".
+STATUSES = ("certified", "infeasible", "unverified", "solver_error")
+
+
+def jsonable(x: Any) -> Any:
+    """Convert numpy values to JSON types; NaN and infinities become None."""
+    if isinstance(x, dict):
+        return {str(k): jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return jsonable(x.tolist())
+    if isinstance(x, (np.floating, float)):
+        x = float(x)
+        return x if math.isfinite(x) else None
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    if isinstance(x, (np.bool_,)):
+        return bool(x)
+    return x
+
+
+@dataclass
+class AnalysisResult:
+    """The outcome of Theorem 1 on one delay interval (see README, "Output")."""
+
+    problem: str
+    status: str
+    gamma: float | None
+    r1: float
+    r2: float
+    K: np.ndarray
+    supply: str
+    case: str
+    basis: dict[str, int]
+    sdp: dict[str, Any]
+    margins: dict[str, float]
+    solver: dict[str, Any]
+    timing: dict[str, float]
+    values: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
+
+    @property
+    def certified(self) -> bool:
+        return self.status == "certified"
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON view (without the decision matrices; see :meth:`save_certificate`)."""
+        return jsonable(
+            {
+                "problem": self.problem,
+                "status": self.status,
+                "gamma": self.gamma,
+                "delay": {"r1": self.r1, "r2": self.r2, "case": self.case},
+                "K": self.K,
+                "supply": self.supply,
+                "basis": self.basis,
+                "sdp": self.sdp,
+                "margins": self.margins,
+                "solver": self.solver,
+                "timing": self.timing,
+            }
+        )
+
+    def csv_row(self) -> dict[str, Any]:
+        """The CSV view: one flat row."""
+        lmi = self.sdp.get("lmi_sizes", {})
+        return jsonable(
+            {
+                "problem": self.problem,
+                "r1": self.r1,
+                "r2": self.r2,
+                "status": self.status,
+                "gamma": self.gamma,
+                "solve_time_s": self.timing.get("solve"),
+                "total_time_s": sum(self.timing.values()),
+                "n_vars": self.sdp.get("n_vars"),
+                "lmi_size": lmi.get("(35)"),
+            }
+        )
+
+    def save_certificate(self, path: str | os.PathLike) -> None:
+        """Save the decision matrices (P, Q1, R1, Q2, R2, Y, mu) as .npz, for anyone to re-check."""
+        tmp = Path(str(path) + ".tmp.npz")
+        np.savez(tmp, **{k: np.asarray(v) for k, v in self.values.items()}, K=self.K)
+        os.replace(tmp, path)
+
+
+def write_json(path: str | os.PathLike, data: Any) -> None:
+    """Write ``data`` as JSON atomically: a temporary file in the same folder, then rename."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    text = json.dumps(jsonable(data), indent=2, allow_nan=False) + "\n"
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def write_csv(path: str | os.PathLike, rows: list[dict[str, Any]]) -> None:
+    """Write rows (dicts with the same keys) as CSV, atomically."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    buf = io.StringIO()
+    if rows:
+        w = csv.DictWriter(buf, fieldnames=list(rows[0].keys()))
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: ("" if v is None else v) for k, v in r.items()})
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
+    with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
+        fh.write(buf.getvalue())
+    os.replace(tmp, path)

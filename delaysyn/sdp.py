@@ -1,0 +1,122 @@
+"""The solver layer: matrix conditions -> cvxpy problem -> numbers and a status.
+
+Strict inequalities ``sign * M > 0`` are imposed as ``sign * M >= margin * I``
+on explicitly symmetric matrices (cvxpy's PSD constraint would otherwise use
+the symmetric part of a non-symmetric expression silently).  The solver's
+answer is never trusted by itself: :mod:`delaysyn.certificate` rebuilds
+every condition from the returned numbers.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+#: Default margin for strict LMIs (absolute, on the normalised problem: J1 = -I).
+DEFAULT_MARGIN = 1e-7
+DEFAULT_SOLVER = "CLARABEL"
+
+
+@dataclass
+class SolveOutcome:
+    """What the solver said, in the solver's own words, plus the numbers."""
+
+    solver: str
+    status: str  # "optimal", "optimal_inaccurate", "infeasible", "unbounded", "solver_error"
+    values: dict[str, np.ndarray] = field(default_factory=dict)
+    objective: float | None = None
+    iterations: int | None = None
+    solve_time: float = 0.0
+    build_time: float = 0.0
+    message: str = ""
+    n_vars: int = 0
+    lmi_sizes: dict[str, int] = field(default_factory=dict)
+    attempts: int = 1
+
+
+def solver_attempts(name: str) -> list[dict[str, Any]]:
+    """The settings tried in turn for solver ``name`` until one returns a solution.
+
+    Clarabel with its default settings fails ("solver_error") on the badly
+    scaled Table 2 entry [1.32, 1.59] of Example 4.1; a larger static
+    regularisation (1e-7 instead of 1e-8) solves it, at a slightly lower
+    accuracy (about 1e-5 relative in gamma), so it is the second attempt only.
+    """
+    if name == "CLARABEL":
+        return [{"max_iter": 300}, {"max_iter": 300, "static_regularization_constant": 1e-7}]
+    return [{}]
+
+
+def solve(
+    variables: dict[str, Any],
+    conditions: dict[str, tuple[Any, int]],
+    objective: Any = None,
+    *,
+    margin: float = DEFAULT_MARGIN,
+    solver: str = DEFAULT_SOLVER,
+    extra_constraints: list[Any] | None = None,
+    build_start: float | None = None,
+) -> SolveOutcome:
+    """Solve ``min objective`` subject to ``sign * M >= margin I`` for every condition.
+
+    Parameters
+    ----------
+    variables
+        Name -> cvxpy variable; their values are returned in ``SolveOutcome.values``.
+    conditions
+        Name -> (symmetric matrix expression, sign), sign +1 for > 0, -1 for < 0.
+    objective
+        A scalar cvxpy expression to minimise, or None for a feasibility problem.
+    """
+    import cvxpy as cp
+
+    t0 = build_start if build_start is not None else time.perf_counter()
+    cons = []
+    sizes = {}
+    for name, (M, sign) in conditions.items():
+        k = M.shape[0]
+        sizes[name] = k
+        if k == 0:
+            continue
+        cons.append(sign * M >> margin * np.eye(k))
+    cons += list(extra_constraints or [])
+    prob = cp.Problem(cp.Minimize(objective) if objective is not None else cp.Minimize(0), cons)
+    n_vars = int(sum(v.size for v in variables.values()))
+    build_time = time.perf_counter() - t0
+    name = solver.upper()
+    t1 = time.perf_counter()
+    status, message, values, value, iterations, attempts = "solver_error", "", {}, None, None, 0
+    for options in solver_attempts(name):
+        attempts += 1
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                prob.solve(solver=name, **options)
+        except cp.error.SolverError as exc:  # Clarabel raises on some infeasible instances
+            message = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            continue
+        status, message = str(prob.status), ""
+        iterations = getattr(prob.solver_stats, "num_iters", None)
+        if status in ("optimal", "optimal_inaccurate"):
+            values = {k: np.array(v.value, dtype=float) for k, v in variables.items()}
+            value = float(prob.value) if prob.value is not None and np.isfinite(prob.value) else None
+        if status in ("optimal", "infeasible", "unbounded"):
+            break
+    solve_time = time.perf_counter() - t1
+    return SolveOutcome(
+        solver=name,
+        status=status,
+        values=values,
+        objective=value,
+        iterations=iterations,
+        message=message,
+        solve_time=solve_time,
+        build_time=build_time,
+        n_vars=n_vars,
+        lmi_sizes=sizes,
+        attempts=attempts,
+    )
