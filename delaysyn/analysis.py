@@ -101,34 +101,46 @@ def analyse(
     m_eff = problem.m if lay.dim("w") else 0
     import cvxpy as cp
 
-    V = th1.make_cvx_variables(cl)
     minimise = problem.supply.kind == "l2_gain" and gamma is None and m_eff > 0
-    mu = cp.Variable(name="mu") if minimise else (None if gamma is None else float(gamma) ** 2)
-    J = supply_matrices(problem.supply, m_eff, lay.dim("w"), mu)
-    conds = th1.conditions(cl, K, th1.variables_from(V), J)
-    variables = {**V, "mu": mu} if minimise else V
-    outcome = sdp.solve(variables, conds, mu if minimise else None, margin=margin, solver=solver, build_start=t)
-    timing["build"] = outcome.build_time
-    timing["solve"] = outcome.solve_time
+    fixed_mu = None if gamma is None else float(gamma) ** 2
 
-    t = time.perf_counter()
-    cert = None
-    status = {"infeasible": "infeasible", "unbounded": "solver_error"}.get(outcome.status, "solver_error")
+    def build(vals: dict[str, Any]) -> dict[str, tuple[Any, int]]:
+        """The conditions (33)-(35) from numbers: the certificate's rebuild."""
+        mu_v = float(vals["mu"]) if minimise else fixed_mu
+        Jn = supply_matrices(problem.supply, m_eff, lay.dim("w"), mu_v)
+        return th1.conditions(cl, K, th1.variables_from(vals), Jn)
+
+    # A solver's point can violate a constraint by its feasibility tolerance, which for badly scaled
+    # problems (gamma ~ 26) exceeds the margin: the certificate then fails, and the SDP is solved
+    # again with a margin 100 times larger (the polish of issue 3; gamma moves by ~1e-6).
+    cert, outcome, status, used_margin = None, None, "solver_error", margin
+    for used_margin in (margin, 100 * margin):
+        V = th1.make_cvx_variables(cl)
+        mu = cp.Variable(name="mu") if minimise else fixed_mu
+        J = supply_matrices(problem.supply, m_eff, lay.dim("w"), mu)
+        conds = th1.conditions(cl, K, th1.variables_from(V), J)
+        variables = {**V, "mu": mu} if minimise else V
+        outcome = sdp.solve(
+            variables, conds, mu if minimise else None, margin=used_margin, solver=solver, build_start=t
+        )
+        timing["build"] = timing.get("build", 0.0) + outcome.build_time
+        timing["solve"] = timing.get("solve", 0.0) + outcome.solve_time
+        t = time.perf_counter()
+        status = {"infeasible": "infeasible"}.get(outcome.status, "solver_error")
+        if outcome.values:
+            cert = certificate.check(build, outcome.values)
+            status = "certified" if cert.ok else "unverified"
+        timing["verify"] = timing.get("verify", 0.0) + time.perf_counter() - t
+        if status != "unverified":
+            break
+        t = time.perf_counter()
+
     gamma_out: float | None = None
-    if outcome.values:
-
-        def build(vals: dict[str, Any]) -> dict[str, tuple[Any, int]]:
-            mu_v = float(vals["mu"]) if minimise else mu
-            Jn = supply_matrices(problem.supply, m_eff, lay.dim("w"), mu_v)
-            return th1.conditions(cl, K, th1.variables_from(vals), Jn)
-
-        cert = certificate.check(build, outcome.values)
-        status = "certified" if cert.ok else "unverified"
-        if problem.supply.kind == "l2_gain" and m_eff > 0:
-            gamma_out = float(np.sqrt(outcome.values["mu"])) if minimise else float(gamma)
-        elif problem.supply.kind == "l2_gain":
+    if status == "certified" and problem.supply.kind == "l2_gain":
+        if m_eff == 0:
             gamma_out = 0.0  # no output or no disturbance: the L2 gain is 0
-    timing["verify"] = time.perf_counter() - t
+        else:
+            gamma_out = float(np.sqrt(outcome.values["mu"])) if minimise else float(gamma)
 
     return AnalysisResult(
         problem=problem.name,
@@ -145,7 +157,7 @@ def analyse(
             "d2": cl.d2,
             "delta2": dec.far.delta if dec.far else 0,
         },
-        sdp={"n_vars": outcome.n_vars, "lmi_sizes": outcome.lmi_sizes, "margin": margin},
+        sdp={"n_vars": outcome.n_vars, "lmi_sizes": outcome.lmi_sizes, "margin": used_margin},
         margins=dict(cert.margins) if cert else {},
         solver={
             "name": outcome.solver,

@@ -29,7 +29,7 @@ class DelaysynError(Exception):
         self.file = file
         self.field = field
 
-    def with_context(self, *, file: str | None = None, field: str | None = None) -> "DelaysynError":
+    def with_context(self, *, file: str | None = None, field: str | None = None) -> DelaysynError:
         """Return a copy with the file and/or field filled in where missing."""
         err = type(self).__new__(type(self))
         DelaysynError.__init__(

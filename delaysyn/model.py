@@ -69,8 +69,8 @@ class Supply:
 class BasisOptions:
     """The ``basis:`` section: user-given f and phi per segment, or enrichment."""
 
-    user: dict[str, dict[str, tuple["Expr", ...]]] | None = None  # {"near": {"f": (...), "phi": (...)}, "far": ...}
-    extra_f: tuple["Expr", ...] = ()
+    user: dict[str, dict[str, tuple[Expr, ...]]] | None = None  # {"near": {"f": (...), "phi": (...)}, "far": ...}
+    extra_f: tuple[Expr, ...] = ()
     degree: int = 0
 
 
@@ -122,8 +122,8 @@ class Segment:
     name: str
     a: float
     b: float
-    f: tuple["Expr", ...]
-    phi: tuple["Expr", ...]
+    f: tuple[Expr, ...]
+    phi: tuple[Expr, ...]
     M: np.ndarray
     coeffs: dict[str, np.ndarray]
     G: np.ndarray

@@ -110,7 +110,7 @@ def load_problem_text(text: str, file: str = "<string>") -> Problem:
     Parameters
     ----------
     text
-        The YAML document.
+        The YAML document (``bytes`` are decoded as UTF-8).
     file
         The name to show in error messages.  A name in angle brackets (the
         default ``"<string>"``) is not a file: the problem then gets the name
@@ -126,6 +126,8 @@ def load_problem_text(text: str, file: str = "<string>") -> Problem:
     DelaysynError
         For invalid YAML or any violation of the format.
     """
+    if isinstance(text, bytes | bytearray):
+        text = _decode(bytes(text), file)
     if len(text) > MAX_FILE_BYTES or len(text.encode("utf-8", "surrogatepass")) > MAX_FILE_BYTES:
         raise DelaysynError(_too_large_message(), file=file)
     data = _safe_yaml(text, file)
@@ -186,7 +188,9 @@ def build_problem(data: Any, file: str = "<string>") -> Problem:
 
 
 def _too_large_message() -> str:
-    return f"the file is larger than the limit of {MAX_FILE_BYTES // (1024 * 1024)} MB"
+    mib = 1024 * 1024
+    limit = f"{MAX_FILE_BYTES // mib} MB" if MAX_FILE_BYTES % mib == 0 else f"{MAX_FILE_BYTES} bytes"
+    return f"the file is larger than the limit of {limit}"
 
 
 def _decode(data: bytes, file: str) -> str:
@@ -220,10 +224,9 @@ def _yaml_error(err: yaml.YAMLError, file: str) -> DelaysynError:
 
 
 def _safe_yaml(text: str, file: str) -> Any:
-    """``yaml.safe_load`` after refusing anchors/aliases, deep nesting and duplicate keys."""
+    """``yaml.safe_load`` after an event scan that refuses aliases, deep nesting and duplicate keys."""
     try:
         _check_events(text, file)
-        _check_duplicate_keys(yaml.compose(text, Loader=yaml.SafeLoader), file)
         return yaml.safe_load(text)
     except yaml.YAMLError as err:
         raise _yaml_error(err, file) from None
@@ -232,45 +235,45 @@ def _safe_yaml(text: str, file: str) -> Any:
 
 
 def _check_events(text: str, file: str) -> None:
-    """Scan the event stream: no anchors or aliases (alias bombs), bounded depth."""
-    depth = 0
+    """Scan PyYAML's event stream (nothing is constructed) before loading.
+
+    Refuses anchors and aliases (alias bombs expand exponentially), nesting
+    deeper than :data:`MAX_YAML_DEPTH` (the composer is recursive), and a
+    scalar key given twice in one mapping (YAML would keep the last silently).
+    """
+    # one entry per open collection: the keys seen so far in a mapping (and
+    # whether the next node is a key), or None for a sequence
+    stack: list[tuple[set[str], list[bool]] | None] = []
     for event in yaml.parse(text, Loader=yaml.SafeLoader):
         if isinstance(event, yaml.AliasEvent) or getattr(event, "anchor", None) is not None:
             raise DelaysynError(
-                f"YAML anchors and aliases (&name, *name) are not supported "
+                "YAML anchors and aliases (&name, *name) are not supported "
                 f"(at {_mark_text(event.start_mark)})",
                 file=file,
             )
+        if isinstance(event, yaml.CollectionEndEvent):
+            stack.pop()
+            continue
+        if not isinstance(event, yaml.NodeEvent):
+            continue
+        top = stack[-1] if stack else None
+        if top is not None:
+            keys, expect_key = top
+            if expect_key[0] and isinstance(event, yaml.ScalarEvent):
+                if event.value in keys:
+                    raise DelaysynError(
+                        f"invalid YAML at {_mark_text(event.start_mark)}: duplicate key {event.value!r}",
+                        file=file,
+                    )
+                keys.add(event.value)
+            expect_key[0] = not expect_key[0]
         if isinstance(event, yaml.CollectionStartEvent):
-            depth += 1
-            if depth > MAX_YAML_DEPTH:
+            if len(stack) >= MAX_YAML_DEPTH:
                 raise DelaysynError(
                     f"YAML nested more than {MAX_YAML_DEPTH} levels deep (at {_mark_text(event.start_mark)})",
                     file=file,
                 )
-        elif isinstance(event, yaml.CollectionEndEvent):
-            depth -= 1
-
-
-def _check_duplicate_keys(node: yaml.Node | None, file: str) -> None:
-    """Refuse a mapping that gives the same key twice (YAML would keep the last silently)."""
-    stack = [node] if node is not None else []
-    while stack:
-        current = stack.pop()
-        if isinstance(current, yaml.MappingNode):
-            seen: set[tuple[str, str]] = set()
-            for key, value in current.value:
-                if isinstance(key, yaml.ScalarNode):
-                    ident = (key.tag, key.value)
-                    if ident in seen:
-                        raise DelaysynError(
-                            f"invalid YAML at {_mark_text(key.start_mark)}: duplicate key {key.value!r}",
-                            file=file,
-                        )
-                    seen.add(ident)
-                stack.extend((key, value))
-        elif isinstance(current, yaml.SequenceNode):
-            stack.extend(current.value)
+            stack.append((set(), [True]) if isinstance(event, yaml.MappingStartEvent) else None)
 
 
 # ---------------------------------------------------------------------------
@@ -288,7 +291,8 @@ def _describe(value: Any) -> str:
     if isinstance(value, bool):
         return f"boolean {str(value).lower()}"
     if isinstance(value, int | float):
-        return f"number {value!r}"
+        shown = repr(value)
+        return f"number {shown}" if len(shown) <= 40 else f"number {shown[:20]}... ({len(shown)} digits)"
     if isinstance(value, str):
         shown = value if len(value) <= 40 else value[:37] + "..."
         return f"string {shown!r}"
@@ -486,6 +490,11 @@ def parse_kernel(name: str, value: Any) -> tuple[Kernel, str]:
     field = f"system.{name}"
     if isinstance(value, Mapping):
         _check_keys(value, KERNEL_SPLIT_KEYS, field)
+        if value.get("near") is None and value.get("far") is None:
+            raise DelaysynError(
+                "is a mapping without near and far (write one matrix, or {near: <matrix>, far: <matrix>})",
+                field=field,
+            )
         for key, other in (("near", "far"), ("far", "near")):
             if value.get(key) is None:
                 raise DelaysynError(
@@ -709,10 +718,8 @@ def _general_supply(section: Mapping, m: int, q: int) -> Supply:
     if m == 0:
         raise DelaysynError("a general supply rate needs an output z (m >= 1), got m = 0", field="supply")
     why_m, why_q = "m, the number of outputs z", "q, the number of disturbances w"
-    J1 = _sized_matrix(
-        _required(section, "J1", "supply", "write J1: <m x m negative definite matrix>"),
-        "supply.J1", m, m, why_m, why_m,
-    )  # fmt: skip
+    J1_value = _required(section, "J1", "supply", "write J1: <m x m negative definite matrix>")
+    J1 = _sized_matrix(J1_value, "supply.J1", m, m, why_m, why_m)
     Jt = _optional_sized(section, "Jt", m, m, why_m, why_m)
     J2 = _optional_sized(section, "J2", m, q, why_m, why_q)
     J3 = _optional_sized(section, "J3", q, q, why_q, why_q)

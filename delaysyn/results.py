@@ -137,3 +137,33 @@ def write_csv(path: str | os.PathLike, rows: list[dict[str, Any]]) -> None:
     with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
         fh.write(buf.getvalue())
     os.replace(tmp, path)
+
+
+def decomposition_dict(dec: Any) -> dict[str, Any]:
+    """The JSON view of a Proposition 1 decomposition (``delaysyn decompose``)."""
+    segs = []
+    for seg in (dec.near, dec.far):
+        if seg is None:
+            continue
+        segs.append(
+            {
+                "name": seg.name,
+                "a": seg.a,
+                "b": seg.b,
+                "d": seg.d,
+                "delta": seg.delta,
+                "kappa": seg.kappa,
+                "f": [str(f) for f in seg.f],
+                "phi": [str(p) for p in seg.phi],
+                "M": seg.M,
+                "coefficients": dict(seg.coeffs),
+                "G": seg.G,
+                "F": seg.F,
+                "cond_G": float(np.linalg.cond(seg.G)) if seg.G.size else None,
+                "cond_F": float(np.linalg.cond(seg.F)) if seg.F.size else None,
+            }
+        )
+    return jsonable(
+        {"delay": {"r1": dec.r1, "r2": dec.r2}, "sizes": {"n": dec.n, "p": dec.p, "q": dec.q, "m": dec.m},
+         "segments": segs}
+    )

@@ -43,11 +43,27 @@ def solver_attempts(name: str) -> list[dict[str, Any]]:
 
     Clarabel with its default settings fails ("solver_error") on the badly
     scaled Table 2 entry [1.32, 1.59] of Example 4.1; a larger static
-    regularisation (1e-7 instead of 1e-8) solves it, at a slightly lower
-    accuracy (about 1e-5 relative in gamma), so it is the second attempt only.
+    regularisation (1e-7 instead of 1e-8) solves it; with the default
+    tolerances its point then violates (35) by more than the margin (the
+    certificate says ``unverified``), so the second attempt also tightens the
+    feasibility and gap tolerances to 1e-10 and refines the linear solves
+    (measured: certified, gamma 25.97451). Each attempt is a fresh cvxpy problem:
+    re-solving the same one after a failure gave a different, unverifiable point.
     """
     if name == "CLARABEL":
-        return [{"max_iter": 300}, {"max_iter": 300, "static_regularization_constant": 1e-7}]
+        return [
+            {"max_iter": 300},
+            {
+                "max_iter": 300,
+                "static_regularization_constant": 1e-7,
+                "tol_feas": 1e-10,
+                "tol_gap_abs": 1e-10,
+                "tol_gap_rel": 1e-10,
+                "iterative_refinement_reltol": 1e-16,
+                "iterative_refinement_abstol": 1e-16,
+                "iterative_refinement_max_iter": 50,
+            },
+        ]
     return [{}]
 
 
@@ -84,14 +100,17 @@ def solve(
             continue
         cons.append(sign * M >> margin * np.eye(k))
     cons += list(extra_constraints or [])
-    prob = cp.Problem(cp.Minimize(objective) if objective is not None else cp.Minimize(0), cons)
-    n_vars = int(sum(v.size for v in variables.values()))
+    goal = cp.Minimize(objective) if objective is not None else cp.Minimize(0)
+    prob = cp.Problem(goal, cons)
+    n_vars = int(sum(_free_entries(v) for v in variables.values()))
     build_time = time.perf_counter() - t0
     name = solver.upper()
     t1 = time.perf_counter()
     status, message, values, value, iterations, attempts = "solver_error", "", {}, None, None, 0
     for options in solver_attempts(name):
         attempts += 1
+        if attempts > 1:  # a fresh problem: no state carried over from the failed attempt
+            prob = cp.Problem(goal, cons)
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
@@ -120,3 +139,11 @@ def solve(
         lmi_sizes=sizes,
         attempts=attempts,
     )
+
+
+def _free_entries(v: Any) -> int:
+    """Number of scalar unknowns of a cvxpy variable (n(n+1)/2 for a symmetric one)."""
+    if getattr(v, "is_symmetric", lambda: False)() and v.ndim == 2:
+        k = v.shape[0]
+        return k * (k + 1) // 2
+    return int(v.size)

@@ -204,6 +204,11 @@ def test_null_values_count_as_absent() -> None:
     assert P.p == 0 and P.supply.kind == "l2_gain" and not P.K_given and P.name == "test"
 
 
+def test_bytes_are_decoded() -> None:
+    P = load_problem_text("name: café\ndelay: {r1: 0, r2: 1}\nsystem: {A1: [[-1]]}\n".encode())
+    assert P.name == "café"
+
+
 def test_name_defaults_to_the_file_stem(tmp_path: Path) -> None:
     path = tmp_path / "my_case.yaml"
     path.write_bytes(b"\xef\xbb\xbfdelay: {r1: 0, r2: 1}\nsystem: {A1: [[-1]]}\n")  # with a BOM

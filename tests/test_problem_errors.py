@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 
+from delaysyn import problem
 from delaysyn.errors import DelaysynError, ParseError
 from delaysyn.problem import MAX_FILE_BYTES, load_problem, load_problem_text
 
@@ -116,6 +117,8 @@ CASES = [
      "system.A2: 'far' is given without 'near' (a split kernel needs both, or write one matrix for all of [-r2, 0])"),
     ("split_kernel_typo", D + S + "  A2: {near: [[1, 0], [0, 1]], farr: [[1, 0], [0, 1]]}\n",
      "system.A2.farr: unknown key (did you mean 'far'?)"),
+    ("split_kernel_empty", D + S + "  A2: {}\n",
+     "system.A2: is a mapping without near and far (write one matrix, or {near: <matrix>, far: <matrix>})"),
     ("kernel_entry_list", D + S + "  A2: [[[1], 0], [0, 1]]\n",
      "system.A2[0][0]: expected a number or a formula in tau, got a list"),
     ("kernel_nan", D + S + "  A2: [[.nan, 0], [0, 1]]\n", "system.A2[0][0]: expected a finite number, got nan"),
@@ -215,11 +218,23 @@ def test_ten_megabyte_text() -> None:
         load_problem_text(D + S + "# " + "x" * (10 * 1024 * 1024), file="big.yaml")
 
 
-def test_just_under_the_size_limit_is_read() -> None:
+def test_the_size_limit_is_inclusive(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(problem, "MAX_FILE_BYTES", 1000)  # the real 5 MB takes seconds to parse
     text = D + S
-    text += "#" * (MAX_FILE_BYTES - len(text) - 1) + "\n"
-    assert len(text.encode()) == MAX_FILE_BYTES
+    text += "#" * (1000 - len(text) - 1) + "\n"
+    assert len(text.encode()) == 1000
     assert load_problem_text(text).n == 2
+    (tmp_path / "limit.yaml").write_text(text, encoding="utf-8")
+    assert load_problem(tmp_path / "limit.yaml").n == 2
+    with pytest.raises(DelaysynError, match="larger than the limit"):
+        load_problem_text(text + " ")
+    (tmp_path / "over.yaml").write_text(text + " ", encoding="utf-8")
+    with pytest.raises(DelaysynError, match="larger than the limit"):
+        load_problem(tmp_path / "over.yaml")
+
+
+def test_default_limit_is_5_mb() -> None:
+    assert MAX_FILE_BYTES == 5 * 1024 * 1024
 
 
 def test_missing_file(tmp_path: Path) -> None:

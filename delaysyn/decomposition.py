@@ -1,0 +1,732 @@
+"""Proposition 1, done automatically: the decomposition (3)-(10) of the kernels.
+
+For each segment of the delay interval (``near`` = [-r1, 0], index 1, and
+``far`` = [-r2, -r1], index 2) this module builds
+
+* the differentiable basis ``f`` (d functions) and the complement ``phi``
+  (delta functions) such that ``f'(tau) = M fhat(tau)`` with
+  ``fhat = [phi; f]`` (7), (10);
+* the coefficient matrices with ``kernel(tau) = coeff @ (fhat(tau) kron I)``:
+  A2, B2, C2, B5 on ``near`` (3), (5) and the paper's A3, B3, C3, B6 on
+  ``far`` (4), (6), all stored under the kernel names;
+* the Gram matrices ``G`` of fhat (8)-(9) and ``F`` of f (Theorem 1) by
+  composite Gauss-Legendre quadrature.
+
+The automatic basis is ``f = [1, kernel atoms, basis.extra_f, Legendre]``:
+every differentiable atom of the expanded kernel entries
+(:func:`delaysyn.expr.expand`), with ``phi`` made of the non-differentiable
+kernel atoms and of the atoms of ``f'`` that are not already spanned.
+Numerically dependent functions are detected by an ordered rank-revealing
+QR (Gram-Schmidt with re-orthogonalisation) of the quadrature-weighted
+samples and expressed through the kept ones by least squares on the grid.
+A user-given basis replaces the automatic one on its segment and is checked.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+from numpy.polynomial.legendre import leg2poly, leggauss
+from scipy.linalg import solve_triangular
+
+from delaysyn.errors import DelaysynError, NumericalError
+from delaysyn.expr import (
+    Const,
+    Expr,
+    Var,
+    add,
+    diff,
+    evaluate,
+    expand,
+    is_differentiable,
+    mul,
+    power,
+    to_string,
+)
+from delaysyn.model import KERNEL_NAMES, Decomposition, Kernel, Problem, Segment
+
+__all__ = [
+    "Quadrature",
+    "decompose",
+    "gram",
+    "legendre_basis",
+    "reconstruct",
+    "segment_values",
+    "DEPENDENCE_TOL",
+    "RECONSTRUCTION_TOL",
+]
+
+TAU = "tau"
+ONE = Const(1.0)
+#: Relative residual (weighted L2) under which a function counts as dependent on the previous ones.
+DEPENDENCE_TOL = 1e-10
+#: Relative max-norm error allowed when a function is rebuilt from fhat on the grid.
+RECONSTRUCTION_TOL = 1e-8
+#: Smallest eigenvalue allowed for a unit-diagonal Gram matrix, in units of its size times eps.
+#: (Example 4.1's own basis (74) on the far segment [-1.25, -0.98] has a smallest eigenvalue 1.2e-14.)
+_PD_TOL = float(np.finfo(float).eps)
+#: Shortest segment, relative to max(1, |a|, |b|).
+_MIN_RELATIVE_LENGTH = 1e-8
+#: Largest cancellation (sum of |terms| over |value|) for which the exact atom coefficients are used.
+_MAX_CANCELLATION = 1e4
+
+
+# ---------------------------------------------------------------------------
+# Quadrature
+# ---------------------------------------------------------------------------
+
+
+class Quadrature(NamedTuple):
+    """A converged composite Gauss-Legendre rule on [a, b] and the Gram matrix it gives.
+
+    Attributes
+    ----------
+    nodes, weights : the rule (``sum(weights * g(nodes))`` integrates g over [a, b])
+    gram : the Gram matrix ``int_a^b g(tau) g(tau)^T dtau`` of the functions (8)-(9)
+    samples : the function values at the nodes, one row per function
+    error : the estimate of the accuracy: the largest change of an entry of the
+        unit-diagonal Gram matrix between the last two refinements
+    panels : the number of panels of the rule
+    """
+
+    nodes: np.ndarray
+    weights: np.ndarray
+    gram: np.ndarray
+    samples: np.ndarray
+    error: float
+    panels: int
+
+
+def _rule(a: float, b: float, panels: int, order: int) -> tuple[np.ndarray, np.ndarray]:
+    x, w = leggauss(order)
+    edges = np.linspace(a, b, panels + 1)
+    half = 0.5 * np.diff(edges)
+    mid = 0.5 * (edges[:-1] + edges[1:])
+    nodes = (mid[:, None] + half[:, None] * x[None, :]).ravel()
+    weights = (half[:, None] * w[None, :]).ravel()
+    return nodes, weights
+
+
+def _samples(functions: Sequence[Expr], tau: np.ndarray) -> np.ndarray:
+    if not functions:
+        return np.zeros((0, tau.size))
+    return np.vstack([np.broadcast_to(evaluate(g, tau), tau.shape) for g in functions])
+
+
+def _fmt(x: float) -> str:
+    return "0" if x == 0 else f"{x:.12g}"
+
+
+def _first_bad(values: np.ndarray, tau: np.ndarray) -> float | None:
+    bad = ~np.isfinite(values)
+    if not bad.any():
+        return None
+    return float(tau[np.argmax(bad)])
+
+
+def gram(
+    functions: Sequence[Expr],
+    a: float,
+    b: float,
+    *,
+    rtol: float = 1e-12,
+    order: int = 16,
+    max_panels: int = 4096,
+) -> Quadrature:
+    """Gram matrix of ``functions`` on [a, b] by composite Gauss-Legendre quadrature (8)-(9).
+
+    The number of panels is doubled until two successive Gram matrices agree
+    to ``rtol`` relative to their diagonal (``|dG_ij| <= rtol sqrt(G_ii G_jj)``)
+    or ``max_panels`` is reached; ``error`` is the last change.
+
+    Raises
+    ------
+    NumericalError
+        If a function is not finite at a node.
+    """
+    a, b = float(a), float(b)
+    funcs = list(functions)
+    panels = 1
+    prev: np.ndarray | None = None
+    error = math.inf
+    while True:
+        nodes, weights = _rule(a, b, panels, order)
+        S = _samples(funcs, nodes)
+        if not np.isfinite(S).all():
+            k = int(np.argmax(~np.isfinite(S).all(axis=1)))
+            where = _first_bad(S[k], nodes)
+            raise NumericalError(f"'{to_string(funcs[k])}' is not finite at tau = {_fmt(where)}")
+        G = (S * weights) @ S.T
+        if prev is not None:
+            d = np.sqrt(np.maximum(np.diag(G), np.finfo(float).tiny))
+            error = float(np.max(np.abs(G - prev) / np.outer(d, d))) if funcs else 0.0
+            if error <= rtol or panels >= max_panels:
+                return Quadrature(nodes, weights, G, S, error, panels)
+        prev = G
+        panels *= 2
+
+
+# ---------------------------------------------------------------------------
+# Ordered rank-revealing test and least squares on the grid
+# ---------------------------------------------------------------------------
+
+
+class _Span:
+    """An orthonormal basis (weighted L2 on the grid) grown function by function."""
+
+    def __init__(self, sqrt_w: np.ndarray, tol: float = DEPENDENCE_TOL) -> None:
+        self.sqrt_w = sqrt_w
+        self.tol = tol
+        self.Q = np.zeros((sqrt_w.size, 0))
+
+    def residual(self, values: np.ndarray) -> float:
+        """Relative weighted-L2 distance of ``values`` to the span (0 for a zero function)."""
+        v = values * self.sqrt_w
+        norm = float(np.linalg.norm(v))
+        if norm == 0.0:
+            return 0.0
+        r = v - self.Q @ (self.Q.T @ v)
+        r = r - self.Q @ (self.Q.T @ r)
+        return float(np.linalg.norm(r)) / norm
+
+    def try_add(self, values: np.ndarray) -> bool:
+        """Add ``values`` if independent of the span (relative residual > tol); report whether added."""
+        v = values * self.sqrt_w
+        norm = float(np.linalg.norm(v))
+        if norm == 0.0:
+            return False
+        r = v - self.Q @ (self.Q.T @ v)
+        r = r - self.Q @ (self.Q.T @ r)
+        rn = float(np.linalg.norm(r))
+        if rn <= self.tol * norm:
+            return False
+        self.Q = np.column_stack([self.Q, r / rn])
+        return True
+
+
+@dataclass
+class _Grid:
+    """fhat sampled on the quadrature nodes (for least squares) and on nodes + end points (checks)."""
+
+    a: float
+    b: float
+    nodes: np.ndarray
+    weights: np.ndarray
+    fhat: tuple[Expr, ...]
+    values: np.ndarray  # (kappa, N + 2): nodes, then a, then b
+
+    def __post_init__(self) -> None:
+        self.points = np.concatenate([self.nodes, [self.a, self.b]])
+        self.sqrt_w = np.sqrt(self.weights)
+        A = (self.values[:, : self.nodes.size] * self.sqrt_w).T
+        self.Qr, self.R = np.linalg.qr(A)
+        self.index = {g: k for k, g in enumerate(self.fhat)}
+        self.scale = np.max(np.abs(self.values), axis=1) if self.values.size else np.zeros(0)
+        self._cache: dict[Expr, np.ndarray | None] = {}
+        self._prop: dict[Expr, tuple[int, float] | None] = {}
+
+    def lstsq(self, values: np.ndarray) -> np.ndarray:
+        """Least-squares coefficients on fhat of a function given by its values at ``points``."""
+        rhs = self.Qr.T @ (values[: self.nodes.size] * self.sqrt_w)
+        return solve_triangular(self.R, rhs)
+
+    def error(self, values: np.ndarray, coef: np.ndarray) -> tuple[float, float]:
+        """(max error, scale) of the reconstruction ``coef @ fhat`` of ``values``."""
+        err = float(np.max(np.abs(values - coef @ self.values)))
+        scale = max(float(np.max(np.abs(values))), float(np.abs(coef) @ self.scale))
+        return err, scale
+
+    def ok(self, values: np.ndarray, coef: np.ndarray) -> bool:
+        err, scale = self.error(values, coef)
+        return err <= RECONSTRUCTION_TOL * scale or err == 0.0
+
+    def proportional(self, atom: Expr) -> tuple[int, float] | None:
+        """(k, c) when ``atom = c * fhat_k`` on the grid (e.g. ``(tau - 2)^-1 = -(2 - tau)^-1``)."""
+        if atom in self._prop:
+            return self._prop[atom]
+        v = np.broadcast_to(evaluate(atom, self.points), self.points.shape)
+        result = None
+        if np.isfinite(v).all() and np.any(v):
+            vw = v[: self.nodes.size] * self.sqrt_w
+            for k in range(len(self.fhat)):
+                uw = self.values[k, : self.nodes.size] * self.sqrt_w
+                uu = float(uw @ uw)
+                if uu == 0.0:
+                    continue
+                c = float(uw @ vw) / uu
+                if c != 0.0 and np.max(np.abs(v - c * self.values[k])) <= 1e-13 * np.max(np.abs(v)):
+                    result = (k, c)
+                    break
+        self._prop[atom] = result
+        return result
+
+    def atom_coefficients(self, atom: Expr) -> np.ndarray | None:
+        """Coefficients of ``atom`` on fhat (structural if it is in fhat), None if not spanned."""
+        if atom in self._cache:
+            return self._cache[atom]
+        coef = np.zeros(len(self.fhat))
+        if atom in self.index:
+            coef[self.index[atom]] = 1.0
+            self._cache[atom] = coef
+            return coef
+        vals = np.broadcast_to(evaluate(atom, self.points), self.points.shape)
+        if not np.isfinite(vals).all():
+            self._cache[atom] = None
+            return None
+        coef = self.lstsq(vals)
+        result = coef if self.ok(vals, coef) else None
+        self._cache[atom] = result
+        return result
+
+    def represent(self, g: Expr) -> tuple[np.ndarray, Expr | None]:
+        """Coefficients ``c`` with ``g = c @ fhat`` on the segment, and the first unspanned atom (or None).
+
+        The atoms of ``g`` that are functions of fhat get their exact coefficients;
+        the rest (atoms dropped as numerically dependent) is fitted by least squares
+        on the grid; the reconstruction is verified on the nodes and the end points.
+        """
+        values = np.broadcast_to(evaluate(g, self.points), self.points.shape)
+        c0, atoms = expand(g, TAU)
+        terms = ([(ONE, c0)] if c0 != 0.0 else []) + list(atoms.items())
+        coef = np.zeros(len(self.fhat))
+        rest = []
+        magnitude = 0.0
+        for atom, k in terms:
+            hit = (self.index[atom], 1.0) if atom in self.index else self.proportional(atom)
+            if hit is not None:
+                coef[hit[0]] += k * hit[1]
+                magnitude += abs(k * hit[1]) * self.scale[hit[0]]
+            else:
+                rest.append((atom, k))
+                magnitude += abs(k) * float(np.max(np.abs(evaluate(atom, self.points))))
+        peak = float(np.max(np.abs(values))) if values.size else 0.0
+        if rest and magnitude > _MAX_CANCELLATION * max(peak, np.finfo(float).tiny):
+            coef = self.lstsq(values)  # heavy cancellation in the expansion: fit g as a whole
+        elif rest:
+            coef = coef + self.lstsq(values - coef @ self.values)
+        if self.ok(values, coef):
+            return coef, None
+        for atom, _ in rest or terms:
+            if self.atom_coefficients(atom) is None:
+                return coef, atom
+        return coef, g
+
+
+# ---------------------------------------------------------------------------
+# Helpers
+# ---------------------------------------------------------------------------
+
+
+def legendre_basis(degree: int, a: float, b: float) -> tuple[Expr, ...]:
+    """The Legendre polynomials of degree 1..degree shifted and scaled to [a, b], in tau.
+
+    ``P_k((2 tau - a - b) / (b - a))`` written as ``sum_j c_j x^j`` with ``x`` the affine map.
+    """
+    if degree <= 0:
+        return ()
+    alpha = 2.0 / (b - a)
+    beta = -(a + b) / (b - a)
+    x = add(mul(Const(alpha), Var(TAU)), Const(beta))
+    out = []
+    for k in range(1, degree + 1):
+        c = leg2poly([0.0] * k + [1.0])
+        out.append(
+            add(*(mul(Const(float(cj)), power(x, Const(float(j)))) for j, cj in enumerate(c) if cj != 0))
+        )
+    return tuple(out)
+
+
+def _as_expr(e: Expr | float) -> Expr:
+    if isinstance(e, Expr):
+        return e
+    if isinstance(e, int | float) and math.isfinite(float(e)):
+        return Const(float(e))
+    raise DelaysynError(f"not an expression: {e!r}")
+
+
+def _kernel_sizes(problem: Problem) -> dict[str, tuple[int, int]]:
+    n, p, m = problem.n, problem.p, problem.m
+    return {"A2": (n, n), "B2": (n, p), "C2": (m, n), "B5": (m, p)}
+
+
+def _matrix(kernel: Kernel, segment: str, rows: int, cols: int) -> tuple[tuple[Expr, ...], ...]:
+    """The kernel's formula matrix on ``segment``, checked against (rows, cols)."""
+    mat = kernel.near if segment == "near" else kernel.far
+    mat = tuple(tuple(row) for row in mat)
+    if rows * cols == 0 and sum(len(r) for r in mat) == 0:
+        return tuple(() for _ in range(rows))
+    if len(mat) != rows or any(len(r) != cols for r in mat):
+        shape = f"{len(mat)}x{len(mat[0]) if mat else 0}"
+        where = f"system.{kernel.name}.{segment}" if kernel.split else f"system.{kernel.name}"
+        raise DelaysynError(f"kernel {kernel.name} must be {rows}x{cols}, got {shape}", field=where)
+    return tuple(tuple(_as_expr(e) for e in row) for row in mat)
+
+
+@dataclass(frozen=True)
+class _Entry:
+    kernel: Kernel
+    i: int
+    j: int
+    expr: Expr
+
+
+def _entries(problem: Problem, segment: str) -> tuple[dict[str, tuple[tuple[Expr, ...], ...]], list[_Entry]]:
+    sizes = _kernel_sizes(problem)
+    mats: dict[str, tuple[tuple[Expr, ...], ...]] = {}
+    entries: list[_Entry] = []
+    for name in KERNEL_NAMES:
+        kernel = problem.kernels.get(name)
+        rows, cols = sizes[name]
+        if kernel is None:
+            mats[name] = tuple(tuple(Const(0.0) for _ in range(cols)) for _ in range(rows))
+            continue
+        mats[name] = _matrix(kernel, segment, rows, cols)
+        for i, row in enumerate(mats[name]):
+            for j, e in enumerate(row):
+                entries.append(_Entry(kernel, i, j, e))
+    return mats, entries
+
+
+def _check_points(a: float, b: float) -> np.ndarray:
+    nodes, _ = _rule(a, b, 8, 16)
+    return np.concatenate([[a], nodes, [b]])
+
+
+def _bad_point(e: Expr, tau: np.ndarray) -> float | None:
+    vals = np.broadcast_to(evaluate(e, tau), tau.shape)
+    return _first_bad(vals, tau)
+
+
+def _check_kernels_finite(entries: Iterable[_Entry], segment: str, tau: np.ndarray) -> None:
+    for en in entries:
+        where = _bad_point(en.expr, tau)
+        if where is not None:
+            raise DelaysynError(
+                f"not finite at tau = {_fmt(where)} (a kernel must be square-integrable on [-r2, 0])",
+                field=en.kernel.field(segment, en.i, en.j),
+            )
+
+
+def _check_f(g: Expr, tau: np.ndarray, field: str) -> Expr:
+    """Check that an f function is differentiable with a finite value and derivative; return g'."""
+    if not is_differentiable(g, TAU):
+        raise DelaysynError(
+            f"f function '{to_string(g)}' is not differentiable (abs or a comparison)", field=field
+        )
+    where = _bad_point(g, tau)
+    if where is not None:
+        raise DelaysynError(f"f function '{to_string(g)}' is not finite at tau = {_fmt(where)}", field=field)
+    dg = diff(g, TAU)
+    where = _bad_point(dg, tau)
+    if where is not None:
+        raise DelaysynError(
+            f"the derivative of f function '{to_string(g)}' is not finite at tau = {_fmt(where)} "
+            "(f must be continuously differentiable on the segment)",
+            field=field,
+        )
+    return dg
+
+
+def _unique(items: Iterable[Expr]) -> list[Expr]:
+    seen: set[Expr] = set()
+    out = []
+    for g in items:
+        if g not in seen:
+            seen.add(g)
+            out.append(g)
+    return out
+
+
+def _positive_definite(X: np.ndarray) -> bool:
+    """Whether X > 0 to working precision (unit-diagonal scaling, eigenvalue threshold)."""
+    if X.size == 0:
+        return True
+    d = np.diag(X)
+    if not np.all(d > 0):
+        return False
+    s = 1.0 / np.sqrt(d)
+    Xs = X * np.outer(s, s)
+    Xs = 0.5 * (Xs + Xs.T)
+    try:
+        np.linalg.cholesky(Xs)
+    except np.linalg.LinAlgError:
+        return False
+    return float(np.linalg.eigvalsh(Xs)[0]) > _PD_TOL * X.shape[0]
+
+
+# ---------------------------------------------------------------------------
+# One segment
+# ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Basis:
+    f: tuple[Expr, ...]
+    phi: tuple[Expr, ...]
+    df: tuple[Expr, ...]  # f'
+    quad: Quadrature
+    functions: tuple[Expr, ...]  # the rows of quad.samples
+
+
+def _auto_basis(problem: Problem, segment: str, a: float, b: float, entries: list[_Entry]) -> _Basis:
+    """The automatic f and phi of Proposition 1 on [a, b] (see the module docstring)."""
+    check = _check_points(a, b)
+    # 1. kernel atoms: differentiable ones (with a finite derivative) are f candidates
+    f_cand: list[Expr] = [ONE]
+    nondiff: list[Expr] = []
+    derivs: dict[Expr, Expr] = {ONE: Const(0.0)}
+    seen: set[Expr] = {ONE}
+    for en in entries:
+        for atom in expand(en.expr, TAU)[1]:
+            if atom in seen:
+                continue
+            seen.add(atom)
+            if is_differentiable(atom, TAU):
+                d_atom = diff(atom, TAU)
+                if _bad_point(d_atom, check) is None and _bad_point(atom, check) is None:
+                    f_cand.append(atom)
+                    derivs[atom] = d_atom
+                    continue
+            nondiff.append(atom)
+    # 2. enrichment: basis.extra_f and Legendre polynomials
+    extra = [(g, f"basis.extra_f[{k}]") for k, g in enumerate(problem.basis.extra_f)]
+    extra += [
+        (g, f"basis.degree (P{k + 1})") for k, g in enumerate(legendre_basis(problem.basis.degree, a, b))
+    ]
+    for g, field in extra:
+        g = _as_expr(g)
+        dg = _check_f(g, check, field)
+        if g not in seen:
+            seen.add(g)
+            f_cand.append(g)
+            derivs[g] = dg
+    # 3. derivative atoms (candidates for phi)
+    d_atoms: dict[Expr, list[Expr]] = {}
+    for g in f_cand:
+        d_atoms[g] = [atom for atom in expand(derivs[g], TAU)[1]]
+    functions = tuple(_unique([*f_cand, *nondiff, *(x for g in f_cand for x in d_atoms[g])]))
+    quad = _quadrature(functions, a, b)
+    row = {g: k for k, g in enumerate(functions)}
+    span = _Span(np.sqrt(quad.weights))
+    f = [g for g in f_cand if span.try_add(quad.samples[row[g]])]
+    phi: list[Expr] = []
+    in_fhat = set(f)
+    for atom in nondiff + [x for g in f for x in d_atoms[g]]:
+        if atom in in_fhat:
+            continue
+        in_fhat.add(atom)
+        if span.try_add(quad.samples[row[atom]]):
+            phi.append(atom)
+    return _Basis(tuple(f), tuple(phi), tuple(derivs[g] for g in f), quad, functions)
+
+
+def _user_basis(
+    segment: str, a: float, b: float, spec: Mapping[str, Sequence[Expr]], entries: list[_Entry]
+) -> _Basis:
+    """A user-given f and phi on [a, b], checked for finiteness and independence."""
+    unknown = set(spec) - {"f", "phi"}
+    if unknown:
+        raise DelaysynError(
+            f"unknown key '{sorted(unknown)[0]}' (expected 'f' and 'phi')", field=f"basis.{segment}"
+        )
+    f = tuple(_as_expr(g) for g in spec.get("f", ()) or ())
+    phi = tuple(_as_expr(g) for g in spec.get("phi", ()) or ())
+    if not f and not phi:
+        raise DelaysynError("a user basis needs at least one function", field=f"basis.{segment}")
+    check = _check_points(a, b)
+    df = tuple(_check_f(g, check, f"basis.{segment}.f[{k}]") for k, g in enumerate(f))
+    for k, g in enumerate(phi):
+        where = _bad_point(g, check)
+        if where is not None:
+            raise DelaysynError(
+                f"phi function '{to_string(g)}' is not finite at tau = {_fmt(where)}",
+                field=f"basis.{segment}.phi[{k}]",
+            )
+    kernel_atoms = [atom for en in entries for atom in expand(en.expr, TAU)[1]]
+    functions = tuple(_unique([*f, *phi, *(x for d in df for x in expand(d, TAU)[1]), *kernel_atoms]))
+    quad = _quadrature(functions, a, b)
+    row = {g: k for k, g in enumerate(functions)}
+    span = _Span(np.sqrt(quad.weights))
+    for kind, group in (("f", f), ("phi", phi)):
+        for k, g in enumerate(group):
+            if not span.try_add(quad.samples[row[g]]):
+                raise DelaysynError(
+                    f"basis function '{to_string(g)}' is linearly dependent on the ones before it "
+                    f"on segment {segment} (f first, then phi)",
+                    field=f"basis.{segment}.{kind}[{k}]",
+                )
+    return _Basis(f, phi, df, quad, functions)
+
+
+def _quadrature(functions: Sequence[Expr], a: float, b: float) -> Quadrature:
+    try:
+        return gram(functions, a, b)
+    except NumericalError as exc:
+        raise NumericalError(f"on [{_fmt(a)}, {_fmt(b)}]: {exc.message}") from None
+
+
+def _segment(problem: Problem, segment: str, a: float, b: float) -> Segment:
+    """Proposition 1 on one segment: f, phi, M (7), coefficient matrices (3)-(6), G (8)-(9), F."""
+    length = b - a
+    if length <= _MIN_RELATIVE_LENGTH * max(1.0, abs(a), abs(b)):
+        raise NumericalError(
+            f"the {segment} segment [{_fmt(a)}, {_fmt(b)}] is too short (length {length:.3g}): "
+            "its Gram matrix F is singular to working precision; use r1 = 0 or r1 = r2 instead"
+        )
+    mats, entries = _entries(problem, segment)
+    check = _check_points(a, b)
+    _check_kernels_finite(entries, segment, check)
+    user = (problem.basis.user or {}).get(segment)
+    basis = (
+        _user_basis(segment, a, b, user, entries)
+        if user is not None
+        else _auto_basis(problem, segment, a, b, entries)
+    )
+    quad = basis.quad
+    _check_kernels_finite(entries, segment, quad.nodes)
+    fhat = basis.phi + basis.f
+    kappa = len(fhat)
+    row = {g: k for k, g in enumerate(basis.functions)}
+    idx = [row[g] for g in fhat]
+    ends = _samples(fhat, np.array([a, b]))
+    if not np.isfinite(ends).all():  # pragma: no cover - checked on the check points already
+        k = int(np.argmax(~np.isfinite(ends).all(axis=1)))
+        raise NumericalError(f"'{to_string(fhat[k])}' is not finite at an end of [{_fmt(a)}, {_fmt(b)}]")
+    grid = _Grid(a, b, quad.nodes, quad.weights, fhat, np.hstack([quad.samples[idx], ends]))
+    user_given = user is not None
+    # M: f' = M fhat  (7)
+    M = np.zeros((len(basis.f), kappa))
+    for i, (g, dg) in enumerate(zip(basis.f, basis.df, strict=True)):
+        coef, missing = grid.represent(dg)
+        if missing is not None:
+            if user_given:
+                raise DelaysynError(
+                    f"the derivative of f function '{to_string(g)}' is not in the span of fhat = [phi; f] "
+                    f"on segment {segment} ('{to_string(missing)}' is not spanned)",
+                    field=f"basis.{segment}.f[{i}]",
+                )
+            raise NumericalError(  # pragma: no cover - the automatic phi spans f' by construction
+                f"internal: f' of '{to_string(g)}' not reconstructed on segment {segment}"
+            )
+        M[i] = coef
+    # coefficient matrices: kernel = coeff @ (fhat kron I)  (3)-(6)
+    sizes = _kernel_sizes(problem)
+    coeffs: dict[str, np.ndarray] = {}
+    for name in KERNEL_NAMES:
+        rows, cols = sizes[name]
+        C = np.zeros((rows, kappa * cols))
+        for i, r in enumerate(mats[name]):
+            for j, e in enumerate(r):
+                coef, missing = grid.represent(e)
+                if missing is not None:
+                    field = problem.kernels[name].field(segment, i, j) if name in problem.kernels else None
+                    if user_given:
+                        raise DelaysynError(
+                            f"'{to_string(missing)}' is not in the span of the user basis "
+                            f"on segment {segment}",
+                            field=field,
+                        )
+                    raise NumericalError(  # pragma: no cover - automatic atoms are spanned by construction
+                        f"internal: kernel entry not reconstructed on segment {segment}", field=field
+                    )
+                C[i, np.arange(kappa) * cols + j] = coef
+        coeffs[name] = C
+    G = quad.gram[np.ix_(idx, idx)]
+    nf = len(basis.f)
+    F = G[kappa - nf :, kappa - nf :]
+    if not _positive_definite(F):
+        raise NumericalError(
+            f"the {segment} segment [{_fmt(a)}, {_fmt(b)}] is too short or its f functions are nearly "
+            "dependent: the Gram matrix F is singular to working precision"
+        )
+    # G itself may be ill-conditioned (cond 1e15-1e17 on short far segments with the paper's basis (74)):
+    # the functions are independent (the residual test above), and the LMI layer uses a factor of G with
+    # its numerically null directions dropped (lmi/closed_loop.gram_factor), never G^-1.
+    return Segment(
+        name=segment,
+        a=a,
+        b=b,
+        f=basis.f,
+        phi=basis.phi,
+        M=M,
+        coeffs=coeffs,
+        G=0.5 * (G + G.T),
+        F=0.5 * (F + F.T),
+        f_a=ends[kappa - nf :, 0].copy(),
+        f_b=ends[kappa - nf :, 1].copy(),
+    )
+
+
+# ---------------------------------------------------------------------------
+# Public API
+# ---------------------------------------------------------------------------
+
+
+def _check_delay(r1: float, r2: float) -> tuple[float, float]:
+    try:
+        r1, r2 = float(r1), float(r2)
+    except (TypeError, ValueError):
+        raise DelaysynError("r1 and r2 must be numbers", field="delay") from None
+    if not (math.isfinite(r1) and math.isfinite(r2)):
+        raise DelaysynError(f"r1 and r2 must be finite (got r1 = {r1:g}, r2 = {r2:g})", field="delay")
+    if r1 < 0:
+        raise DelaysynError(f"r1 must be >= 0 (got r1 = {r1:g})", field="delay")
+    if r2 <= 0:
+        raise DelaysynError(f"r2 must be > 0 (got r2 = {r2:g})", field="delay")
+    if r1 > r2:
+        raise DelaysynError(f"r1 must not exceed r2 (got r1 = {r1:g}, r2 = {r2:g})", field="delay")
+    return r1, r2
+
+
+def decompose(problem: Problem, r1: float | None = None, r2: float | None = None) -> Decomposition:
+    """Proposition 1 for the delay interval [r1, r2] (eqs (3)-(10)).
+
+    Parameters
+    ----------
+    problem
+        The system (1) with its kernels (2) and basis options.
+    r1, r2
+        The delay bounds; None takes the problem's own.
+
+    Returns
+    -------
+    Decomposition
+        ``near`` on [-r1, 0] if r1 > 0 (index 1 in the paper) and ``far`` on
+        [-r2, -r1] if r2 > r1 (index 2), each a :class:`~delaysyn.model.Segment`.
+
+    Raises
+    ------
+    DelaysynError
+        Invalid delays (field ``delay``), a kernel that is not finite on its
+        segment, an invalid user basis.
+    NumericalError
+        A segment too short for its Gram matrices to be nonsingular.
+    """
+    r1, r2 = _check_delay(problem.r1 if r1 is None else r1, problem.r2 if r2 is None else r2)
+    for key in problem.basis.user or {}:
+        if key not in ("near", "far"):
+            raise DelaysynError(f"unknown segment '{key}' (expected 'near' or 'far')", field="basis")
+    near = _segment(problem, "near", -r1, 0.0) if r1 > 0 else None
+    far = _segment(problem, "far", -r2, -r1) if r2 > r1 else None
+    return Decomposition(r1=r1, r2=r2, n=problem.n, p=problem.p, q=problem.q, m=problem.m, near=near, far=far)
+
+
+def segment_values(segment: Segment, tau: np.ndarray | float) -> np.ndarray:
+    """fhat(tau) = [phi(tau); f(tau)] (10) as a (kappa, len(tau)) array."""
+    t = np.atleast_1d(np.asarray(tau, dtype=float))
+    return _samples(segment.phi + segment.f, t)
+
+
+def reconstruct(segment: Segment, kernel_name: str, tau: np.ndarray | float) -> np.ndarray:
+    """The kernel rebuilt as ``coeff @ (fhat(tau) kron I)`` (3)-(6): shape (len(tau), rows, cols)."""
+    if kernel_name not in segment.coeffs:
+        raise DelaysynError(f"unknown kernel '{kernel_name}' (expected one of {', '.join(KERNEL_NAMES)})")
+    C = segment.coeffs[kernel_name]
+    kappa = segment.kappa
+    rows, cols = C.shape[0], C.shape[1] // kappa
+    vals = segment_values(segment, tau)
+    return np.einsum("rkc,kt->trc", C.reshape(rows, kappa, cols), vals)

@@ -1,0 +1,48 @@
+"""The certificate is re-checked on the numbers: a corrupted solution must come out ``unverified``."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from delaysyn import analysis, sdp
+from tests.handmade import decomposition_41, problem_41
+
+
+@pytest.fixture(scope="module")
+def solved():
+    pb = problem_41()
+    dec = decomposition_41(0.8, 1.07)
+    return pb, dec, analysis.analyse(pb, decomposition=dec)
+
+
+def test_handmade_basis_reproduces_table_2(solved) -> None:
+    _, _, res = solved
+    assert res.status == "certified"
+    assert res.gamma == pytest.approx(0.35556, rel=2e-4)
+
+
+@pytest.mark.parametrize(
+    "corrupt",
+    [
+        lambda v: {**v, "P": -v["P"]},  # violates (33)
+        lambda v: {**v, "mu": v["mu"] * 0.5},  # gamma too small: violates (35)
+        lambda v: {**v, "R1": v["R1"] - 2 * np.abs(np.linalg.eigvalsh(v["R1"])).max() * np.eye(2)},
+        lambda v: {**v, "P": v["P"] * np.nan},
+    ],
+    ids=["P negated", "gamma halved", "R1 indefinite", "NaN"],
+)
+def test_corrupted_solution_is_unverified(solved, monkeypatch, corrupt) -> None:
+    pb, dec, good = solved
+    real = sdp.solve
+
+    def broken_solver(*args, **kwargs):
+        out = real(*args, **kwargs)
+        out.values = corrupt(out.values)
+        return out
+
+    monkeypatch.setattr(sdp, "solve", broken_solver)
+    res = analysis.analyse(pb, decomposition=dec)
+    assert res.solver["status"] == "optimal"  # the solver was happy ...
+    assert res.status == "unverified"  # ... the certificate is not
+    assert min(res.margins.values()) <= 0 or any(np.isnan(list(res.margins.values())))
