@@ -51,7 +51,9 @@ def definiteness(M: np.ndarray, sign: int) -> tuple[float, float]:
     return float(lam[0]), float(tol)
 
 
-def check(build: Callable[[dict[str, Any]], dict[str, tuple[Any, int]]], values: dict[str, Any]) -> Certificate:
+def check(
+    build: Callable[[dict[str, Any]], dict[str, tuple[Any, int]]], values: dict[str, Any]
+) -> Certificate:
     """Rebuild the conditions with ``build(values)`` (numpy) and check each one."""
     margins, tols = {}, {}
     for name, (M, sign) in build(values).items():

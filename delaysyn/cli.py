@@ -87,10 +87,14 @@ def decompose(problem: str, output: str | None, r1: float | None, r2: float | No
     from rich.table import Table
 
     con = Console()
-    con.print(f"[bold]{pb.name}[/bold]: delay [{dec.r1:g}, {dec.r2:g}], n={dec.n} p={dec.p} q={dec.q} m={dec.m}")
+    con.print(
+        f"[bold]{pb.name}[/bold]: delay [{dec.r1:g}, {dec.r2:g}], n={dec.n} p={dec.p} q={dec.q} m={dec.m}"
+    )
     for seg in data["segments"]:
-        t = Table(title=f"{seg['name']} segment [{seg['a']:g}, {seg['b']:g}]: "
-                  f"d={seg['d']}, delta={seg['delta']}, kappa={seg['kappa']}")
+        t = Table(
+            title=f"{seg['name']} segment [{seg['a']:g}, {seg['b']:g}]: "
+            f"d={seg['d']}, delta={seg['delta']}, kappa={seg['kappa']}"
+        )
         t.add_column("fhat")
         t.add_column("function")
         for i, fn in enumerate(seg["phi"]):
@@ -172,7 +176,7 @@ def _print_analysis(res: Any) -> None:
 
     verdict = {
         "certified": "[green]certified[/green]: stable and dissipative for every r(t) in the interval",
-        "infeasible": "[red]infeasible[/red]: Theorem 1 finds no certificate (this proves nothing either way)",
+        "infeasible": "[red]infeasible[/red]: Theorem 1 finds no certificate (proves nothing either way)",
         "unverified": "[yellow]unverified[/yellow]: the solver's answer violates an LMI when re-checked",
         "solver_error": "[red]solver_error[/red]: the solver failed",
     }[res.status]

@@ -69,7 +69,9 @@ class Supply:
 class BasisOptions:
     """The ``basis:`` section: user-given f and phi per segment, or enrichment."""
 
-    user: dict[str, dict[str, tuple[Expr, ...]]] | None = None  # {"near": {"f": (...), "phi": (...)}, "far": ...}
+    user: dict[str, dict[str, tuple[Expr, ...]]] | None = (
+        None  # {"near": {"f": (...), "phi": (...)}, "far": ...}
+    )
     extra_f: tuple[Expr, ...] = ()
     degree: int = 0
 

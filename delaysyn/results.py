@@ -164,6 +164,9 @@ def decomposition_dict(dec: Any) -> dict[str, Any]:
             }
         )
     return jsonable(
-        {"delay": {"r1": dec.r1, "r2": dec.r2}, "sizes": {"n": dec.n, "p": dec.p, "q": dec.q, "m": dec.m},
-         "segments": segs}
+        {
+            "delay": {"r1": dec.r1, "r2": dec.r2},
+            "sizes": {"n": dec.n, "p": dec.p, "q": dec.q, "m": dec.m},
+            "segments": segs,
+        }
     )

@@ -25,7 +25,10 @@ M_74 = np.array(
     [[0, 0, 0, 0, 0, 0, 0], [5, 0, 0, 0, 0, 0, 0], [0, -5, 0, 0, 0, 0, 0], [0, 0, 1, 0, 0, 0, 0]], float
 )
 A2_75 = np.array(
-    [[0, 0, 0, 0, 0, 0, -0.4, 1, -0.1, -0.1, 0.3, 0.01, 0, 0], [0, 0, 0, 0, 0, 0, -1, 0.4, 0, 0, 0, -0.3, 1, 0]],
+    [
+        [0, 0, 0, 0, 0, 0, -0.4, 1, -0.1, -0.1, 0.3, 0.01, 0, 0],
+        [0, 0, 0, 0, 0, 0, -1, 0.4, 0, 0, 0, -0.3, 1, 0],
+    ],
     float,
 )
 C2_75 = np.array(
@@ -54,7 +57,9 @@ def gram(fun, a: float, b: float, panels: int = 64, order: int = 20) -> np.ndarr
     return G
 
 
-def segment(name: str, a: float, b: float, fun, M: np.ndarray, coeffs: dict[str, np.ndarray], d: int) -> Segment:
+def segment(
+    name: str, a: float, b: float, fun, M: np.ndarray, coeffs: dict[str, np.ndarray], d: int
+) -> Segment:
     G = gram(fun, a, b)
     kappa = G.shape[0]
     delta = kappa - d
@@ -73,7 +78,9 @@ def segment(name: str, a: float, b: float, fun, M: np.ndarray, coeffs: dict[str,
     )
 
 
-def decomposition_41(r1: float, r2: float, coeffs: dict[str, np.ndarray] | None = None, n: int = 2) -> Decomposition:
+def decomposition_41(
+    r1: float, r2: float, coeffs: dict[str, np.ndarray] | None = None, n: int = 2
+) -> Decomposition:
     """Example 4.1 on [r1, r2] with the paper's basis (74) and matrices (75) (or other coefficients)."""
     if coeffs is None:
         coeffs = {"A2": A2_75, "B2": np.zeros((2, 0)), "C2": C2_75, "B5": np.zeros((2, 0))}

@@ -68,9 +68,19 @@ def test_bad_input_is_one_line_exit_2(tmp_path: Path) -> None:
 
 def test_r1_larger_than_r2_on_the_command_line(tmp_path: Path) -> None:
     res = subprocess.run(
-        [sys.executable, "-m", "delaysyn.cli", "analyse", str(PROBLEMS / "constant_delay.yaml"),
-         "--r1", "1.2", "--r2", "1.0"],
-        capture_output=True, text=True,
+        [
+            sys.executable,
+            "-m",
+            "delaysyn.cli",
+            "analyse",
+            str(PROBLEMS / "constant_delay.yaml"),
+            "--r1",
+            "1.2",
+            "--r2",
+            "1.0",
+        ],
+        capture_output=True,
+        text=True,
     )
     assert res.returncode == 2
     assert len(res.stderr.strip().splitlines()) == 1

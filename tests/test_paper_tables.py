@@ -45,7 +45,9 @@ def test_tables_1_and_2(example_4_1, r1: float, r2: float, paper: float, hinf: f
 
 
 @pytest.mark.parametrize("r1, r2", [(0.5, 0.7), (1.5, 1.7), (0.55, 0.6)])
-def test_intervals_with_unstable_constant_delays_are_never_certified(example_4_1, r1: float, r2: float) -> None:
+def test_intervals_with_unstable_constant_delays_are_never_certified(
+    example_4_1, r1: float, r2: float
+) -> None:
     # the constant-delay system is unstable for r < 0.6083 and r > 1.6448
     res = delaysyn.analyse(example_4_1, r1, r2)
     assert res.status != "certified"

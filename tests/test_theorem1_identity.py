@@ -138,7 +138,9 @@ def test_quadratic_form_equals_dV_minus_supply(r1: float, r2: float, seed: int) 
     v = th1.variables_from(vals)
     m, q = pb.m, pb.q
     A = rng.normal(size=(m, m))
-    J = SupplyMatrices(-(A @ A.T + np.eye(m)), rng.normal(size=(m, m)), rng.normal(size=(m, q)), rsym(q), m, q)
+    J = SupplyMatrices(
+        -(A @ A.T + np.eye(m)), rng.normal(size=(m, m)), rng.normal(size=(m, q)), rsym(q), m, q
+    )
 
     # ---- dV/dt from (C.1), term by term ------------------------------------------------
     def T_f(sf):
@@ -149,9 +151,15 @@ def test_quadratic_form_equals_dV_minus_supply(r1: float, r2: float, seed: int) 
     for sf, a, b in ((cl.near, -r1, 0.0), (cl.far, -r2, -r1)):
         if sf is None:
             continue
-        eta.append(integral(lambda t, sf=sf: np.einsum("Nd,Nk->Ndk", T_f(sf)(t), hist.x(t)).reshape(len(t), -1), a, b))
+        eta.append(
+            integral(
+                lambda t, sf=sf: np.einsum("Nd,Nk->Ndk", T_f(sf)(t), hist.x(t)).reshape(len(t), -1), a, b
+            )
+        )
         eta_dot.append(
-            integral(lambda t, sf=sf: np.einsum("Nd,Nk->Ndk", T_f(sf)(t), hist.dx(t)).reshape(len(t), -1), a, b)
+            integral(
+                lambda t, sf=sf: np.einsum("Nd,Nk->Ndk", T_f(sf)(t), hist.dx(t)).reshape(len(t), -1), a, b
+            )
         )
     eta, eta_dot = np.concatenate(eta), np.concatenate(eta_dot)
     Vdot = 2 * eta @ vals["P"] @ eta_dot
@@ -159,7 +167,11 @@ def test_quadratic_form_equals_dV_minus_supply(r1: float, r2: float, seed: int) 
     def quad_term(W0, W1, a, b, shift):
         """d/dt int_a^b x'(t+tau) [W0 + (tau + shift) W1] x(t+tau) dtau = int 2 x' W xdot."""
         return integral(
-            lambda t: 2 * np.einsum("Ni,Nij,Nj->N", hist.x(t), W0 + (t + shift)[:, None, None] * W1, hist.dx(t)), a, b
+            lambda t: (
+                2 * np.einsum("Ni,Nij,Nj->N", hist.x(t), W0 + (t + shift)[:, None, None] * W1, hist.dx(t))
+            ),
+            a,
+            b,
         )
 
     bound_gap = 0.0
