@@ -165,6 +165,7 @@ def analyse(
             "iterations": outcome.iterations,
             "solve_time": outcome.solve_time,
             "attempts": outcome.attempts,
+            "solver_time": outcome.solver_time,
             "message": outcome.message,
         },
         timing=timing,

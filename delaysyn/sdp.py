@@ -36,6 +36,7 @@ class SolveOutcome:
     n_vars: int = 0
     lmi_sizes: dict[str, int] = field(default_factory=dict)
     attempts: int = 1
+    solver_time: float | None = None  # the solver's own time (without cvxpy's compilation)
 
 
 def solver_attempts(name: str) -> list[dict[str, Any]]:
@@ -107,6 +108,7 @@ def solve(
     name = solver.upper()
     t1 = time.perf_counter()
     status, message, values, value, iterations, attempts = "solver_error", "", {}, None, None, 0
+    own = None
     for options in solver_attempts(name):
         attempts += 1
         if attempts > 1:  # a fresh problem: no state carried over from the failed attempt
@@ -120,6 +122,7 @@ def solve(
             continue
         status, message = str(prob.status), ""
         iterations = getattr(prob.solver_stats, "num_iters", None)
+        own = getattr(prob.solver_stats, "solve_time", None)
         if status in ("optimal", "optimal_inaccurate"):
             values = {k: np.array(v.value, dtype=float) for k, v in variables.items()}
             value = float(prob.value) if prob.value is not None and np.isfinite(prob.value) else None
@@ -138,6 +141,7 @@ def solve(
         n_vars=n_vars,
         lmi_sizes=sizes,
         attempts=attempts,
+        solver_time=own,
     )
 
 
