@@ -1,59 +1,18 @@
 """The command line: parse options, call the API, print with rich, write files.
 
-No mathematics here.  Exit codes: 0 certified (or done), 1 a completed run that
-is not certified (or above ``--max-gamma``), 2 bad input (one line on stderr,
-no traceback).
+No mathematics here; each subcommand lives in its own module under
+:mod:`delaysyn.commands`.  Exit codes: 0 certified (or done), 1 a completed
+run that is not certified (or above ``--max-gamma``), 2 bad input (one line
+on stderr, no traceback).
 """
 
 from __future__ import annotations
 
-import sys
-import time
-from pathlib import Path
-from typing import Any
-
 import click
 
 from delaysyn import __version__
-from delaysyn.errors import DelaysynError
-
-EXIT_OK, EXIT_NOT_CERTIFIED, EXIT_BAD_INPUT = 0, 1, 2
-
-
-def _fail(err: DelaysynError) -> None:
-    click.echo(f"error: {err}", err=True)
-    sys.exit(EXIT_BAD_INPUT)
-
-
-def _load(path: str):
-    from delaysyn.problem import load_problem
-
-    return load_problem(path)
-
-
-def _parse_gain(text: str | None) -> Any:
-    """``--gain '[[0.65, -2.6]]'``: a matrix as a YAML/JSON list (read with yaml.safe_load)."""
-    if text is None:
-        return None
-    import numpy as np
-    import yaml
-
-    try:
-        value = yaml.safe_load(text)
-        K = np.atleast_2d(np.asarray(value, dtype=float))
-    except (yaml.YAMLError, ValueError, TypeError):
-        raise DelaysynError("is not a matrix of numbers, e.g. '[[0.65, -2.6]]'", field="--gain") from None
-    if K.ndim != 2:
-        raise DelaysynError("is not a matrix of numbers, e.g. '[[0.65, -2.6]]'", field="--gain")
-    return K
-
-
-def _fmt(x: Any, digits: int = 6) -> str:
-    if x is None:
-        return "-"
-    if isinstance(x, float):
-        return f"{x:.{digits}g}"
-    return str(x)
+from delaysyn.commands.analyse import analyse
+from delaysyn.commands.decompose import decompose
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -67,132 +26,8 @@ def main() -> None:
     """
 
 
-@main.command()
-@click.argument("problem", type=click.Path(dir_okay=False))
-@click.option("-o", "--output", type=click.Path(dir_okay=False), help="Write the decomposition as JSON.")
-@click.option("--r1", type=float, help="Override the lower delay bound.")
-@click.option("--r2", type=float, help="Override the upper delay bound.")
-def decompose(problem: str, output: str | None, r1: float | None, r2: float | None) -> None:
-    """Proposition 1: print the basis f, phi, M, coefficient and Gram matrices."""
-    try:
-        from delaysyn.decomposition import decompose as run
-        from delaysyn.results import decomposition_dict, write_json
-
-        pb = _load(problem)
-        dec = run(pb, r1, r2)
-    except DelaysynError as err:
-        _fail(err.with_context(file=problem))
-    data = decomposition_dict(dec)
-    from rich.console import Console
-    from rich.table import Table
-
-    con = Console()
-    con.print(
-        f"[bold]{pb.name}[/bold]: delay [{dec.r1:g}, {dec.r2:g}], n={dec.n} p={dec.p} q={dec.q} m={dec.m}"
-    )
-    for seg in data["segments"]:
-        t = Table(
-            title=f"{seg['name']} segment [{seg['a']:g}, {seg['b']:g}]: "
-            f"d={seg['d']}, delta={seg['delta']}, kappa={seg['kappa']}"
-        )
-        t.add_column("fhat")
-        t.add_column("function")
-        for i, fn in enumerate(seg["phi"]):
-            t.add_row(f"phi[{i}]", fn)
-        for i, fn in enumerate(seg["f"]):
-            t.add_row(f"f[{i}]", fn)
-        con.print(t)
-        con.print(f"  cond(G) = {seg['cond_G']:.2e}, cond(F) = {seg['cond_F']:.2e}")
-    if output:
-        write_json(output, data)
-        con.print(f"written: {output}")
-
-
-@main.command()
-@click.argument("problems", nargs=-1, required=True, type=click.Path(dir_okay=False))
-@click.option("-o", "--output", type=click.Path(), help="JSON file (one problem) or folder (several).")
-@click.option("--r1", type=float, help="Override the lower delay bound.")
-@click.option("--r2", type=float, help="Override the upper delay bound.")
-@click.option("--gain", help="State-feedback gain K as a matrix, e.g. '[[0.65, -2.6]]'.")
-@click.option("--gamma", type=float, help="Check this L2-gain level instead of minimising gamma.")
-@click.option("--solver", default=None, help="SDP solver installed for cvxpy (default CLARABEL).")
-@click.option("--margin", type=float, default=None, help="Margin of the strict LMIs (default 1e-7).")
-@click.option("--certificate", type=click.Path(dir_okay=False), help="Save the decision matrices (.npz).")
-@click.option("--max-gamma", type=float, help="Exit 1 when a certified gamma exceeds this level (CI gate).")
-def analyse(
-    problems: tuple[str, ...],
-    output: str | None,
-    r1: float | None,
-    r2: float | None,
-    gain: str | None,
-    gamma: float | None,
-    solver: str | None,
-    margin: float | None,
-    certificate: str | None,
-    max_gamma: float | None,
-) -> None:
-    """Theorem 1: stability and dissipativity for every r(t) in [r1, r2]."""
-    from delaysyn.results import write_csv, write_json
-
-    try:
-        K = _parse_gain(gain)
-    except DelaysynError as err:
-        _fail(err)
-    results = []
-    for path in problems:
-        try:
-            t0 = time.perf_counter()
-            pb = _load(path)
-            t_load = time.perf_counter() - t0
-            from delaysyn.analysis import analyse as run
-
-            res = run(pb, r1, r2, K, solver=solver, margin=margin, gamma=gamma)
-            res.timing = {"load": t_load, **res.timing}
-        except DelaysynError as err:
-            _fail(err.with_context(file=path))
-        results.append((path, res))
-        _print_analysis(res)
-    if output:
-        if len(results) == 1 and not Path(output).is_dir() and output.endswith(".json"):
-            write_json(output, results[0][1].to_dict())
-        else:
-            out = Path(output)
-            out.mkdir(parents=True, exist_ok=True)
-            for path, res in results:
-                write_json(out / (Path(path).stem + ".json"), res.to_dict())
-            write_csv(out / "summary.csv", [r.csv_row() for _, r in results])
-    if certificate:
-        results[-1][1].save_certificate(certificate)
-    code = EXIT_OK
-    for _, res in results:
-        if not res.certified or (max_gamma is not None and res.gamma is not None and res.gamma > max_gamma):
-            code = EXIT_NOT_CERTIFIED
-    sys.exit(code)
-
-
-def _print_analysis(res: Any) -> None:
-    from rich.console import Console
-    from rich.table import Table
-
-    verdict = {
-        "certified": "[green]certified[/green]: stable and dissipative for every r(t) in the interval",
-        "infeasible": "[red]infeasible[/red]: Theorem 1 finds no certificate (proves nothing either way)",
-        "unverified": "[yellow]unverified[/yellow]: the solver's answer violates an LMI when re-checked",
-        "solver_error": "[red]solver_error[/red]: the solver failed",
-    }[res.status]
-    t = Table(title=f"{res.problem}: Theorem 1", show_header=False)
-    t.add_row("status", verdict)
-    t.add_row("gamma", _fmt(res.gamma))
-    t.add_row("delay", f"[{res.r1:g}, {res.r2:g}] ({res.case})")
-    b = res.basis
-    t.add_row("basis", f"d1={b['d1']} delta1={b['delta1']} d2={b['d2']} delta2={b['delta2']}")
-    t.add_row("SDP", f"{res.sdp['n_vars']} variables, LMI (35) of size {res.sdp['lmi_sizes'].get('(35)')}")
-    if res.margins:
-        name = min(res.margins, key=res.margins.get)
-        t.add_row("smallest margin", f"{res.margins[name]:.3e} in {name}")
-    t.add_row("solver", f"{res.solver['name']} {res.solver['status']} {res.solver['message'] or ''}".strip())
-    t.add_row("time", ", ".join(f"{k} {v:.2f}s" for k, v in res.timing.items()))
-    Console().print(t)
+main.add_command(decompose)
+main.add_command(analyse)
 
 
 if __name__ == "__main__":  # python -m delaysyn.cli

@@ -25,9 +25,9 @@ ALPHA_GRID = (0.1, 0.2, 0.5, 1.0, 2.0, 5.0)
 
 #: Defaults of Algorithm 1 (chosen on Example 4.2, docs/synthesis.md "Defaults").
 DEFAULTS: dict[str, Any] = {
-    "iterations": 30,
-    "rho1": 1e-3,
-    "rho2": 1e-3,
+    "iterations": 20,
+    "rho1": 1e-2,
+    "rho2": 1e-2,
     "epsilon": 1e-4,
     "gamma_tol": 1e-4,
     "w_gamma": 1.0,
@@ -139,8 +139,9 @@ def _settings(problem: Problem, overrides: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def solve_theorem2(cl: Any, J_of: Callable[[Any], Any], alpha: np.ndarray, minimise: bool, *, solver: str,
-                   margin: float) -> dict[str, Any]:
+def solve_theorem2(
+    cl: Any, J_of: Callable[[Any], Any], alpha: np.ndarray, minimise: bool, *, solver: str, margin: float
+) -> dict[str, Any]:
     """Theorem 2 (47)-(49) at ``alpha``, verified; returns {status, K, gamma_theorem2, values, solve_time}."""
     import cvxpy as cp
 
@@ -154,9 +155,14 @@ def solve_theorem2(cl: Any, J_of: Callable[[Any], Any], alpha: np.ndarray, minim
     conds = th2.conditions(cl, th1.variables_from(V), V["X"], V.get("V"), J_of(mu), alpha)
     variables = {**V, **({"mu": mu} if minimise else {})}
     out = sdp.solve(variables, conds, mu if minimise else None, margin=margin, solver=solver, build_start=t0)
-    res: dict[str, Any] = {"status": {"infeasible": "infeasible"}.get(out.status, "solver_error"), "K": None,
-                           "gamma_theorem2": None, "values": {}, "solve_time": out.solve_time,
-                           "solver_status": out.status}
+    res: dict[str, Any] = {
+        "status": {"infeasible": "infeasible"}.get(out.status, "solver_error"),
+        "K": None,
+        "gamma_theorem2": None,
+        "values": {},
+        "solve_time": out.solve_time,
+        "solver_status": out.status,
+    }
     if not out.values:
         return res
 
@@ -241,8 +247,18 @@ def synthesise(
     timing: dict[str, float] = {}
     r1 = problem.r1 if r1 is None else float(r1)
     r2 = problem.r2 if r2 is None else float(r2)
-    cfg = _settings(problem, {"alpha": alpha, "iterations": iterations, "rho1": rho1, "rho2": rho2,
-                              "epsilon": epsilon, "gamma_tol": gamma_tol, "w_gamma": w_gamma})
+    cfg = _settings(
+        problem,
+        {
+            "alpha": alpha,
+            "iterations": iterations,
+            "rho1": rho1,
+            "rho2": rho2,
+            "epsilon": epsilon,
+            "gamma_tol": gamma_tol,
+            "w_gamma": w_gamma,
+        },
+    )
     solver = (solver or sdp.DEFAULT_SOLVER).upper()
     margin = sdp.DEFAULT_MARGIN if margin is None else float(margin)
 
@@ -273,16 +289,25 @@ def synthesise(
     tried: list[dict[str, Any]] = []
     best_t2: dict[str, Any] | None = None
     if problem.p == 0:
-        raise DelaysynError("has no input (B1, B2, B4, B5 are zero, p = 0): use 'analyse' (Remark 6)",
-                            file=problem.file, field="system")
+        raise DelaysynError(
+            "has no input (B1, B2, B4, B5 are zero, p = 0): use 'analyse' (Remark 6)",
+            file=problem.file,
+            field="system",
+        )
     k = 0
     while k < len(candidates):
         a3 = candidates[k]
         a = a_given.copy()
         a[i3 - 1] = a3
         res = solve_theorem2(cl, J_of, a, minimise, solver=solver, margin=margin)
-        entry = {"alpha3": a3, "status": res["status"], "gamma_theorem2": res["gamma_theorem2"], "K": res["K"],
-                 "gamma": None, "solve_time": res["solve_time"]}
+        entry = {
+            "alpha3": a3,
+            "status": res["status"],
+            "gamma_theorem2": res["gamma_theorem2"],
+            "K": res["K"],
+            "gamma": None,
+            "solve_time": res["solve_time"],
+        }
         if res["status"] == "certified":
             an = final_analysis(res["K"])
             entry.update(gamma=an.gamma, analysis_status=an.status)
@@ -294,12 +319,21 @@ def synthesise(
         k += 1
     timing["theorem2"] = time.perf_counter() - t
 
-    theorem2: dict[str, Any] = {"alpha": {i + 1: float(x) for i, x in enumerate(a_given)}, "hat3": i3,
-                                "status": tried[0]["status"], "K": tried[0]["K"],
-                                "gamma_theorem2": tried[0]["gamma_theorem2"], "gamma": tried[0]["gamma"],
-                                "tried": tried}
-    settings = {**{k2: v for k2, v in cfg.items() if k2 != "alpha"}, "solver": solver, "margin": margin,
-                "alpha_search": alpha_search}
+    theorem2: dict[str, Any] = {
+        "alpha": {i + 1: float(x) for i, x in enumerate(a_given)},
+        "hat3": i3,
+        "status": tried[0]["status"],
+        "K": tried[0]["K"],
+        "gamma_theorem2": tried[0]["gamma_theorem2"],
+        "gamma": tried[0]["gamma"],
+        "tried": tried,
+    }
+    settings = {
+        **{k2: v for k2, v in cfg.items() if k2 != "alpha"},
+        "solver": solver,
+        "margin": margin,
+        "alpha_search": alpha_search,
+    }
 
     # -- the start of Algorithm 1: Theorem 1 at Theorem 2's gain, else at the problem's gain -----------
     start_an: AnalysisResult | None = None
@@ -307,9 +341,13 @@ def synthesise(
     if best_t2 is not None:
         start_an, source = best_t2["analysis"], "theorem2"
         a_used = best_t2["alpha"]
-        theorem2.update(alpha={i + 1: float(x) for i, x in enumerate(a_used)}, status=best_t2["res"]["status"],
-                        K=best_t2["res"]["K"], gamma_theorem2=best_t2["res"]["gamma_theorem2"],
-                        gamma=best_t2["analysis"].gamma)
+        theorem2.update(
+            alpha={i + 1: float(x) for i, x in enumerate(a_used)},
+            status=best_t2["res"]["status"],
+            K=best_t2["res"]["K"],
+            gamma_theorem2=best_t2["res"]["gamma_theorem2"],
+            gamma=best_t2["analysis"].gamma,
+        )
     else:
         an = final_analysis(np.asarray(problem.K, float))
         if an.certified:
@@ -317,15 +355,35 @@ def synthesise(
 
     if start_an is None:
         timing["total"] = time.perf_counter() - t_all
-        return SynthesisResult(problem=problem.name, status="infeasible", K=None, gamma=None, r1=r1, r2=r2,
-                               case=lay.case, theorem2=theorem2, iterations=[], timing=timing, final=None,
-                               settings=settings, stop="Theorem 2 infeasible and the problem's K is not certified")
+        return SynthesisResult(
+            problem=problem.name,
+            status="infeasible",
+            K=None,
+            gamma=None,
+            r1=r1,
+            r2=r2,
+            case=lay.case,
+            theorem2=theorem2,
+            iterations=[],
+            timing=timing,
+            final=None,
+            settings=settings,
+            stop="Theorem 2 infeasible and the problem's K is not certified",
+        )
 
     # -- Algorithm 1 ----------------------------------------------------------------------------------
     t = time.perf_counter()
     start = alg.Point(K=np.asarray(start_an.K, float), values=dict(start_an.values), gamma=start_an.gamma)
-    s = alg.Settings(iterations=cfg["iterations"], rho1=cfg["rho1"], rho2=cfg["rho2"], epsilon=cfg["epsilon"],
-                     gamma_tol=cfg["gamma_tol"], w_gamma=cfg["w_gamma"], margin=margin, solver=solver)
+    s = alg.Settings(
+        iterations=cfg["iterations"],
+        rho1=cfg["rho1"],
+        rho2=cfg["rho2"],
+        epsilon=cfg["epsilon"],
+        gamma_tol=cfg["gamma_tol"],
+        w_gamma=cfg["w_gamma"],
+        margin=margin,
+        solver=solver,
+    )
     if cfg["iterations"] > 0:
         run = alg.run(cl, J_of, start, s, minimise=minimise, callback=callback)
     else:
@@ -337,10 +395,22 @@ def synthesise(
     final = final_analysis(run.best.K)
     timing["final"] = time.perf_counter() - t
     timing["total"] = time.perf_counter() - t_all
-    return SynthesisResult(problem=problem.name, status=final.status, K=run.best.K, gamma=final.gamma,
-                           r1=r1, r2=r2, case=lay.case, theorem2=theorem2, iterations=run.rows, timing=timing,
-                           final=final, settings=settings,
-                           start={"source": source, "K": start.K, "gamma": start.gamma}, stop=run.stop)
+    return SynthesisResult(
+        problem=problem.name,
+        status=final.status,
+        K=run.best.K,
+        gamma=final.gamma,
+        r1=r1,
+        r2=r2,
+        case=lay.case,
+        theorem2=theorem2,
+        iterations=run.rows,
+        timing=timing,
+        final=final,
+        settings=settings,
+        start={"source": source, "K": start.K, "gamma": start.gamma},
+        stop=run.stop,
+    )
 
 
 def _better(g: float | None, ref: float | None) -> bool:

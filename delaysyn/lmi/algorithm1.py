@@ -76,7 +76,10 @@ def lmi_71(
 
 
 def relative_step(P: np.ndarray, K: np.ndarray, P_prev: np.ndarray, K_prev: np.ndarray, n: int) -> float:
-    """The stopping quantity of Algorithm 1: ``||[vec H; vec K] - [vec H~; vec K~]||_inf / (||[vec H~; vec K~]||_inf + 1)``."""
+    """The stopping quantity of Algorithm 1.
+
+    ``||[vec H; vec K] - [vec H~; vec K~]||_inf / (||[vec H~; vec K~]||_inf + 1)``.
+    """
     x = np.concatenate([np.ravel(P[:n, :]), np.ravel(K)])
     x0 = np.concatenate([np.ravel(P_prev[:n, :]), np.ravel(K_prev)])
     return float(np.max(np.abs(x - x0), initial=0.0) / (np.max(np.abs(x0), initial=0.0) + 1.0))
@@ -95,16 +98,14 @@ class Point:
 class Settings:
     """The constants of Algorithm 1 (docs/synthesis.md, "Defaults")."""
 
-    iterations: int = 30
-    rho1: float = 1e-3
-    rho2: float = 1e-3
+    iterations: int = 20
+    rho1: float = 1e-2
+    rho2: float = 1e-2
     epsilon: float = 1e-4
     gamma_tol: float = 1e-4
     w_gamma: float = 1.0
     margin: float = 1e-7
     solver: str = "CLARABEL"
-    z_bound: float = 0.0
-    z_fixed: float | None = None
 
 
 @dataclass
@@ -114,6 +115,13 @@ class Run:
     best: Point
     rows: list[dict[str, Any]] = field(default_factory=list)
     stop: str = ""
+
+
+def _square_cone(t: Any, D: Any) -> Any:
+    """The cone constraint ``||D||_F^2 <= t``."""
+    import cvxpy as cp
+
+    return cp.SOC(t + 1, cp.hstack([cp.reshape(t - 1, (1,), order="F"), 2 * cp.vec(D, order="F")]))
 
 
 def _one_step(
@@ -132,24 +140,25 @@ def _one_step(
     V = th1.make_cvx_variables(cl)
     p, n = cl.problem.p, cl.n
     K = cp.Variable((p, n), name="K")
-    Z = cp.Variable((n, n), symmetric=True, name="Z") if s.z_fixed is None else s.z_fixed * np.eye(n)
+    Z = cp.Variable((n, n), symmetric=True, name="Z")
     mu = cp.Variable(name="mu") if minimise else None
     J = J_of(mu)
     v = th1.variables_from(V)
     conds = positivity_conditions(cl, v)
     conds["(71)"] = (lmi_71(cl, v, K, Z, J, prev.values["P"], prev.K), -1)
     H, H_prev = V["P"][:n, :], prev.values["P"][:n, :]
-    objective = s.rho1 * cp.sum_squares(H - H_prev) + s.rho2 * cp.sum_squares(K - prev.K)
+    # ||D||_F^2 <= t as the cone ||[t - 1; 2 vec D]|| <= t + 1: better conditioned for Clarabel
+    # than a quadratic objective (measured: 25 instead of 83 interior-point iterations).
+    tH, tK = cp.Variable(name="tH"), cp.Variable(name="tK")
+    extra = [_square_cone(tH, H - H_prev), _square_cone(tK, K - prev.K)]
+    objective = s.rho1 * tH + s.rho2 * tK
     if minimise:
         mu_prev = float(prev.values["mu"])
         objective = objective + s.w_gamma * mu / max(mu_prev, 1e-300)
-    variables = {**V, "K": K, **({"mu": mu} if minimise else {})}
-    extra = []
-    if s.z_fixed is None:
-        variables["Z"] = Z
-        extra = [Z >> s.z_bound * np.eye(n), Z << (1 - s.z_bound) * np.eye(n)]
-    out = sdp.solve(variables, conds, objective, margin=s.margin, solver=s.solver, build_start=t0,
-                    extra_constraints=extra)
+    variables = {**V, "K": K, "Z": Z, **({"mu": mu} if minimise else {})}
+    out = sdp.solve(
+        variables, conds, objective, margin=s.margin, solver=s.solver, build_start=t0, extra_constraints=extra
+    )
     return out, out.values
 
 

@@ -83,7 +83,9 @@ def hat3(lay: Layout) -> int:
     return state_blocks(lay).index("x0") + 1
 
 
-def alpha_vector(lay: Layout, alpha: dict[int, float] | None = None, alpha3: float | None = None) -> np.ndarray:
+def alpha_vector(
+    lay: Layout, alpha: dict[int, float] | None = None, alpha3: float | None = None
+) -> np.ndarray:
     """The vector (alpha_1, ..., alpha_{3hat+kappa}) of (56) for this layout.
 
     Parameters
@@ -175,7 +177,9 @@ def lmi_49(cl: ClosedLoop, v: th1.Variables, X: Any, V: Any, J: SupplyMatrices, 
     return sym(L @ R + R.T @ L.T + top)
 
 
-def positivity_conditions(cl: ClosedLoop, v: th1.Variables, first: str = "(33)", second: str = "(34)") -> dict:
+def positivity_conditions(
+    cl: ClosedLoop, v: th1.Variables, first: str = "(33)", second: str = "(34)"
+) -> dict:
     """(33)-(34) of Theorem 1, or with ``first="(47)", second="(48)"`` on the primed variables."""
     out: dict[str, tuple[Any, int]] = {first: (th1.lmi_33(cl, v), +1)}
     if cl.near is not None:

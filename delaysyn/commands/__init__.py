@@ -1,0 +1,1 @@
+"""One module per subcommand; `delaysyn.cli` registers them. No mathematics here."""

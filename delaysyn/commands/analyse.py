@@ -1,0 +1,100 @@
+"""`delaysyn analyse`: Theorem 1 on one or many problem files."""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import click
+
+from delaysyn.commands._common import EXIT_NOT_CERTIFIED, EXIT_OK, _fail, _fmt, _load, _parse_gain
+from delaysyn.errors import DelaysynError
+
+
+@click.command()
+@click.argument("problems", nargs=-1, required=True, type=click.Path(dir_okay=False))
+@click.option("-o", "--output", type=click.Path(), help="JSON file (one problem) or folder (several).")
+@click.option("--r1", type=float, help="Override the lower delay bound.")
+@click.option("--r2", type=float, help="Override the upper delay bound.")
+@click.option("--gain", help="State-feedback gain K as a matrix, e.g. '[[0.65, -2.6]]'.")
+@click.option("--gamma", type=float, help="Check this L2-gain level instead of minimising gamma.")
+@click.option("--solver", default=None, help="SDP solver installed for cvxpy (default CLARABEL).")
+@click.option("--margin", type=float, default=None, help="Margin of the strict LMIs (default 1e-7).")
+@click.option("--certificate", type=click.Path(dir_okay=False), help="Save the decision matrices (.npz).")
+@click.option("--max-gamma", type=float, help="Exit 1 when a certified gamma exceeds this level (CI gate).")
+def analyse(
+    problems: tuple[str, ...],
+    output: str | None,
+    r1: float | None,
+    r2: float | None,
+    gain: str | None,
+    gamma: float | None,
+    solver: str | None,
+    margin: float | None,
+    certificate: str | None,
+    max_gamma: float | None,
+) -> None:
+    """Theorem 1: stability and dissipativity for every r(t) in [r1, r2]."""
+    from delaysyn.results import write_csv, write_json
+
+    try:
+        K = _parse_gain(gain)
+    except DelaysynError as err:
+        _fail(err)
+    results = []
+    for path in problems:
+        try:
+            t0 = time.perf_counter()
+            pb = _load(path)
+            t_load = time.perf_counter() - t0
+            from delaysyn.analysis import analyse as run
+
+            res = run(pb, r1, r2, K, solver=solver, margin=margin, gamma=gamma)
+            res.timing = {"load": t_load, **res.timing}
+        except DelaysynError as err:
+            _fail(err.with_context(file=path))
+        results.append((path, res))
+        _print_analysis(res)
+    if output:
+        if len(results) == 1 and not Path(output).is_dir() and output.endswith(".json"):
+            write_json(output, results[0][1].to_dict())
+        else:
+            out = Path(output)
+            out.mkdir(parents=True, exist_ok=True)
+            for path, res in results:
+                write_json(out / (Path(path).stem + ".json"), res.to_dict())
+            write_csv(out / "summary.csv", [r.csv_row() for _, r in results])
+    if certificate:
+        results[-1][1].save_certificate(certificate)
+    code = EXIT_OK
+    for _, res in results:
+        if not res.certified or (max_gamma is not None and res.gamma is not None and res.gamma > max_gamma):
+            code = EXIT_NOT_CERTIFIED
+    sys.exit(code)
+
+
+def _print_analysis(res: Any) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    verdict = {
+        "certified": "[green]certified[/green]: stable and dissipative for every r(t) in the interval",
+        "infeasible": "[red]infeasible[/red]: Theorem 1 finds no certificate (proves nothing either way)",
+        "unverified": "[yellow]unverified[/yellow]: the solver's answer violates an LMI when re-checked",
+        "solver_error": "[red]solver_error[/red]: the solver failed",
+    }[res.status]
+    t = Table(title=f"{res.problem}: Theorem 1", show_header=False)
+    t.add_row("status", verdict)
+    t.add_row("gamma", _fmt(res.gamma))
+    t.add_row("delay", f"[{res.r1:g}, {res.r2:g}] ({res.case})")
+    b = res.basis
+    t.add_row("basis", f"d1={b['d1']} delta1={b['delta1']} d2={b['d2']} delta2={b['delta2']}")
+    t.add_row("SDP", f"{res.sdp['n_vars']} variables, LMI (35) of size {res.sdp['lmi_sizes'].get('(35)')}")
+    if res.margins:
+        name = min(res.margins, key=res.margins.get)
+        t.add_row("smallest margin", f"{res.margins[name]:.3e} in {name}")
+    t.add_row("solver", f"{res.solver['name']} {res.solver['status']} {res.solver['message'] or ''}".strip())
+    t.add_row("time", ", ".join(f"{k} {v:.2f}s" for k, v in res.timing.items()))
+    Console().print(t)

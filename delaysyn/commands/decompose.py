@@ -1,0 +1,49 @@
+"""`delaysyn decompose`: Proposition 1 as a table and JSON."""
+
+from __future__ import annotations
+
+import click
+
+from delaysyn.commands._common import _fail, _load
+from delaysyn.errors import DelaysynError
+
+
+@click.command()
+@click.argument("problem", type=click.Path(dir_okay=False))
+@click.option("-o", "--output", type=click.Path(dir_okay=False), help="Write the decomposition as JSON.")
+@click.option("--r1", type=float, help="Override the lower delay bound.")
+@click.option("--r2", type=float, help="Override the upper delay bound.")
+def decompose(problem: str, output: str | None, r1: float | None, r2: float | None) -> None:
+    """Proposition 1: print the basis f, phi, M, coefficient and Gram matrices."""
+    try:
+        from delaysyn.decomposition import decompose as run
+        from delaysyn.results import decomposition_dict, write_json
+
+        pb = _load(problem)
+        dec = run(pb, r1, r2)
+    except DelaysynError as err:
+        _fail(err.with_context(file=problem))
+    data = decomposition_dict(dec)
+    from rich.console import Console
+    from rich.table import Table
+
+    con = Console()
+    con.print(
+        f"[bold]{pb.name}[/bold]: delay [{dec.r1:g}, {dec.r2:g}], n={dec.n} p={dec.p} q={dec.q} m={dec.m}"
+    )
+    for seg in data["segments"]:
+        t = Table(
+            title=f"{seg['name']} segment [{seg['a']:g}, {seg['b']:g}]: "
+            f"d={seg['d']}, delta={seg['delta']}, kappa={seg['kappa']}"
+        )
+        t.add_column("fhat")
+        t.add_column("function")
+        for i, fn in enumerate(seg["phi"]):
+            t.add_row(f"phi[{i}]", fn)
+        for i, fn in enumerate(seg["f"]):
+            t.add_row(f"f[{i}]", fn)
+        con.print(t)
+        con.print(f"  cond(G) = {seg['cond_G']:.2e}, cond(F) = {seg['cond_F']:.2e}")
+    if output:
+        write_json(output, data)
+        con.print(f"written: {output}")
