@@ -13,6 +13,7 @@ import click
 from delaysyn import __version__
 from delaysyn.commands.analyse import analyse
 from delaysyn.commands.decompose import decompose
+from delaysyn.commands.synthesise import synthesise
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -28,6 +29,7 @@ def main() -> None:
 
 main.add_command(decompose)
 main.add_command(analyse)
+main.add_command(synthesise)
 
 
 if __name__ == "__main__":  # python -m delaysyn.cli

@@ -93,3 +93,18 @@ def test_decompose_command(tmp_path: Path) -> None:
     assert res.exit_code == 0, res.output
     data = json.loads(out.read_text())
     assert [(s["name"], s["d"], s["delta"]) for s in data["segments"]] == [("near", 3, 2), ("far", 4, 3)]
+
+
+def test_synthesise_command_writes_json_and_iteration_csv(tmp_path: Path) -> None:
+    out, log = tmp_path / "s.json", tmp_path / "s.csv"
+    res = CliRunner().invoke(
+        main,
+        ["synthesise", str(PROBLEMS / "constant_delay.yaml"), "-o", str(out), "--log", str(log), "--iterations", "1"],
+    )
+    assert res.exit_code == 0, res.output
+    data = json.loads(out.read_text())
+    assert data["status"] == "certified" and data["gamma"] > 0
+    assert data["final"]["status"] == "certified"
+    assert set(data) >= {"K", "theorem2", "iterations", "timing"}
+    header = log.read_text().splitlines()[0].split(",")
+    assert header[:2] == ["iteration", "gamma"] and "K_0_0" in header
