@@ -99,7 +99,16 @@ def test_synthesise_command_writes_json_and_iteration_csv(tmp_path: Path) -> Non
     out, log = tmp_path / "s.json", tmp_path / "s.csv"
     res = CliRunner().invoke(
         main,
-        ["synthesise", str(PROBLEMS / "constant_delay.yaml"), "-o", str(out), "--log", str(log), "--iterations", "1"],
+        [
+            "synthesise",
+            str(PROBLEMS / "constant_delay.yaml"),
+            "-o",
+            str(out),
+            "--log",
+            str(log),
+            "--iterations",
+            "1",
+        ],
     )
     assert res.exit_code == 0, res.output
     data = json.loads(out.read_text())
