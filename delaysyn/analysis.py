@@ -152,12 +152,24 @@ def analyse(
         supply=problem.supply.kind,
         case=lay.case,
         basis={
-            "d1": cl.d1,
+            "d1": dec.near.d if dec.near else 0,
             "delta1": dec.near.delta if dec.near else 0,
-            "d2": cl.d2,
+            "d2": dec.far.d if dec.far else 0,
             "delta2": dec.far.delta if dec.far else 0,
+            "degree": problem.basis.degree,
         },
-        sdp={"n_vars": outcome.n_vars, "lmi_sizes": outcome.lmi_sizes, "margin": used_margin},
+        sdp={
+            "n_vars": outcome.n_vars,
+            "lmi_sizes": outcome.lmi_sizes,
+            "margin": used_margin,
+            # numerical ranks actually used: eta (C.2) has r_i n rows per segment, xi (24) s_i n
+            "ranks": {
+                "r1": cl.d1,
+                "r2": cl.d2,
+                "s1": cl.near.s if cl.near else 0,
+                "s2": cl.far.s if cl.far else 0,
+            },
+        },
         margins=dict(cert.margins) if cert else {},
         solver={
             "name": outcome.solver,

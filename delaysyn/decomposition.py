@@ -638,11 +638,9 @@ def _segment(problem: Problem, segment: str, a: float, b: float) -> Segment:
     G = quad.gram[np.ix_(idx, idx)]
     nf = len(basis.f)
     F = G[kappa - nf :, kappa - nf :]
-    if not _positive_definite(F):
-        raise NumericalError(
-            f"the {segment} segment [{_fmt(a)}, {_fmt(b)}] is too short or its f functions are nearly "
-            "dependent: the Gram matrix F is singular to working precision"
-        )
+    # F may be singular to working precision (a short segment, or Legendre polynomials on top of
+    # smooth atoms): the LMI layer then uses an orthonormaliser T with T F T' = I of lower rank
+    # (lmi/closed_loop.f_orthonormaliser), which is still a valid functional (C.1).
     # G itself may be ill-conditioned (cond 1e15-1e17 on short far segments with the paper's basis (74)):
     # the functions are independent (the residual test above), and the LMI layer uses a factor of G with
     # its numerically null directions dropped (lmi/closed_loop.gram_factor), never G^-1.

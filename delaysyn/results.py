@@ -58,6 +58,8 @@ class AnalysisResult:
     solver: dict[str, Any]
     timing: dict[str, float]
     values: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
+    refinement: list[dict[str, Any]] | None = None  # one row per degree tried (delaysyn.refine)
+    refinement_stop: str = ""
 
     @property
     def certified(self) -> bool:
@@ -65,6 +67,9 @@ class AnalysisResult:
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON view (without the decision matrices; see :meth:`save_certificate`)."""
+        extra: dict[str, Any] = {}
+        if self.refinement is not None:
+            extra["refinement"] = {"steps": self.refinement, "stop": self.refinement_stop}
         return jsonable(
             {
                 "problem": self.problem,
@@ -78,6 +83,7 @@ class AnalysisResult:
                 "margins": self.margins,
                 "solver": self.solver,
                 "timing": self.timing,
+                **extra,
             }
         )
 

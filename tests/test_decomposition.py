@@ -544,14 +544,17 @@ def test_segment_too_short() -> None:
         decompose(example_41(), 1e-9, 1.0)
     with pytest.raises(NumericalError, match=r"the far segment \[-1.0000000001, -1\] is too short"):
         decompose(example_41(), 1.0, 1.0 + 1e-10)
-    # longer than the length limit, but exp(tau) and 1 are equal to working precision on it
+    # longer than the length limit, but exp(tau) and 1 are equal to working precision on it:
+    # the decomposition keeps both (F singular), and the LMI layer's orthonormaliser T
+    # (T F T' = I) drops the numerically null direction instead of failing
+    from delaysyn.lmi.closed_loop import segment_factors
+
     P = _problem({"A2": _kernel("A2", [["exp(tau)"]])}, n=1, p=0, m=0)
-    with pytest.raises(NumericalError) as info:
-        decompose(P, 1.0, 1.0 + 3e-8)
-    assert info.value.message == (
-        "the far segment [-1.00000003, -1] is too short or its f functions are nearly dependent: "
-        "the Gram matrix F is singular to working precision"
-    )
+    far = decompose(P, 1.0, 1.0 + 3e-8).far
+    assert far.d == 2 and np.linalg.cond(far.F) > 1e14
+    T = segment_factors(far).T
+    assert T.shape == (1, 2)
+    np.testing.assert_allclose(T @ far.F @ T.T, np.eye(1), rtol=1e-12)
     decompose(P, 1.0, 1.0 + 1e-5)  # fine
 
 

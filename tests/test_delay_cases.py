@@ -35,7 +35,7 @@ def test_constant_delay_is_never_better_than_a_wider_interval() -> None:
     const = delaysyn.analyse(pb)
     assert const.case == "r1=r2" and const.status == "certified"
     assert const.basis["d2"] == 0 and const.basis["delta2"] == 0
-    for eps in (0.1, 0.2):  # narrower far segments make F singular for this basis (cond 8e15 at 0.01)
+    for eps in (0.1, 0.2):
         wide = delaysyn.analyse(pb, r - eps, r + eps)
         assert wide.case == "general"
         assert wide.status == "certified"

@@ -40,7 +40,7 @@ def test_tables_1_and_2(example_4_1, r1: float, r2: float, paper: float, hinf: f
     assert res.status == "certified", res.solver
     assert res.gamma == pytest.approx(paper, rel=2e-4)
     assert res.gamma >= hinf  # soundness against the constant-delay H-inf norm
-    assert res.basis == {"d1": 4, "delta1": 3, "d2": 4, "delta2": 3}
+    assert res.basis == {"d1": 4, "delta1": 3, "d2": 4, "delta2": 3, "degree": 0}
     assert all(v > 0 for v in res.margins.values())
 
 

@@ -24,6 +24,11 @@ from delaysyn.errors import DelaysynError
 @click.option("--margin", type=float, default=None, help="Margin of the strict LMIs (default 1e-7).")
 @click.option("--certificate", type=click.Path(dir_okay=False), help="Save the decision matrices (.npz).")
 @click.option("--max-gamma", type=float, help="Exit 1 when a certified gamma exceeds this level (CI gate).")
+@click.option("--degree", type=click.IntRange(0, 20), help="Add Legendre polynomials of degree 1..N to f.")
+@click.option("--refine", is_flag=True, help="Raise the degree until certified and gamma stops improving.")
+@click.option(
+    "--max-degree", type=click.IntRange(0, 20), default=4, show_default=True, help="Limit of --refine."
+)
 def analyse(
     problems: tuple[str, ...],
     output: str | None,
@@ -35,6 +40,9 @@ def analyse(
     margin: float | None,
     certificate: str | None,
     max_gamma: float | None,
+    degree: int | None,
+    refine: bool,
+    max_degree: int,
 ) -> None:
     """Theorem 1: stability and dissipativity for every r(t) in [r1, r2]."""
     from delaysyn.results import write_csv, write_json
@@ -51,7 +59,18 @@ def analyse(
             t_load = time.perf_counter() - t0
             from delaysyn.analysis import analyse as run
 
-            res = run(pb, r1, r2, K, solver=solver, margin=margin, gamma=gamma)
+            if degree is not None:
+                from delaysyn.refine import with_degree
+
+                pb = with_degree(pb, degree)
+            if refine:
+                from delaysyn.refine import refine as run_refine
+
+                res = run_refine(
+                    pb, r1, r2, K, max_degree=max_degree, solver=solver, margin=margin, gamma=gamma
+                )
+            else:
+                res = run(pb, r1, r2, K, solver=solver, margin=margin, gamma=gamma)
             res.timing = {"load": t_load, **res.timing}
         except DelaysynError as err:
             _fail(err.with_context(file=path))
@@ -98,3 +117,17 @@ def _print_analysis(res: Any) -> None:
     t.add_row("solver", f"{res.solver['name']} {res.solver['status']} {res.solver['message'] or ''}".strip())
     t.add_row("time", ", ".join(f"{k} {v:.2f}s" for k, v in res.timing.items()))
     Console().print(t)
+    if res.refinement:
+        r = Table(title=f"refinement ({res.refinement_stop})")
+        for col in ("degree", "status", "gamma", "scalar unknowns", "LMI (35)", "time"):
+            r.add_column(col)
+        for st in res.refinement:
+            r.add_row(
+                str(st["degree"]),
+                st["status"],
+                _fmt(st["gamma"]),
+                str(st["n_vars"]),
+                str(st["lmi_size"]),
+                f"{st['time_s']:.2f}s",
+            )
+        Console().print(r)

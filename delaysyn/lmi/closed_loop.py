@@ -8,7 +8,8 @@ Notation (see docs/derivation.md):
 * ``S_i``: a factor of the Gram matrix, ``S_i S_i' = G_i`` (8)-(9), with the
   numerically null directions of G_i dropped (ill-conditioned Gram matrices);
   the paper's ``sqrt(G_i)`` is one such factor.
-* ``T_i = F_i^{-1/2}``, with ``F_i`` the Gram matrix of ``f_i``.
+* ``T_i`` with ``T_i F_i T_i' = I`` (``F_i^{-1/2}`` when F_i is well conditioned),
+  ``F_i`` the Gram matrix of ``f_i``.
 * ``E_i = [0_{d_i, delta_i}  I_{d_i}]``: ``f_i = E_i fhat_i`` (C.6).
 """
 
@@ -26,8 +27,6 @@ from delaysyn.model import Decomposition, Problem, Segment
 
 #: Eigenvalues of G below this fraction of the largest are numerical null directions.
 GRAM_RTOL = 1e-14
-#: Largest condition number of F_i for which F_i^{-1/2} is trusted.
-F_COND_MAX = 1e12
 
 
 def gram_factor(G: np.ndarray, rtol: float = GRAM_RTOL) -> np.ndarray:
@@ -46,24 +45,27 @@ def gram_factor(G: np.ndarray, rtol: float = GRAM_RTOL) -> np.ndarray:
     return U[:, keep] * np.sqrt(lam[keep])
 
 
-def inv_sqrt(F: np.ndarray, what: str) -> np.ndarray:
-    """``F^{-1/2}`` for the Gram matrix ``F`` of f (Theorem 1); a clear error when F is singular."""
+def f_orthonormaliser(F: np.ndarray, rtol: float = GRAM_RTOL) -> np.ndarray:
+    """A matrix ``T`` (r x d) with ``T F T' = I_r``, used in eta (C.2) in place of ``F^{-1/2}``.
+
+    The functional (C.1) may use any ``T`` for which Lemma 5 applies to ``T f``, that
+    is, ``int (T f)(T f)' = I``; ``F^{-1/2}`` is the case r = d.  When F is singular
+    to working precision (a short segment, or a rich basis: Legendre polynomials on
+    top of smooth kernel atoms), the eigen-directions below ``rtol * lambda_max`` are
+    dropped: the functional then simply ignores combinations of f whose L2 norm on
+    the segment is numerically zero (docs/derivation.md, "Gram factors").
+    """
     F = (F + F.T) / 2
     lam, U = np.linalg.eigh(F)
-    if lam[0] <= 0 or lam[-1] / lam[0] > F_COND_MAX:
-        cond = np.inf if lam[0] <= 0 else lam[-1] / lam[0]
-        raise NumericalError(
-            f"the Gram matrix F of f on the {what} segment is singular to working precision "
-            f"(condition number {cond:.1e}); the interval is too short for this basis: "
-            "widen it or use fewer functions in f",
-            field="delay",
-        )
-    return (U / np.sqrt(lam)) @ U.T
+    if lam.size == 0 or lam[-1] <= 0:
+        raise NumericalError("the Gram matrix F of f is zero: the segment has zero length", field="delay")
+    keep = lam > rtol * lam[-1]
+    return (U[:, keep] / np.sqrt(lam[keep])).T
 
 
 @dataclass(frozen=True)
 class SegmentFactors:
-    """The factors of one segment: S (S S' = G), T = F^{-1/2}, E (f = E fhat)."""
+    """The factors of one segment: S (S S' = G), T (T F T' = I, F^{-1/2} when F is well conditioned), E."""
 
     seg: Segment
     S: np.ndarray
@@ -72,12 +74,18 @@ class SegmentFactors:
 
     @property
     def s(self) -> int:
+        """Number of orthonormal functions g = S^+ fhat (the xi blocks)."""
         return self.S.shape[1]
+
+    @property
+    def r(self) -> int:
+        """Number of orthonormal functions T f in eta (C.2): d, or fewer when F is singular."""
+        return self.T.shape[0]
 
 
 def segment_factors(seg: Segment) -> SegmentFactors:
     E = np.hstack([np.zeros((seg.d, seg.delta)), np.eye(seg.d)])
-    return SegmentFactors(seg=seg, S=gram_factor(seg.G), T=inv_sqrt(seg.F, seg.name), E=E)
+    return SegmentFactors(seg=seg, S=gram_factor(seg.G), T=f_orthonormaliser(seg.F), E=E)
 
 
 @dataclass(frozen=True)
@@ -107,11 +115,11 @@ class ClosedLoop:
 
     @property
     def d1(self) -> int:
-        return self.near.seg.d if self.near else 0
+        return self.near.r if self.near else 0
 
     @property
     def d2(self) -> int:
-        return self.far.seg.d if self.far else 0
+        return self.far.r if self.far else 0
 
     @property
     def rho(self) -> int:

@@ -1,0 +1,82 @@
+"""Issue 9: Legendre enrichment of f, automatic refinement, monotonicity, soundness at every degree."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+import delaysyn
+from delaysyn.refine import refine, with_degree
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def load(name: str):
+    return delaysyn.load_problem(ROOT / "problems" / f"{name}.yaml")
+
+
+@pytest.fixture(scope="module")
+def pie():
+    return load("pietools_constant_kernel")
+
+
+def test_default_basis_fails_degree_2_certifies(pie) -> None:
+    assert delaysyn.analyse(pie).status == "infeasible"
+    res = delaysyn.analyse(with_degree(pie, 2))
+    assert res.status == "certified"
+    assert res.gamma == pytest.approx(1.25097, abs=1e-3)
+    assert res.gamma >= 1.2508  # the constant-delay H-inf norm at r = 1 is 1.25082
+    assert res.basis["degree"] == 2 and res.basis["d1"] == 3
+
+
+def test_refine_finds_it_by_itself(pie) -> None:
+    res = refine(pie, max_degree=4)
+    assert res.status == "certified"
+    assert res.gamma == pytest.approx(1.25097, abs=1e-3)
+    assert res.gamma >= 1.2508
+    degrees = [s["degree"] for s in res.refinement]
+    assert degrees[0] == 0 and res.refinement[0]["status"] == "infeasible"
+    assert "improved by" in res.refinement_stop
+    assert res.to_dict()["refinement"]["steps"][-1]["degree"] == degrees[-1]
+
+
+CASES = [
+    ("pietools_constant_kernel", (0.9, 1.1)),
+    ("pietools_constant_kernel", (0.7, 1.3)),
+    ("pietools_constant_kernel", (0.5, 1.5)),
+    ("constant_delay", (0.8, 0.8)),
+    ("constant_delay", (0.6, 1.0)),
+    ("r1_zero", (0.0, 0.5)),
+]
+
+
+@pytest.mark.parametrize("name, interval", CASES, ids=[f"{n}{iv}" for n, iv in CASES])
+def test_gamma_never_increases_with_the_degree(name: str, interval: tuple[float, float]) -> None:
+    # a richer f contains the poorer one: gamma(N + 1) <= gamma(N), feasibility never lost
+    pb = load(name)
+    previous = None
+    for degree in range(3):
+        res = delaysyn.analyse(with_degree(pb, degree), *interval)
+        if previous is not None and previous.certified:
+            assert res.certified
+            assert res.gamma <= previous.gamma * (1 + 1e-6)
+        previous = res
+    assert previous.certified
+
+
+@pytest.mark.parametrize("interval", [(0.1, 0.5), (2.1, 2.1)])
+def test_unstable_constant_delays_stay_uncertified_at_every_degree(pie, interval) -> None:
+    # the constant-delay system is unstable for r < 0.2 and r > 2.0413
+    for degree in range(4):
+        assert delaysyn.analyse(with_degree(pie, degree), *interval).status != "certified"
+
+
+def test_example_4_1_enriched_is_no_worse_than_table_1() -> None:
+    pb = load("example_4_1")
+    g1 = delaysyn.analyse(with_degree(pb, 1))
+    g2 = delaysyn.analyse(with_degree(pb, 2))
+    assert g1.certified and g2.certified
+    # measured: 0.551097 (degree 0), 0.541241 (1), 0.531736 (2)
+    assert g1.gamma <= 0.551096 and g2.gamma <= g1.gamma * (1 + 1e-6)
+    assert g2.gamma >= 0.522714  # still above the constant-delay H-inf norm at r2 = 1.25
