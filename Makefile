@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 
-.PHONY: install test lint bench clean
+.PHONY: install test lint bench fuzz clean
 
 install:
 	$(PYTHON) -m venv $(VENV)
@@ -18,6 +18,11 @@ lint:
 
 bench:
 	$(BIN)/python bench/analyse.py
+
+# Long fuzzing campaign of the load path (YAML -> Problem -> Decomposition); figures in README.
+FUZZ_EXAMPLES ?= 10000
+fuzz:
+	FUZZ_EXAMPLES=$(FUZZ_EXAMPLES) $(BIN)/python tests/fuzz_front_door.py
 
 clean:
 	rm -rf $(VENV) build dist *.egg-info .pytest_cache .ruff_cache

@@ -135,6 +135,8 @@ def analyse(
             break
         t = time.perf_counter()
 
+    hint = _hint(problem, r1, r2) if status in ("solver_error", "unverified") else ""
+
     gamma_out: float | None = None
     if status == "certified" and problem.supply.kind == "l2_gain":
         if m_eff == 0:
@@ -179,7 +181,30 @@ def analyse(
             "attempts": outcome.attempts,
             "solver_time": outcome.solver_time,
             "message": outcome.message,
+            "hint": hint,
         },
         timing=timing,
         values=outcome.values,
     )
+
+
+def _hint(problem: Problem, r1: float, r2: float) -> str:
+    """What to do when the solver fails: the usual causes are a badly scaled SDP."""
+    import numpy as np
+
+    hints = []
+    if r2 > r1 > 0 and (r2 - r1) < 1e-4 * r2:
+        hints.append(
+            f"the far segment is very short (r2 - r1 = {r2 - r1:.1e}): analyse the constant delay "
+            f"r1 = r2 = {r2:g} and a wider interval instead"
+        )
+    if r2 < 1e-3:
+        hints.append(f"r2 = {r2:.1e} is tiny: the delay terms are negligible against the delay-free part")
+    data = [problem.A1, problem.B1, problem.C1, problem.B4, problem.D1, problem.D2]
+    entries = np.abs(np.concatenate([m.ravel() for m in data if m.size]))
+    entries = entries[entries > 0]
+    if entries.size and entries.max() / entries.min() > 1e8:
+        hints.append("the matrices span more than 8 orders of magnitude: rescale states, inputs or outputs")
+    if not hints:
+        hints.append("try --solver with another installed SDP solver, or a larger --margin")
+    return "; ".join(hints)

@@ -13,6 +13,7 @@ import click
 from delaysyn import __version__
 from delaysyn.commands.analyse import analyse
 from delaysyn.commands.decompose import decompose
+from delaysyn.commands.schema import schema
 from delaysyn.commands.synthesise import synthesise
 
 
@@ -29,6 +30,7 @@ def main() -> None:
 
 main.add_command(decompose)
 main.add_command(analyse)
+main.add_command(schema)
 main.add_command(synthesise)
 
 

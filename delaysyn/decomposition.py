@@ -704,12 +704,17 @@ def decompose(problem: Problem, r1: float | None = None, r2: float | None = None
     NumericalError
         A segment too short for its Gram matrices to be nonsingular.
     """
-    r1, r2 = _check_delay(problem.r1 if r1 is None else r1, problem.r2 if r2 is None else r2)
-    for key in problem.basis.user or {}:
-        if key not in ("near", "far"):
-            raise DelaysynError(f"unknown segment '{key}' (expected 'near' or 'far')", field="basis")
-    near = _segment(problem, "near", -r1, 0.0) if r1 > 0 else None
-    far = _segment(problem, "far", -r2, -r1) if r2 > r1 else None
+    try:
+        r1, r2 = _check_delay(problem.r1 if r1 is None else r1, problem.r2 if r2 is None else r2)
+        for key in problem.basis.user or {}:
+            if key not in ("near", "far"):
+                raise DelaysynError(f"unknown segment '{key}' (expected 'near' or 'far')", field="basis")
+        near = _segment(problem, "near", -r1, 0.0) if r1 > 0 else None
+        far = _segment(problem, "far", -r2, -r1) if r2 > r1 else None
+    except NumericalError as err:  # a numerical failure on a segment is about the delay interval
+        raise err.with_context(file=problem.file, field="delay") from None
+    except DelaysynError as err:
+        raise err.with_context(file=problem.file) from None
     return Decomposition(r1=r1, r2=r2, n=problem.n, p=problem.p, q=problem.q, m=problem.m, near=near, far=far)
 
 

@@ -115,6 +115,8 @@ def _print_analysis(res: Any) -> None:
         name = min(res.margins, key=res.margins.get)
         t.add_row("smallest margin", f"{res.margins[name]:.3e} in {name}")
     t.add_row("solver", f"{res.solver['name']} {res.solver['status']} {res.solver['message'] or ''}".strip())
+    if res.solver.get("hint"):
+        t.add_row("hint", res.solver["hint"])
     t.add_row("time", ", ".join(f"{k} {v:.2f}s" for k, v in res.timing.items()))
     Console().print(t)
     if res.refinement:
