@@ -160,7 +160,14 @@ def gram(
             k = int(np.argmax(~np.isfinite(S).all(axis=1)))
             where = _first_bad(S[k], nodes)
             raise NumericalError(f"'{to_string(funcs[k])}' is not finite at tau = {_fmt(where)}")
-        G = (S * weights) @ S.T
+        with np.errstate(over="ignore", invalid="ignore"):
+            G = (S * weights) @ S.T
+        if not np.isfinite(G).all():
+            k = int(np.argmax(~np.isfinite(np.diag(G)))) if not np.isfinite(np.diag(G)).all() else 0
+            raise NumericalError(
+                f"'{to_string(funcs[k])}' is too large on [{_fmt(a)}, {_fmt(b)}]: its square overflows "
+                "double precision (rescale the kernel)"
+            )
         if prev is not None:
             d = np.sqrt(np.maximum(np.diag(G), np.finfo(float).tiny))
             error = float(np.max(np.abs(G - prev) / np.outer(d, d))) if funcs else 0.0
@@ -705,12 +712,13 @@ def decompose(problem: Problem, r1: float | None = None, r2: float | None = None
         A segment too short for its Gram matrices to be nonsingular.
     """
     try:
-        r1, r2 = _check_delay(problem.r1 if r1 is None else r1, problem.r2 if r2 is None else r2)
-        for key in problem.basis.user or {}:
-            if key not in ("near", "far"):
-                raise DelaysynError(f"unknown segment '{key}' (expected 'near' or 'far')", field="basis")
-        near = _segment(problem, "near", -r1, 0.0) if r1 > 0 else None
-        far = _segment(problem, "far", -r2, -r1) if r2 > r1 else None
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):  # results are checked finite
+            r1, r2 = _check_delay(problem.r1 if r1 is None else r1, problem.r2 if r2 is None else r2)
+            for key in problem.basis.user or {}:
+                if key not in ("near", "far"):
+                    raise DelaysynError(f"unknown segment '{key}' (expected 'near' or 'far')", field="basis")
+            near = _segment(problem, "near", -r1, 0.0) if r1 > 0 else None
+            far = _segment(problem, "far", -r2, -r1) if r2 > r1 else None
     except NumericalError as err:  # a numerical failure on a segment is about the delay interval
         raise err.with_context(file=problem.file, field="delay") from None
     except DelaysynError as err:
