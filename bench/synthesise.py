@@ -1,0 +1,58 @@
+"""Benchmark: Algorithm 1 on Example 4.2 without feedthrough: time per iteration and its parts.
+
+Run: `python bench/synthesise.py`. Writes bench/results/synthesise.json (quoted in the README).
+One run, this machine, BLAS pinned to one thread.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import json  # noqa: E402
+import platform  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+ITERATIONS = 5
+
+
+def main() -> None:
+    import delaysyn
+    from delaysyn.synthesis import synthesise
+
+    pb = delaysyn.load_problem(ROOT / "problems" / "example_4_2_no_feedthrough.yaml")
+    stamps: list[float] = []
+    t0 = time.perf_counter()
+    res = synthesise(
+        pb, iterations=ITERATIONS, gamma_tol=0.0, callback=lambda row: stamps.append(time.perf_counter())
+    )
+    total = time.perf_counter() - t0
+    steps = [b - a for a, b in zip(stamps[:-1], stamps[1:], strict=True)]
+    solver = [r["solve_time"] for r in res.iterations[1:]]
+    per_iter = sum(steps) / len(steps)
+    per_solve = sum(solver) / len(solver)
+    out = {
+        "problem": "example_4_2_no_feedthrough [0.5, 1]",
+        "status": res.status,
+        "gamma": res.gamma,
+        "iterations": len(res.iterations),
+        "gammas": [r["gamma"] for r in res.iterations],
+        "time_per_iteration_s": per_iter,
+        "solve_time_per_iteration_s": per_solve,
+        "share_outside_solver": 1 - per_solve / per_iter,
+        "timing_s": res.timing,
+        "total_s": total,
+        "machine": f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}",
+    }
+    print(json.dumps(out, indent=2))
+    dest = ROOT / "bench" / "results"
+    dest.mkdir(parents=True, exist_ok=True)
+    (dest / "synthesise.json").write_text(json.dumps(out, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main()
