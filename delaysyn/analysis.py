@@ -17,6 +17,7 @@ from delaysyn.model import Decomposition, Problem
 from delaysyn.results import AnalysisResult
 
 
+
 def _check_gain(problem: Problem, K: Any) -> np.ndarray:
     if K is None:
         return np.asarray(problem.K, dtype=float)
@@ -42,6 +43,7 @@ def analyse(
     margin: float | None = None,
     gamma: float | None = None,
     decomposition: Decomposition | None = None,
+    time_limit: float | None = None,
 ) -> AnalysisResult:
     """Theorem 1 for the gain ``K`` (default: the problem's, else zero) on [r1, r2].
 
@@ -59,6 +61,8 @@ def analyse(
         For an L2-gain supply: check this level instead of minimising gamma.
     decomposition
         A precomputed Proposition 1 decomposition for [r1, r2] (sweeps reuse it).
+    time_limit
+        Seconds for the SDP solve; when they run out the status is ``timeout``.
 
     Returns
     -------
@@ -111,8 +115,8 @@ def analyse(
         return th1.conditions(cl, K, th1.variables_from(vals), Jn)
 
     # A solver's point can violate a constraint by its feasibility tolerance, which for badly scaled
-    # problems (gamma ~ 26) exceeds the margin: the certificate then fails, and the SDP is solved
-    # again with a margin 100 times larger (the polish of issue 3; gamma moves by ~1e-6).
+    # problems can exceed the margin: the certificate then fails, and the SDP is solved again with a
+    # margin 100 times larger (gamma can then move by up to ~1e-3: the result says which was used).
     cert, outcome, status, used_margin = None, None, "solver_error", margin
     for used_margin in (margin, 100 * margin):
         V = th1.make_cvx_variables(cl)
@@ -121,17 +125,27 @@ def analyse(
         conds = th1.conditions(cl, K, th1.variables_from(V), J)
         variables = {**V, "mu": mu} if minimise else V
         outcome = sdp.solve(
-            variables, conds, mu if minimise else None, margin=used_margin, solver=solver, build_start=t
+            variables,
+            conds,
+            mu if minimise else None,
+            margin=used_margin,
+            solver=solver,
+            build_start=t,
+            time_limit=time_limit,
         )
         timing["build"] = timing.get("build", 0.0) + outcome.build_time
         timing["solve"] = timing.get("solve", 0.0) + outcome.solve_time
         t = time.perf_counter()
-        status = {"infeasible": "infeasible"}.get(outcome.status, "solver_error")
+        status = {
+            "infeasible": "infeasible",
+            "infeasible_inaccurate": "infeasible",
+            "user_limit": "timeout" if time_limit is not None else "solver_error",
+        }.get(outcome.status, "solver_error")
         if outcome.values:
             cert = certificate.check(build, outcome.values)
             status = "certified" if cert.ok else "unverified"
         timing["verify"] = timing.get("verify", 0.0) + time.perf_counter() - t
-        if status != "unverified":
+        if status != "unverified" or time_limit is not None:
             break
         t = time.perf_counter()
 
@@ -182,6 +196,7 @@ def analyse(
             "solver_time": outcome.solver_time,
             "message": outcome.message,
             "hint": hint,
+
         },
         timing=timing,
         values=outcome.values,

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 #: The statuses of an analysis; only ``certified`` means "stable and dissipative".
-STATUSES = ("certified", "infeasible", "unverified", "solver_error")
+STATUSES = ("certified", "infeasible", "unverified", "solver_error", "timeout")
 
 
 def jsonable(x: Any) -> Any:

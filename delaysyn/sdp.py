@@ -77,6 +77,7 @@ def solve(
     solver: str = DEFAULT_SOLVER,
     extra_constraints: list[Any] | None = None,
     build_start: float | None = None,
+    time_limit: float | None = None,
 ) -> SolveOutcome:
     """Solve ``min objective`` subject to ``sign * M >= margin I`` for every condition.
 
@@ -88,6 +89,9 @@ def solve(
         Name -> (symmetric matrix expression, sign), sign +1 for > 0, -1 for < 0.
     objective
         A scalar cvxpy expression to minimise, or None for a feasibility problem.
+    time_limit
+        Seconds for all attempts together (Clarabel's ``time_limit``); the status
+        is then ``"user_limit"`` when the time runs out.
     """
     import cvxpy as cp
 
@@ -113,6 +117,13 @@ def solve(
         attempts += 1
         if attempts > 1:  # a fresh problem: no state carried over from the failed attempt
             prob = cp.Problem(goal, cons)
+        if time_limit is not None:
+            left = time_limit - (time.perf_counter() - t1)
+            if left <= 0:
+                status = "user_limit"
+                break
+            if name == "CLARABEL":
+                options = {**options, "time_limit": left}
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
@@ -126,7 +137,7 @@ def solve(
         if status in ("optimal", "optimal_inaccurate"):
             values = {k: np.array(v.value, dtype=float) for k, v in variables.items()}
             value = float(prob.value) if prob.value is not None and np.isfinite(prob.value) else None
-        if status in ("optimal", "infeasible", "unbounded"):
+        if status in ("optimal", "infeasible", "unbounded", "user_limit"):
             break
     solve_time = time.perf_counter() - t1
     return SolveOutcome(

@@ -156,3 +156,11 @@ def test_a_solver_that_returns_garbage_is_unverified(monkeypatch) -> None:
     monkeypatch.setattr(sdp, "solve", garbage)
     res = analyse_text(BASE.format(r1=0.2, r2=0.6, A2=MILD))
     assert res.status == "unverified" and res.gamma is None
+
+
+def test_time_limit_gives_timeout() -> None:
+    pb = delaysyn.load_problem(Path(__file__).resolve().parents[1] / "problems" / "example_4_1.yaml")
+    res = delaysyn.analyse(pb, time_limit=0.3)  # a full solve takes ~4 s
+    assert res.status == "timeout"
+    assert res.gamma is None and res.solver["status"] == "user_limit"
+    jsonschema.validate(res.to_dict(), SCHEMA)

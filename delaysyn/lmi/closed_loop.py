@@ -45,20 +45,23 @@ def gram_factor(G: np.ndarray, rtol: float = GRAM_RTOL) -> np.ndarray:
     return U[:, keep] * np.sqrt(lam[keep])
 
 
-def f_orthonormaliser(F: np.ndarray, rtol: float = GRAM_RTOL) -> np.ndarray:
+def f_orthonormaliser(F: np.ndarray, rtol: float = GRAM_RTOL, cond_max: float = 1e12) -> np.ndarray:
     """A matrix ``T`` (r x d) with ``T F T' = I_r``, used in eta (C.2) in place of ``F^{-1/2}``.
 
-    The functional (C.1) may use any ``T`` for which Lemma 5 applies to ``T f``, that
-    is, ``int (T f)(T f)' = I``; ``F^{-1/2}`` is the case r = d.  When F is singular
-    to working precision (a short segment, or a rich basis: Legendre polynomials on
-    top of smooth kernel atoms), the eigen-directions below ``rtol * lambda_max`` are
-    dropped: the functional then simply ignores combinations of f whose L2 norm on
-    the segment is numerically zero (docs/derivation.md, "Gram factors").
+    When F is well conditioned (cond <= ``cond_max``) this is the paper's symmetric
+    ``F^{-1/2}`` (r = d).  The functional (C.1) may use any ``T`` for which Lemma 5
+    applies to ``T f``, that is ``int (T f)(T f)' = I``; so when F is singular to
+    working precision (a short segment, or Legendre polynomials on top of smooth
+    kernel atoms), the eigen-directions below ``rtol * lambda_max`` are dropped: the
+    functional then ignores combinations of f whose L2 norm on the segment is
+    numerically zero (docs/derivation.md, "Gram factors").
     """
     F = (F + F.T) / 2
     lam, U = np.linalg.eigh(F)
     if lam.size == 0 or lam[-1] <= 0:
         raise NumericalError("the Gram matrix F of f is zero: the segment has zero length", field="delay")
+    if lam[0] > lam[-1] / cond_max:
+        return (U / np.sqrt(lam)) @ U.T
     keep = lam > rtol * lam[-1]
     return (U[:, keep] / np.sqrt(lam[keep])).T
 
