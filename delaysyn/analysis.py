@@ -17,7 +17,6 @@ from delaysyn.model import Decomposition, Problem
 from delaysyn.results import AnalysisResult
 
 
-
 def _check_gain(problem: Problem, K: Any) -> np.ndarray:
     if K is None:
         return np.asarray(problem.K, dtype=float)
@@ -44,6 +43,7 @@ def analyse(
     gamma: float | None = None,
     decomposition: Decomposition | None = None,
     time_limit: float | None = None,
+    conservatism: bool = True,
 ) -> AnalysisResult:
     """Theorem 1 for the gain ``K`` (default: the problem's, else zero) on [r1, r2].
 
@@ -63,6 +63,11 @@ def analyse(
         A precomputed Proposition 1 decomposition for [r1, r2] (sweeps reuse it).
     time_limit
         Seconds for the SDP solve; when they run out the status is ``timeout``.
+    conservatism
+        For a certified L2 gain, also compute ``gamma_lower``, the largest
+        constant-delay H-infinity norm on a grid of [r1, r2] (a constant delay is
+        one admissible r(t), so gamma >= gamma_lower), and the ratio
+        gamma / gamma_lower (near 1: the certificate is nearly tight).
 
     Returns
     -------
@@ -158,6 +163,13 @@ def analyse(
         else:
             gamma_out = float(np.sqrt(outcome.values["mu"])) if minimise else float(gamma)
 
+    report = None
+    from delaysyn.model import KERNEL_NAMES
+
+    has_kernels = all(k in problem.kernels for k in KERNEL_NAMES)  # (not for hand-built decompositions)
+    if conservatism and has_kernels and gamma_out is not None and gamma_out > 0:
+        report = _conservatism(problem, r1, r2, K, gamma_out)
+
     return AnalysisResult(
         problem=problem.name,
         status=status,
@@ -200,6 +212,7 @@ def analyse(
         },
         timing=timing,
         values=outcome.values,
+        conservatism=report,
     )
 
 
@@ -223,3 +236,24 @@ def _hint(problem: Problem, r1: float, r2: float) -> str:
     if not hints:
         hints.append("try --solver with another installed SDP solver, or a larger --margin")
     return "; ".join(hints)
+
+
+#: Constant delays on [r1, r2] for the conservatism report (the H-inf maximum is usually at r2).
+CONSERVATISM_POINTS = 11
+
+
+def _conservatism(problem: Problem, r1: float, r2: float, K: np.ndarray, gamma: float) -> dict[str, Any]:
+    """gamma_lower = max_r ||G_r||_inf over constant delays r in [r1, r2], and gamma / gamma_lower."""
+    from delaysyn.verify import verify
+
+    t = time.perf_counter()
+    rep = verify(problem, r1, r2, K, gamma=gamma, points=CONSERVATISM_POINTS, interval=False)
+    lower, r_at = rep.max_hinf
+    return {
+        "gamma_lower": lower,
+        "at_r": r_at,
+        "ratio": gamma / lower if lower > 0 else None,
+        "verdict": rep.verdict,
+        "points": CONSERVATISM_POINTS,
+        "time_s": time.perf_counter() - t,
+    }

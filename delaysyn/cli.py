@@ -14,7 +14,10 @@ from delaysyn import __version__
 from delaysyn.commands.analyse import analyse
 from delaysyn.commands.decompose import decompose
 from delaysyn.commands.schema import schema
+from delaysyn.commands.simulate import simulate
+from delaysyn.commands.sweep import sweep
 from delaysyn.commands.synthesise import synthesise
+from delaysyn.commands.verify import verify
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -32,6 +35,9 @@ main.add_command(decompose)
 main.add_command(analyse)
 main.add_command(schema)
 main.add_command(synthesise)
+main.add_command(sweep)
+main.add_command(verify)
+main.add_command(simulate)
 
 
 if __name__ == "__main__":  # python -m delaysyn.cli

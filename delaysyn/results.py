@@ -58,6 +58,7 @@ class AnalysisResult:
     solver: dict[str, Any]
     timing: dict[str, float]
     values: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
+    conservatism: dict[str, Any] | None = None  # gamma_lower (constant-delay H-inf) and the ratio
     refinement: list[dict[str, Any]] | None = None  # one row per degree tried (delaysyn.refine)
     refinement_stop: str = ""
 
@@ -68,6 +69,8 @@ class AnalysisResult:
     def to_dict(self) -> dict[str, Any]:
         """The JSON view (without the decision matrices; see :meth:`save_certificate`)."""
         extra: dict[str, Any] = {}
+        if self.conservatism is not None:
+            extra["conservatism"] = self.conservatism
         if self.refinement is not None:
             extra["refinement"] = {"steps": self.refinement, "stop": self.refinement_stop}
         return jsonable(
@@ -101,6 +104,7 @@ class AnalysisResult:
                 "total_time_s": sum(self.timing.values()),
                 "n_vars": self.sdp.get("n_vars"),
                 "lmi_size": lmi.get("(35)"),
+                "gamma_lower": (self.conservatism or {}).get("gamma_lower"),
             }
         )
 

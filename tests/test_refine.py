@@ -80,3 +80,20 @@ def test_example_4_1_enriched_is_no_worse_than_table_1() -> None:
     # measured: 0.551097 (degree 0), 0.541241 (1), 0.531736 (2)
     assert g1.gamma <= 0.551096 and g2.gamma <= g1.gamma * (1 + 1e-6)
     assert g2.gamma >= 0.522714  # still above the constant-delay H-inf norm at r2 = 1.25
+
+
+def test_conservatism_report_states_gamma_lower_and_the_ratio() -> None:
+    pb = load("example_4_1")
+    res = delaysyn.analyse(pb, 1.0, 1.23)
+    c = res.conservatism
+    assert c["gamma_lower"] == pytest.approx(0.491510, rel=1e-5)  # constant-delay H-inf at r = 1.23
+    assert c["at_r"] == pytest.approx(1.23)
+    assert c["ratio"] == pytest.approx(res.gamma / c["gamma_lower"])
+    assert 1.0 < c["ratio"] < 1.1 and c["verdict"] == "consistent"
+    assert res.to_dict()["conservatism"]["gamma_lower"] == c["gamma_lower"]
+
+
+def test_a_richer_basis_brings_the_ratio_near_one(pie) -> None:
+    res = delaysyn.analyse(with_degree(pie, 3))
+    assert res.conservatism["ratio"] == pytest.approx(1.0, abs=1e-4)  # 1.250823 / 1.25082
+    assert delaysyn.analyse(with_degree(pie, 1)).conservatism["ratio"] > 1.1

@@ -10,6 +10,7 @@ from typing import Any
 import click
 
 from delaysyn.commands._common import EXIT_NOT_CERTIFIED, EXIT_OK, _fail, _fmt, _load, _parse_gain
+from delaysyn.commands.verify import verify_json, verify_ok, verify_result
 from delaysyn.errors import DelaysynError
 
 
@@ -24,10 +25,14 @@ from delaysyn.errors import DelaysynError
 @click.option("--margin", type=float, default=None, help="Margin of the strict LMIs (default 1e-7).")
 @click.option("--certificate", type=click.Path(dir_okay=False), help="Save the decision matrices (.npz).")
 @click.option("--max-gamma", type=float, help="Exit 1 when a certified gamma exceeds this level (CI gate).")
+@click.option("--time-limit", type=float, help="Seconds for each SDP solve; then the status is 'timeout'.")
 @click.option("--degree", type=click.IntRange(0, 20), help="Add Legendre polynomials of degree 1..N to f.")
 @click.option("--refine", is_flag=True, help="Raise the degree until certified and gamma stops improving.")
 @click.option(
     "--max-degree", type=click.IntRange(0, 20), default=4, show_default=True, help="Limit of --refine."
+)
+@click.option(
+    "--verify", "run_verify", is_flag=True, help="Check the result with `delaysyn verify` (exit 1 if not ok)."
 )
 def analyse(
     problems: tuple[str, ...],
@@ -40,9 +45,11 @@ def analyse(
     margin: float | None,
     certificate: str | None,
     max_gamma: float | None,
+    time_limit: float | None,
     degree: int | None,
     refine: bool,
     max_degree: int,
+    run_verify: bool,
 ) -> None:
     """Theorem 1: stability and dissipativity for every r(t) in [r1, r2]."""
     from delaysyn.results import write_csv, write_json
@@ -52,6 +59,7 @@ def analyse(
     except DelaysynError as err:
         _fail(err)
     results = []
+    checks: dict[str, Any] = {}  # --verify: path -> VerifyReport
     for path in problems:
         try:
             t0 = time.perf_counter()
@@ -67,29 +75,43 @@ def analyse(
                 from delaysyn.refine import refine as run_refine
 
                 res = run_refine(
-                    pb, r1, r2, K, max_degree=max_degree, solver=solver, margin=margin, gamma=gamma
+                    pb,
+                    r1,
+                    r2,
+                    K,
+                    max_degree=max_degree,
+                    solver=solver,
+                    margin=margin,
+                    gamma=gamma,
+                    time_limit=time_limit,
                 )
             else:
-                res = run(pb, r1, r2, K, solver=solver, margin=margin, gamma=gamma)
+                res = run(pb, r1, r2, K, solver=solver, margin=margin, gamma=gamma, time_limit=time_limit)
             res.timing = {"load": t_load, **res.timing}
         except DelaysynError as err:
             _fail(err.with_context(file=path))
         results.append((path, res))
         _print_analysis(res)
+        if run_verify:
+            checks[path] = verify_result(pb, res, path)
     if output:
         if len(results) == 1 and not Path(output).is_dir() and output.endswith(".json"):
-            write_json(output, results[0][1].to_dict())
+            write_json(output, {**results[0][1].to_dict(), **verify_json(checks.get(results[0][0]))})
         else:
             out = Path(output)
             out.mkdir(parents=True, exist_ok=True)
             for path, res in results:
-                write_json(out / (Path(path).stem + ".json"), res.to_dict())
+                write_json(
+                    out / (Path(path).stem + ".json"), {**res.to_dict(), **verify_json(checks.get(path))}
+                )
             write_csv(out / "summary.csv", [r.csv_row() for _, r in results])
     if certificate:
         results[-1][1].save_certificate(certificate)
     code = EXIT_OK
-    for _, res in results:
+    for path, res in results:
         if not res.certified or (max_gamma is not None and res.gamma is not None and res.gamma > max_gamma):
+            code = EXIT_NOT_CERTIFIED
+        if not verify_ok(checks.get(path)):
             code = EXIT_NOT_CERTIFIED
     sys.exit(code)
 
@@ -103,6 +125,7 @@ def _print_analysis(res: Any) -> None:
         "infeasible": "[red]infeasible[/red]: Theorem 1 finds no certificate (proves nothing either way)",
         "unverified": "[yellow]unverified[/yellow]: the solver's answer violates an LMI when re-checked",
         "solver_error": "[red]solver_error[/red]: the solver failed",
+        "timeout": "[red]timeout[/red]: the solver ran out of time (--time-limit)",
     }[res.status]
     t = Table(title=f"{res.problem}: Theorem 1", show_header=False)
     t.add_row("status", verdict)
@@ -111,6 +134,13 @@ def _print_analysis(res: Any) -> None:
     b = res.basis
     t.add_row("basis", f"d1={b['d1']} delta1={b['delta1']} d2={b['d2']} delta2={b['delta2']}")
     t.add_row("SDP", f"{res.sdp['n_vars']} variables, LMI (35) of size {res.sdp['lmi_sizes'].get('(35)')}")
+    if res.conservatism:
+        c = res.conservatism
+        t.add_row(
+            "conservatism",
+            f"gamma_lower {_fmt(c['gamma_lower'])} (constant-delay H-inf at r = {c['at_r']:g}), "
+            f"ratio {_fmt(c['ratio'], 4)}: {c['verdict']}",
+        )
     if res.margins:
         name = min(res.margins, key=res.margins.get)
         t.add_row("smallest margin", f"{res.margins[name]:.3e} in {name}")

@@ -9,6 +9,7 @@ from typing import Any
 import click
 
 from delaysyn.commands._common import EXIT_NOT_CERTIFIED, EXIT_OK, _fail, _fmt, _load
+from delaysyn.commands.verify import verify_json, verify_ok, verify_result
 from delaysyn.errors import DelaysynError
 
 
@@ -26,6 +27,9 @@ from delaysyn.errors import DelaysynError
 @click.option("--epsilon", type=float, help="Relative-step tolerance of Algorithm 1.")
 @click.option("--solver", default=None, help="SDP solver installed for cvxpy (default CLARABEL).")
 @click.option("--margin", type=float, default=None, help="Margin of the strict LMIs.")
+@click.option(
+    "--verify", "run_verify", is_flag=True, help="Check the result with `delaysyn verify` (exit 1 if not ok)."
+)
 def synthesise(
     problem: str,
     output: str | None,
@@ -40,6 +44,7 @@ def synthesise(
     epsilon: float | None,
     solver: str | None,
     margin: float | None,
+    run_verify: bool,
 ) -> None:
     """Theorem 2 and Algorithm 1: a state-feedback gain K and its certified gamma."""
     from rich.console import Console
@@ -92,11 +97,12 @@ def synthesise(
     except DelaysynError as err:
         _fail(err.with_context(file=problem))
     _print(res)
+    check = verify_result(pb, res, problem) if run_verify else None
     if output:
-        write_json(output, res.to_dict())
+        write_json(output, {**res.to_dict(), **verify_json(check)})
     if log:
         write_csv(log, res.iteration_rows())
-    sys.exit(EXIT_OK if res.certified else EXIT_NOT_CERTIFIED)
+    sys.exit(EXIT_OK if res.certified and verify_ok(check) else EXIT_NOT_CERTIFIED)
 
 
 def _print(res: Any) -> None:

@@ -1,0 +1,125 @@
+"""`delaysyn simulate`: the closed loop in the time domain with a time-varying delay r(t).
+
+No mathematics here (see :mod:`delaysyn.simulate`).  Exit codes: 0 done, 1 the
+trajectory left the floating-point range, 2 bad input.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Any
+
+import click
+
+from delaysyn.commands._common import EXIT_NOT_CERTIFIED, EXIT_OK, _fail, _fmt, _load, _parse_gain
+from delaysyn.errors import DelaysynError
+
+
+def _parse_list(text: str | None, what: str) -> Any:
+    """``--x0 '[50, 30]'`` or ``--disturbance '[sin(t), 0]'``: a YAML list (yaml.safe_load); else the text."""
+    if text is None:
+        return None
+    if not text.strip().startswith("["):
+        return text
+    import yaml
+
+    try:
+        value = yaml.safe_load(text)
+    except yaml.YAMLError:
+        raise DelaysynError("is not a list, e.g. '[50, 30]'", field=what) from None
+    if not isinstance(value, list) or not all(isinstance(v, (str, int, float)) for v in value):
+        raise DelaysynError("is not a flat list of numbers or formulas", field=what)
+    return value
+
+
+@click.command()
+@click.argument("problem", type=click.Path(dir_okay=False))
+@click.option("--delay", help="r(t) as a formula in t, e.g. '0.75 + 0.25*cos(100*t)' (default: r2).")
+@click.option("--disturbance", help="w(t), e.g. '50*sin(10*t)*(t < 5)'; a list '[...]' when q > 1.")
+@click.option("--x0", help="The constant initial function phi, e.g. '[50, 30]' (default zero).")
+@click.option("--t-end", type=float, default=10.0, show_default=True, help="Final time.")
+@click.option("--h", "h", type=float, default=1e-3, show_default=True, help="Fixed step (Heun, order 2).")
+@click.option("--gain", help="State-feedback gain K (default: the problem's controller.K).")
+@click.option("-o", "--output", type=click.Path(dir_okay=False), help="Trajectory CSV: t, x, u, z, r, w.")
+@click.option("--every", type=click.IntRange(1), default=1, show_default=True, help="Write every N-th step.")
+@click.option("--summary", type=click.Path(dir_okay=False), help="JSON summary (default: next to -o, .json).")
+@click.option(
+    "--plot", type=click.Path(dir_okay=False), help="Trajectories like the paper's Figures 1-3 (PNG)."
+)
+def simulate(
+    problem: str,
+    delay: str | None,
+    disturbance: str | None,
+    x0: str | None,
+    t_end: float,
+    h: float,
+    gain: str | None,
+    output: str | None,
+    every: int,
+    summary: str | None,
+    plot: str | None,
+) -> None:
+    """Simulate x' = A0 x + int_{-r(t)}^0 Ak x(t+tau) dtau + D1 w with u = K x (fixed step)."""
+    from delaysyn.results import write_csv, write_json
+    from delaysyn.simulate import l2_gain_estimate
+    from delaysyn.simulate import simulate as run
+
+    try:
+        K = _parse_gain(gain)
+        x0_v = _parse_list(x0, "--x0")
+        w = _parse_list(disturbance, "--disturbance")
+    except DelaysynError as err:
+        _fail(err)
+    try:
+        pb = _load(problem)
+        r = delay if delay is not None else repr(pb.r2)
+        sim = run(pb, r, w, x0=x0_v, t_end=t_end, h=h, K=K)
+        info = sim.summary()
+        if w is not None and info["l2_norm_w"] > 0:
+            zero_state = not any(float(v) != 0 for v in (x0_v or []))
+            info["l2_ratio_zero_state"] = (
+                info["ratio_z_w"] if zero_state else l2_gain_estimate(pb, r, w, t_end=t_end, h=h, K=K)
+            )
+        else:
+            info["l2_ratio_zero_state"] = None
+        if plot:
+            from delaysyn.plots import plot_trajectory
+
+            plot_trajectory(sim, plot)
+    except DelaysynError as err:
+        _fail(err.with_context(file=problem))
+    if output:
+        write_csv(output, sim.rows(every))
+    dest = summary or (str(Path(output).with_suffix(".json")) if output else None)
+    if dest:
+        write_json(dest, info)
+    _print(info)
+    import numpy as np
+
+    finite = bool(np.isfinite(sim.x).all())
+    if not finite:
+        click.echo("the trajectory left the floating-point range (an unstable loop?)", err=True)
+    sys.exit(EXIT_OK if finite else EXIT_NOT_CERTIFIED)
+
+
+def _print(info: dict[str, Any]) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    t = Table(title=f"{info['problem']}: simulation", show_header=False)
+    t.add_row("r(t)", str(info["delay"]))
+    t.add_row("w(t)", ", ".join(info["disturbance"] or ["0"]))
+    t.add_row("steps", f"{info['steps']} of h = {info['h']:g} to t = {info['t_end']:g} ({info['method']})")
+    t.add_row("|x(t_end)|", _fmt(info["norm_x_final"]))
+    t.add_row("max |x|", _fmt(info["max_norm_x"]))
+    t.add_row("||z|| / ||w|| (this run)", _fmt(info["ratio_z_w"]))
+    t.add_row("||z|| / ||w|| (zero state)", _fmt(info["l2_ratio_zero_state"]))
+    lo, hi = info["delay_range"]
+    t.add_row(
+        "r(t) range",
+        f"[{lo:.6g}, {hi:.6g}]" + ("" if info["delay_within_bounds"] else "  (outside [r1, r2])"),
+    )
+    tm = info["timing"]
+    t.add_row("time", f"{tm['integrate']:.2f}s ({tm['steps_per_second']:.3g} steps/s)")
+    Console().print(t)

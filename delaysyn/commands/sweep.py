@@ -1,0 +1,375 @@
+"""`delaysyn sweep`: many delay intervals (or the largest certified one), in parallel, resumable.
+
+No mathematics here: the grids, executors, output files and the search are in
+:mod:`delaysyn.sweep`.  Exit codes: 0 every row certified (every search found a certified
+value), 1 otherwise, 2 bad input or an output in use; 130 interrupted (rows kept, resume with
+``--resume``).
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+from pathlib import Path
+from typing import Any
+
+import click
+
+from delaysyn.commands._common import EXIT_NOT_CERTIFIED, EXIT_OK, _fail, _fmt
+from delaysyn.errors import DelaysynError
+
+EXIT_INTERRUPTED = 130
+CLI_NAMES = {"intervals": "--intervals", "r1": "--r1", "r2": "--r2", "width": "--width"}
+
+
+@click.command()
+@click.argument("problems", nargs=-1, required=True, type=click.Path(dir_okay=False))
+@click.option(
+    "-o", "--output", type=click.Path(dir_okay=False), help="CSV of the rows (results.json beside it)."
+)
+@click.option("--intervals", help="Explicit intervals 'r1,r2;r1,r2' (e.g. Table 1: '0.98,1.25;1,1.23').")
+@click.option("--r1", help="r1 values: START:STOP:STEP or a list 'a,b,c' (with --width or --r2).")
+@click.option("--r2", help="r2 values: START:STOP:STEP or a list (full grid, r2 >= r1 only).")
+@click.option("--width", type=float, help="r2 = r1 + WIDTH for every r1 (as in Table 2).")
+@click.option(
+    "--mode", type=click.Choice(["analyse", "synthesise"]), help="Theorem 1 (default) or synthesis."
+)
+@click.option("--max-r2", "max_r2", is_flag=True, help="Search the largest certified r2 at each --r1.")
+@click.option(
+    "--max-width", "max_width", is_flag=True, help="Search the widest certified interval around --centre."
+)
+@click.option(
+    "--centre", "--center", "centre", help="Centre(s) of --max-width (default: the file's midpoint)."
+)
+@click.option(
+    "--tol", type=float, default=1e-3, show_default=True, help="Width of the final bracket of a search."
+)
+@click.option("--step", type=float, default=0.1, show_default=True, help="First bracketing step of a search.")
+@click.option("--start", type=float, help="First point of a search (default: the file's r2, or r1 + step).")
+@click.option("--limit", type=float, help="Largest r2 (or width) a search tries (default max(100, 2 start)).")
+@click.option("--gamma-max", type=float, help="A search counts a point only if certified with gamma <= this.")
+@click.option(
+    "--batch",
+    type=click.IntRange(min=1),
+    default=1,
+    show_default=True,
+    help="Points per search round: 1 is bisection, k > 1 k-section (fewer rounds with k workers).",
+)
+@click.option("--resume", is_flag=True, help="Keep the rows already in the CSV and compute only the others.")
+@click.option("--overwrite", is_flag=True, help="Start again even if the CSV exists.")
+@click.option("--workers", type=click.IntRange(min=0), help="Worker processes (default: the cores; 0: here).")
+@click.option("--scheduler", help="A Dask distributed scheduler, tcp://HOST:PORT, instead of local workers.")
+@click.option(
+    "--no-reuse", is_flag=True, help="A fresh process and problem parse per row (for measurements)."
+)
+@click.option("--solver", default=None, help="SDP solver installed for cvxpy (default CLARABEL).")
+@click.option("--margin", type=float, default=None, help="Margin of the strict LMIs (default 1e-7).")
+@click.option("--gamma", type=float, help="Check this L2-gain level instead of minimising gamma.")
+def sweep(problems: tuple[str, ...], output: str | None, **opts: Any) -> None:
+    """Many delay intervals: one row per (file, [r1, r2]); or the largest certified r2 / width.
+
+    \b
+    delaysyn sweep problems/example_4_1.yaml --intervals "0.98,1.25;1,1.23" -o table1.csv
+    delaysyn sweep problems/example_4_1.yaml --r1 0.8:1.32:0.04 --width 0.27 -o table2.csv
+    delaysyn sweep problems/example_4_1.yaml --max-r2 --r1 1.0
+    """
+    from delaysyn import sweep as sw
+
+    try:
+        plan = _plan(problems, opts)
+        output_obj = _output(output, plan, opts) if output else None
+        executor = sw.make_executor(opts["workers"], opts["scheduler"], reuse=not opts["no_reuse"])
+    except DelaysynError as err:
+        _fail(err)
+    code = _run(plan, output_obj, executor, opts)
+    sys.exit(code)
+
+
+# ---------------------------------------------------------------------------
+# the plan: problems, tasks, searches
+
+
+def _plan(problems: tuple[str, ...], opts: dict[str, Any]) -> dict[str, Any]:
+    """Load every file and make its tasks (or its search points); check the options on the way."""
+    from delaysyn import sweep as sw
+
+    search = _check_options(opts)
+    cli_intervals = None if search else sw.intervals_from({k: opts[k] for k in CLI_NAMES}, CLI_NAMES)
+    settings = _settings(opts)
+    items = [_item(path, opts, search, cli_intervals, settings) for path in problems]
+    return {
+        "items": items,
+        "search": search,
+        "settings": settings,
+        "columns": sw.columns_for(it["mode"] for it in items),
+    }
+
+
+def _check_options(opts: dict[str, Any]) -> str | None:
+    """The search asked for (``max_r2``, ``max_width`` or None), after checking the combinations."""
+    if opts["max_r2"] and opts["max_width"]:
+        raise DelaysynError("give either --max-r2 or --max-width", field="--max-width")
+    if opts["resume"] and opts["overwrite"]:
+        raise DelaysynError("give either --resume or --overwrite", field="--overwrite")
+    search = "max_r2" if opts["max_r2"] else "max_width" if opts["max_width"] else None
+    if search:
+        refused = ("intervals", "r2", "width") + (("r1",) if search == "max_width" else ())
+        for k in refused:
+            if opts[k] is not None:
+                raise DelaysynError(f"does not go with --{search.replace('_', '-')}", field=CLI_NAMES[k])
+        return search
+    if opts["centre"] is not None:
+        raise DelaysynError("goes with --max-width only", field="--centre")
+    for k in ("start", "limit", "gamma_max"):
+        if opts[k] is not None:
+            raise DelaysynError("goes with --max-r2 or --max-width", field="--" + k.replace("_", "-"))
+    if opts["batch"] != 1:
+        raise DelaysynError("goes with --max-r2 or --max-width", field="--batch")
+    return None
+
+
+def _settings(opts: dict[str, Any]) -> dict[str, Any]:
+    """The options that change the numbers (a resumed sweep must have the same)."""
+    from delaysyn.sdp import DEFAULT_MARGIN, DEFAULT_SOLVER
+
+    return {
+        "solver": (opts["solver"] or DEFAULT_SOLVER).upper(),
+        "margin": DEFAULT_MARGIN if opts["margin"] is None else opts["margin"],
+        "gamma": opts["gamma"],
+    }
+
+
+def _item(
+    path: str,
+    opts: dict[str, Any],
+    search: str | None,
+    cli_intervals: list[tuple[float, float]] | None,
+    settings: dict[str, Any],
+) -> dict[str, Any]:
+    """One problem file: its mode and its tasks (a sweep) or its search points ``at``."""
+    from delaysyn import sweep as sw
+    from delaysyn.problem import load_problem
+
+    try:
+        pb = load_problem(path)
+        text = Path(path).read_bytes().decode("utf-8-sig")
+        section = sw.section_options(pb.sweep)
+    except DelaysynError as err:
+        raise err.with_context(file=path) from None
+    mode = opts["mode"] or section.get("mode") or "analyse"
+    if mode == "synthesise" and opts["gamma"] is not None:
+        raise DelaysynError("goes with --mode analyse (synthesis uses the file's supply)", field="--gamma")
+    item = {"path": path, "problem": pb, "text": text, "mode": mode}
+    if search == "max_r2":
+        item["at"] = sw.parse_values(opts["r1"], "--r1") if opts["r1"] is not None else (pb.r1,)
+    elif search == "max_width":
+        centre = sw.round_delay((pb.r1 + pb.r2) / 2)
+        item["at"] = sw.parse_values(opts["centre"], "--centre") if opts["centre"] is not None else (centre,)
+    else:
+        try:
+            names = {k: f"sweep.{k}" for k in CLI_NAMES}
+            intervals = cli_intervals or sw.intervals_from(section, names) or [(pb.r1, pb.r2)]
+        except DelaysynError as err:
+            raise err.with_context(file=path) from None
+        item["tasks"] = sw.make_tasks(path, text, pb.name, intervals, mode, settings)
+    return item
+
+
+def _output(path: str, plan: dict[str, Any], opts: dict[str, Any]) -> Any:
+    from delaysyn.sweep import SweepOutput
+
+    return SweepOutput(
+        path, plan["columns"], plan["settings"], resume=opts["resume"], overwrite=opts["overwrite"]
+    )
+
+
+# ---------------------------------------------------------------------------
+# running
+
+
+def _interrupt(signum: int, frame: Any) -> None:
+    raise KeyboardInterrupt
+
+
+def _run(plan: dict[str, Any], output: Any, executor: Any, opts: dict[str, Any]) -> int:
+    from rich.console import Console
+
+    from delaysyn import sweep as sw
+
+    err_con = Console(stderr=True)
+    progress = _Progress(err_con)
+    try:
+        session = sw.SweepSession(executor, output, progress)
+    except DelaysynError as err:
+        executor.close()
+        _fail(err)
+    previous = signal.signal(signal.SIGTERM, _interrupt)  # a CI timeout keeps the rows too
+    searches: list[dict[str, Any]] = []
+    complete = True
+    try:
+        with progress:
+            if plan["search"]:
+                searches = _searches(session, plan, opts)
+            else:
+                session.run([t for it in plan["items"] for t in it["tasks"]])
+    except KeyboardInterrupt:
+        complete = False
+    except DelaysynError as err:
+        session.close()
+        executor.close()
+        _fail(err)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    try:
+        report = session.finish(plan["settings"], complete=complete, searches=searches)
+    finally:
+        session.close()
+        executor.close()
+    Console().print(_summary_table(report))
+    for s in searches:
+        click.echo(_search_line(s))
+    if output is not None:
+        click.echo(f"written: {output.csv}, {output.json}")
+    if not complete:
+        click.echo(
+            f"interrupted after {report['rows_computed']} new rows: run the same command with --resume "
+            "to finish",
+            err=True,
+        )
+        return EXIT_INTERRUPTED
+    if plan["search"]:
+        ok = all(s["best"] is not None for s in searches)
+    else:
+        asked = {t.key for it in plan["items"] for t in it["tasks"]}
+        ok = all(r["status"] == "certified" for k, r in session.done.items() if k in asked)
+    return EXIT_OK if ok else EXIT_NOT_CERTIFIED
+
+
+def _searches(session: Any, plan: dict[str, Any], opts: dict[str, Any]) -> list[dict[str, Any]]:
+    from delaysyn import sweep as sw
+
+    out = []
+    for it in plan["items"]:
+        for at in it["at"]:
+            spec = sw.SearchSpec(
+                kind=plan["search"],
+                at=at,
+                tol=opts["tol"],
+                step=opts["step"],
+                start=opts["start"],
+                limit=opts["limit"],
+                gamma_max=opts["gamma_max"],
+            )
+
+            def make(intervals: list[tuple[float, float]], it: dict[str, Any] = it) -> list[Any]:
+                pb = it["problem"]
+                return sw.make_tasks(it["path"], it["text"], pb.name, intervals, it["mode"], plan["settings"])
+
+            pb = it["problem"]
+            res = sw.run_search(session, spec, make, (pb.r1, pb.r2), batch=opts["batch"])
+            res["problem"] = pb.name
+            out.append(res)
+    return out
+
+
+# ---------------------------------------------------------------------------
+# printing
+
+
+def _row_text(rec: dict[str, Any]) -> str:
+    gamma = f" gamma {_fmt(rec.get('gamma'))}" if rec.get("gamma") is not None else ""
+    secs = rec.get("total_time_s")
+    took = f" ({secs:.2f} s)" if isinstance(secs, float) else ""
+    msg = f": {rec['message'][:80]}" if rec.get("status") == "solver_error" and rec.get("message") else ""
+    return f"{rec['problem']} [{rec['r1']:g}, {rec['r2']:g}] {rec['status']}{gamma}{took}{msg}"
+
+
+class _Progress:
+    """A rich progress bar on a terminal (done/total, ETA, the last row); plain lines otherwise."""
+
+    def __init__(self, console: Any) -> None:
+        self.con = console
+        self.bar: Any = None
+        self.task: Any = None
+
+    def __enter__(self) -> _Progress:
+        if self.con.is_terminal:
+            from rich.progress import (
+                BarColumn,
+                MofNCompleteColumn,
+                Progress,
+                TextColumn,
+                TimeElapsedColumn,
+                TimeRemainingColumn,
+            )
+
+            self.bar = Progress(
+                TextColumn("sweep"),
+                BarColumn(),
+                MofNCompleteColumn(),
+                TimeElapsedColumn(),
+                TextColumn("ETA"),
+                TimeRemainingColumn(),
+                TextColumn("{task.fields[last]}"),
+                console=self.con,
+            )
+            self.bar.__enter__()
+            self.task = self.bar.add_task("rows", total=None, last="")
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self.bar is not None:
+            self.bar.__exit__(None, None, None)
+
+    def __call__(self, event: str, rec: Any, done: int, total: int | None) -> None:
+        if self.bar is not None:
+            fields = {"last": _row_text(rec)} if rec is not None else {}
+            self.bar.update(self.task, completed=done, total=total, **fields)
+        elif rec is not None:
+            click.echo(f"[{done}/{total if total is not None else '?'}] {_row_text(rec)}", err=True)
+
+
+def _at(where: dict[str, Any] | None, key: str) -> str:
+    if not where:
+        return "-"
+    return f"{_fmt(where[key])} [{where['r1']:g}, {where['r2']:g}]"
+
+
+def _summary_table(report: dict[str, Any]) -> Any:
+    from rich.table import Table
+
+    summary = report["summary"]
+    t = Table(title=f"sweep: {summary['certified']}/{summary['total']} certified")
+    for col in ("problem", "certified", "best gamma", "worst gamma", "widest certified"):
+        t.add_column(col)
+    for name, s in summary["problems"].items():
+        t.add_row(
+            name,
+            f"{s['certified']}/{s['total']}",
+            _at(s["best_gamma"], "gamma"),
+            _at(s["worst_gamma"], "gamma"),
+            _at(s["largest_certified_interval"], "width"),
+        )
+    rate = report.get("rows_per_s")
+    t.caption = (
+        f"{report['rows_computed']} rows computed, {report['rows_resumed']} resumed, "
+        f"{report['wall_s']:.1f} s" + (f", {rate:.3g} rows/s" if rate else "")
+    )
+    return t
+
+
+def _search_line(s: dict[str, Any]) -> str:
+    what = "r2 at r1" if s["kind"] == "max_r2" else "width around"
+    bound = f" with gamma <= {s['gamma_max']:g}" if s.get("gamma_max") is not None else ""
+    head = f"{s['problem']}: largest certified {what} = {s['at']:g}{bound}: "
+    tail = f"; {s['solves']} solves in {s['rounds']} rounds, {s['wall_s']:.1f} s"
+    if s["best"] is None:
+        return head + f"none (not certified at {_interval(s['failed_interval'])})" + tail
+    value = f"{s['best']:g} {_interval(s['best_interval'])}, gamma {_fmt(s['gamma'])}"
+    if s["failed"] is None:
+        return head + f"{value}, certified up to the search limit" + tail
+    return head + f"{value}; not certified at {s['failed']:g} (tolerance {s['tol']:g})" + tail
+
+
+def _interval(iv: list[float] | None) -> str:
+    return "-" if not iv else f"[{iv[0]:g}, {iv[1]:g}]"

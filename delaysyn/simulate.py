@@ -1,0 +1,408 @@
+"""Time-domain simulation of the closed loop of (1) with a time-varying delay ``r(t)``.
+
+The paper checks Example 4.2 by simulation (Section 4.2, Figures 1-3): the gain
+``K = [0.6505, -2.6021]`` of Table 3, ``r(t) = 0.75 + 0.25 cos(100 t)``, the
+constant initial function ``phi = [50, 30]`` and ``w(t) = 50 sin(10 t)`` on
+``[0, 5)``.  This module integrates
+
+    x'(t) = A0 x(t) + int_{-r(t)}^0 Ak(tau) x(t + tau) dtau + D1 w(t)
+    z(t)  = C0 x(t) + int_{-r(t)}^0 Ck(tau) x(t + tau) dtau + D2 w(t),   u = K x
+
+(``A0 = A1 + B1 K``, ``Ak = tilde-A2 + tilde-B2 K``, ``C0 = C1 + B4 K``,
+``Ck = tilde-C2 + tilde-B5 K``; a split kernel is ``near`` on ``[-r1, 0]`` and
+``far`` on ``[-r(t), -r1]``) with ``x(theta) = phi`` for ``theta <= 0``.
+
+Discretisation
+--------------
+* **Time stepping**: Heun's method (the explicit trapezoidal rule), fixed step
+  ``h``, global order 2, on the grid ``t_k = k h``.  The second stage takes the
+  left limit of ``w`` at ``t_{k+1}``, so a jump of ``w`` on a grid point (the
+  paper's ``w`` stops at ``t = 5``) keeps order 2; a jump between grid points,
+  or a jump of ``r(t)``, is first order in that one step.
+* **Distributed delays**: the trapezoidal rule (80) on the history grid
+  ``tau_i = -i h``.  The mask (81) alone makes the integral jump by O(h) each
+  time ``-r(t)`` crosses a node (first order); here the last, partial cell
+  ``[-r(t), -M h]`` (``M = floor(r(t) / h)``) is integrated by the trapezoidal
+  rule with ``x(t - r(t))`` interpolated linearly between its two nodes, and the
+  cell containing ``-r1`` is split there with one-sided kernel values, so the
+  quadrature is second order like the time stepping.
+* **Vectorised**: the full cells contribute ``sum_{i<M} P_i x(t_k - i h)`` with
+  fixed node matrices ``P_i``, evaluated as one matrix-vector product per step
+  over a contiguous slice of the history buffer (the rows of ``A`` and ``C``
+  together); the node ``i = 0`` term and the partial cell are small per-step
+  matrices precomputed for all steps at once.  The history part is shared by
+  Heun's two stages, so each step costs one long product.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from delaysyn.errors import DelaysynError
+from delaysyn.expr import Expr, evaluate, parse
+from delaysyn.model import Problem
+from delaysyn.verify.loop import closed_loop_kernels
+
+METHOD = (
+    "Heun (explicit trapezoidal), order 2; trapezoidal rule (80) with the partial cell at -r(t) interpolated"
+)
+
+Signal = str | float | int | Expr
+#: The second Heun stage evaluates w at t_{k+1} - LEFT_LIMIT * h (its left limit).
+LEFT_LIMIT = 1e-7
+
+
+def parse_signal(text: Signal, what: str) -> Expr:
+    """A formula in ``t`` (comparisons allowed, e.g. ``50*sin(10*t)*(t < 5)``) as an expression."""
+    if isinstance(text, Expr):
+        return text
+    if isinstance(text, (int, float)) and not isinstance(text, bool):
+        return parse(repr(float(text)), variables=("t",))
+    try:
+        return parse(str(text), variables=("t",), allow_comparisons=True)
+    except DelaysynError as err:
+        raise err.with_context(field=what) from None
+
+
+def signal_values(exprs: list[Expr], t: np.ndarray, what: str) -> np.ndarray:
+    """The signals at the times ``t``: an array ``(len(t), len(exprs))``; finite or an error."""
+    out = np.zeros((t.size, len(exprs)))
+    for j, e in enumerate(exprs):
+        out[:, j] = np.broadcast_to(evaluate(e, t, var="t"), t.shape)
+    bad = ~np.isfinite(out).all(axis=1)
+    if bad.any():
+        raise DelaysynError(f"is not finite at t = {t[bad][0]:.6g}", field=what)
+    return out
+
+
+def _stacked(problem: Problem, K: np.ndarray, tau: np.ndarray, near: np.ndarray) -> np.ndarray:
+    """``[Ak; Ck](tau)``: ``(len(tau), n + m, n)``, the segment chosen by ``near``."""
+    Ak, Ck = closed_loop_kernels(problem, K, tau, 0.0, near=near)
+    return np.concatenate([Ak, Ck], axis=1)
+
+
+def cell_coefficients(
+    problem: Problem, K: np.ndarray, right: np.ndarray, left: np.ndarray, h: float, r1: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Trapezoidal coefficients of the cells ``[left, right]`` on the two nodes ``right``, ``right - h``.
+
+    Each cell lies between the history nodes ``right`` and ``right - h``; ``x`` is
+    linear in between.  The part right of ``-r1`` uses the ``near`` kernel, the
+    part left of it the ``far`` kernel (one-sided values at ``-r1``), each part by
+    the trapezoidal rule, so a jump of the kernel at ``-r1`` costs no order.
+
+    Returns
+    -------
+    c_right, c_left : numpy.ndarray
+        ``(cells, n + m, n)``: the integral over the cell is ``c_right x(right) + c_left x(right - h)``.
+    """
+    n, m = problem.n, problem.m
+    c_r = np.zeros((right.size, n + m, n))
+    c_l = np.zeros_like(c_r)
+    pieces = (
+        (np.maximum(left, -r1), right, True),  # near part
+        (left, np.minimum(right, -r1), False),  # far part
+    )
+    for lo, hi, is_near in pieces:
+        use = hi > lo
+        if not use.any():
+            continue
+        lo_u, hi_u, right_u = lo[use], hi[use], right[use]
+        pts = np.concatenate([lo_u, hi_u])
+        F = _stacked(problem, K, pts, np.full(pts.size, is_near))
+        F_lo, F_hi = F[: lo_u.size], F[lo_u.size :]
+        half = ((hi_u - lo_u) / 2)[:, None, None]
+        s_lo = ((right_u - lo_u) / h)[:, None, None]  # fraction of the way to the left node
+        s_hi = ((right_u - hi_u) / h)[:, None, None]
+        c_r[use] += half * (F_lo * (1 - s_lo) + F_hi * (1 - s_hi))
+        c_l[use] += half * (F_lo * s_lo + F_hi * s_hi)
+    return c_r, c_l
+
+
+@dataclass(frozen=True)
+class HistoryQuadrature:
+    """The distributed-delay integrals at every step as ``Q_k x_k + S_k`` (see the module docstring).
+
+    Attributes
+    ----------
+    P
+        ``(n + m, M_max n)``: the node matrices ``P_i`` for ``i = M_max, ..., 1``
+        (descending, so that nodes ``M - 1, ..., 1`` are the last ``M - 1`` blocks,
+        aligned with the history in ascending time).
+    P0
+        ``P_0``, the coefficient of the current state when ``M >= 1``.
+    M
+        ``floor(r(t_k) / h)`` per step.
+    Q
+        ``(steps, n + m, n)``: ``[A0; C0]`` plus the coefficient of ``x_k``.
+    E
+        ``(steps, n + m, 2 n)``: the coefficients of ``[x_{k-M-1}, x_{k-M}]`` (end of the
+        full cells plus the partial cell), zero on ``x_{k-M}`` when ``M = 0`` (it is in Q).
+    """
+
+    P: np.ndarray
+    P0: np.ndarray
+    M: np.ndarray
+    Q: np.ndarray
+    E: np.ndarray
+
+
+def history_quadrature(
+    problem: Problem, K: np.ndarray, r: np.ndarray, h: float, r1: float
+) -> HistoryQuadrature:
+    """The quadrature of ``int_{-r(t_k)}^0 [Ak; Ck](tau) x(t_k + tau) dtau`` for all steps ``k``."""
+    n = problem.n
+    M = np.floor(r / h).astype(np.int64)  # the partial cell [-r, -M h] has width in [0, h)
+    M_max = int(M.max(initial=0)) + 1
+    nodes = -h * np.arange(M_max)
+    a, b = cell_coefficients(problem, K, nodes, nodes - h, h, r1)  # full cells j = 0 .. M_max - 1
+    # node coefficients P_i = a_i + b_{i-1}
+    Pn = a.copy()
+    Pn[1:] += b[:-1]
+    rows = Pn.shape[1]
+    P = np.ascontiguousarray(Pn[:0:-1].transpose(1, 0, 2).reshape(rows, (M_max - 1) * n))
+    P = np.concatenate([np.zeros((rows, n)), P], axis=1)  # block 0 (node M_max) unused
+    right = -h * M
+    c0, c1 = cell_coefficients(problem, K, right.astype(float), -r, h, r1)
+    bM = np.where((M >= 1)[:, None, None], b[np.maximum(M - 1, 0)], 0.0)
+    e0 = bM + c0
+    base = np.concatenate([problem.A1 + problem.B1 @ K, problem.C1 + problem.B4 @ K], axis=0)
+    zero_m = M == 0
+    Q = np.where(zero_m[:, None, None], base + e0, base + Pn[0])
+    E = np.concatenate([c1, np.where(zero_m[:, None, None], 0.0, e0)], axis=2)
+    return HistoryQuadrature(P=P, P0=Pn[0], M=M, Q=Q, E=E)
+
+
+@dataclass
+class SimulationResult:
+    """A simulated trajectory on ``t_k = k h``, ``k = 0 .. steps``.
+
+    Attributes
+    ----------
+    t, x, u, z, r, w
+        Times ``(N,)``, state ``(N, n)``, input ``u = K x`` ``(N, p)``, output ``(N, m)``,
+        delay ``(N,)`` and disturbance ``(N, q)``.
+    settings
+        The formulas, ``x0``, ``K``, ``h``, ``t_end``, the method.
+    bounds
+        The problem's ``(r1, r2)`` (the summary says whether ``r(t)`` stayed inside).
+    timing
+        ``{"setup": s, "integrate": s, "steps_per_second": ...}``.
+    """
+
+    problem: str
+    t: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    z: np.ndarray
+    r: np.ndarray
+    w: np.ndarray
+    settings: dict[str, Any]
+    bounds: tuple[float, float]
+    timing: dict[str, float] = field(default_factory=dict)
+
+    def rows(self, every: int = 1) -> list[dict[str, float]]:
+        """The CSV view: one row per ``every``-th step, columns t, x1.., u1.., z1.., r, w1.."""
+        names = (
+            ["t"]
+            + [f"x{i + 1}" for i in range(self.x.shape[1])]
+            + [f"u{i + 1}" for i in range(self.u.shape[1])]
+            + [f"z{i + 1}" for i in range(self.z.shape[1])]
+            + ["r"]
+            + [f"w{i + 1}" for i in range(self.w.shape[1])]
+        )
+        data = np.column_stack([self.t, self.x, self.u, self.z, self.r, self.w])[:: max(1, every)]
+        return [dict(zip(names, map(float, row), strict=True)) for row in data]
+
+    def summary(self) -> dict[str, Any]:
+        """The JSON summary: final state, L2 norms of z and w on [0, t_end], their ratio, timing."""
+        nz, nw = l2_norm(self.t, self.z), l2_norm(self.t, self.w)
+        return {
+            "problem": self.problem,
+            **self.settings,
+            "steps": int(self.t.size - 1),
+            "x_final": self.x[-1].tolist(),
+            "norm_x_final": float(np.linalg.norm(self.x[-1])),
+            "max_norm_x": float(np.linalg.norm(self.x, axis=1).max()),
+            "l2_norm_z": nz,
+            "l2_norm_w": nw,
+            "ratio_z_w": nz / nw if nw > 0 else None,
+            "delay_range": [float(self.r.min()), float(self.r.max())],
+            "delay_within_bounds": bool(
+                self.r.min() >= self.bounds[0] - 1e-12 and self.r.max() <= self.bounds[1] + 1e-12
+            ),
+            "timing": self.timing,
+        }
+
+
+def l2_norm(t: np.ndarray, y: np.ndarray) -> float:
+    """``(int_0^T |y(t)|^2 dt)^(1/2)`` by the trapezoidal rule on the samples."""
+    if y.size == 0 or t.size < 2:
+        return 0.0
+    sq = (y * y).sum(axis=1)
+    return float(math.sqrt(np.sum((sq[1:] + sq[:-1]) * np.diff(t)) / 2))
+
+
+def _vector(value: Any, size: int, what: str) -> np.ndarray:
+    if value is None:
+        return np.zeros(size)
+    v = np.asarray(value, dtype=float).ravel()
+    if v.size != size or not np.isfinite(v).all():
+        raise DelaysynError(f"needs {size} finite numbers, got {np.asarray(value).tolist()}", field=what)
+    return v
+
+
+def simulate(
+    problem: Problem,
+    delay: Signal,
+    disturbance: Signal | list[Signal] | None = None,
+    *,
+    x0: Any = None,
+    t_end: float = 10.0,
+    h: float = 1e-3,
+    K: Any = None,
+) -> SimulationResult:
+    """Simulate the closed loop of (1) under ``u = K x`` with the delay ``r(t)``.
+
+    Parameters
+    ----------
+    problem
+        A loaded problem.
+    delay
+        ``r(t)``, a formula in ``t`` (comparisons allowed) or a number; must be finite and >= 0.
+    disturbance
+        ``w(t)``: one formula per component (a single formula when q = 1); None: zero.
+    x0
+        The constant initial function ``phi`` (n numbers); default zero.
+    t_end, h
+        Final time and fixed step.
+    K
+        The gain (p x n); default the problem's ``controller.K``.
+
+    Returns
+    -------
+    SimulationResult
+    """
+    t_start = time.perf_counter()
+    n, q = problem.n, problem.q
+    if not (math.isfinite(h) and h > 0 and math.isfinite(t_end) and t_end > 0):
+        raise DelaysynError(f"need h > 0 and t_end > 0, got h = {h}, t_end = {t_end}", field="--h")
+    steps = int(round(t_end / h))
+    if steps < 1 or abs(steps * h - t_end) > 1e-9 * t_end:
+        raise DelaysynError(f"t_end = {t_end} is not a whole number of steps h = {h}", field="--t-end")
+    if steps > 50_000_000:
+        raise DelaysynError(f"{steps} steps is too many", field="--h")
+    K = problem.K if K is None else np.atleast_2d(np.asarray(K, dtype=float))
+    if K.size == 0 and problem.p == 0:
+        K = np.zeros((0, n))
+    if K.shape != (problem.p, n):
+        raise DelaysynError(f"has shape {K.shape}, expected {(problem.p, n)} (p x n)", field="K")
+    phi = _vector(x0, n, "x0")
+    t = h * np.arange(steps + 1)
+    r = signal_values([parse_signal(delay, "delay")], t, "delay")[:, 0]
+    if (r < 0).any():
+        raise DelaysynError(f"is negative at t = {t[r < 0][0]:.6g}", field="delay")
+    if disturbance is None:
+        w_exprs: list[Expr] = []
+    else:
+        items = disturbance if isinstance(disturbance, (list, tuple)) else [disturbance]
+        w_exprs = [parse_signal(e, f"disturbance[{i}]") for i, e in enumerate(items)]
+    if w_exprs and len(w_exprs) != q:
+        raise DelaysynError(f"has {len(w_exprs)} components, the system has q = {q}", field="disturbance")
+    w = signal_values(w_exprs, t, "disturbance") if w_exprs else np.zeros((t.size, q))
+    # Heun's second stage uses the left limit w(t_{k+1}^-): a jump of w on the grid (the paper's
+    # w stops at t = 5) then costs no order.
+    w_left = signal_values(w_exprs, t - LEFT_LIMIT * h, "disturbance") if w_exprs else w
+    hq = history_quadrature(problem, K, r, h, problem.r1)
+    D = np.concatenate([problem.D1, problem.D2], axis=0).T
+    t_setup = time.perf_counter()
+    x, y = _integrate(hq, w @ D, w_left @ D, phi, h, n)
+    t_done = time.perf_counter()
+    settings = {
+        "delay": str(delay),
+        "disturbance": None if disturbance is None else [str(e) for e in w_exprs],
+        "x0": phi.tolist(),
+        "K": K.tolist(),
+        "t_end": float(t_end),
+        "h": float(h),
+        "method": METHOD,
+    }
+    timing = {
+        "setup": t_setup - t_start,
+        "integrate": t_done - t_setup,
+        "steps_per_second": steps / max(t_done - t_setup, 1e-12),
+    }
+    return SimulationResult(
+        problem=problem.name,
+        t=t,
+        x=x,
+        u=x @ K.T,
+        z=y[:, n:],
+        r=r,
+        w=w,
+        settings=settings,
+        bounds=(problem.r1, problem.r2),
+        timing=timing,
+    )
+
+
+def _integrate(
+    hq: HistoryQuadrature, Dw: np.ndarray, Dw_left: np.ndarray, phi: np.ndarray, h: float, n: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Heun's method with the history quadrature; returns x ``(steps + 1, n)`` and ``y = [x'; z]``.
+
+    ``Dw[k] = [D1; D2] w(t_k)`` drives the first stage and the outputs, ``Dw_left[k]``
+    (the left limit at ``t_k``) the second stage of the step ending at ``t_k``.
+    """
+    steps = Dw.shape[0] - 1
+    M_max = hq.P.shape[1] // n
+    H = M_max + 1  # history rows before t = 0
+    X = np.empty((H + steps + 1, n))
+    X[: H + 1] = phi
+    Y = np.empty((steps + 1, hq.Q.shape[1]))
+    P, Q, E, M = hq.P, hq.Q, hq.E, hq.M
+    Pcols = P.shape[1]
+
+    def history(k: int) -> np.ndarray:
+        """S_k: everything but the x_k term, from the rows of X before time index k."""
+        i = H + k
+        m = int(M[k])
+        s = E[k] @ X[i - m - 1 : i - m + 1].ravel()
+        if m >= 2:
+            s += P[:, Pcols - (m - 1) * n :] @ X[i - m + 1 : i].ravel()
+        return s
+
+    S = history(0)
+    for k in range(steps):
+        i = H + k
+        xk = X[i]
+        y = Q[k] @ xk + S + Dw[k]
+        Y[k] = y
+        X[i + 1] = xk + h * y[:n]  # predictor; S_{k+1} does not read row i + 1
+        S = history(k + 1)
+        y1 = Q[k + 1] @ X[i + 1] + S + Dw_left[k + 1]
+        X[i + 1] = xk + (h / 2) * (y[:n] + y1[:n])
+    Y[steps] = Q[steps] @ X[H + steps] + S + Dw[steps]
+    return X[H:], Y
+
+
+def l2_gain_estimate(
+    problem: Problem,
+    delay: Signal,
+    disturbance: Signal | list[Signal],
+    *,
+    t_end: float = 10.0,
+    h: float = 1e-3,
+    K: Any = None,
+) -> float:
+    """``||z||_2 / ||w||_2`` on ``[0, t_end]`` from the zero state: a lower estimate of the L2 gain."""
+    sim = simulate(problem, delay, disturbance, x0=None, t_end=t_end, h=h, K=K)
+    nw = l2_norm(sim.t, sim.w)
+    if nw == 0:
+        raise DelaysynError("is zero on [0, t_end]: no L2 ratio", field="disturbance")
+    return l2_norm(sim.t, sim.z) / nw

@@ -1,0 +1,54 @@
+"""Independent checks of a gain: the constant-delay spectrum and H-infinity norm (issue 6).
+
+A constant delay ``r`` in ``[r1, r2]`` is one admissible ``r(.)`` of (1), so a
+Theorem 1 certificate on ``[r1, r2]`` must agree with what frequency-domain
+methods say about every such ``r``.  The modules:
+
+* :mod:`~delaysyn.verify.loop`: the closed loop for one constant delay, its kernels
+  sampled on composite Gauss-Legendre panels split at ``-r1``;
+* :mod:`~delaysyn.verify.spectrum`: the rightmost characteristic roots (pseudospectral
+  discretisation of the infinitesimal generator, Breda-Maset-Vermiglio, plus Newton);
+* :mod:`~delaysyn.verify.hinf`: the H-infinity norm ``sup_w sigma_max(G(j w))``;
+* :mod:`~delaysyn.verify.stability`: the constant-delay stability interval around ``[r1, r2]``;
+* :mod:`~delaysyn.verify.report`: :func:`verify`, the consistency check of a certified gamma.
+
+scipy is imported only inside the functions that need it.
+"""
+
+from __future__ import annotations
+
+from delaysyn.verify.hinf import HinfResult, frequency_response, hinf_norm
+from delaysyn.verify.loop import ConstantDelayLoop
+from delaysyn.verify.report import (
+    CONSISTENT,
+    INCONSISTENT,
+    NOT_CHECKED,
+    DelayPoint,
+    VerifyReport,
+    check_delay,
+    check_gamma,
+    read_result,
+    verify,
+)
+from delaysyn.verify.spectrum import Spectrum, spectrum
+from delaysyn.verify.stability import StabilityInterval, stability_interval
+
+__all__ = [
+    "CONSISTENT",
+    "INCONSISTENT",
+    "NOT_CHECKED",
+    "ConstantDelayLoop",
+    "DelayPoint",
+    "HinfResult",
+    "Spectrum",
+    "StabilityInterval",
+    "VerifyReport",
+    "check_delay",
+    "check_gamma",
+    "frequency_response",
+    "hinf_norm",
+    "read_result",
+    "spectrum",
+    "stability_interval",
+    "verify",
+]

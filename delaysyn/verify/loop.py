@@ -1,0 +1,278 @@
+"""The closed loop of (1) under ``u = K x`` for one constant delay ``r``, sampled for quadrature.
+
+With a constant delay ``r(t) = r`` (one of the admissible ``r(.)`` of (1)) and
+``u = K x`` the closed loop is the linear retarded system
+
+    x'(t) = A0 x(t) + int_{-r}^0 Ak(tau) x(t + tau) dtau + D1 w(t)
+    z(t)  = C0 x(t) + int_{-r}^0 Ck(tau) x(t + tau) dtau + D2 w(t)
+
+with ``A0 = A1 + B1 K``, ``Ak = tilde-A2 + tilde-B2 K``, ``C0 = C1 + B4 K`` and
+``Ck = tilde-C2 + tilde-B5 K``.  A kernel given as ``{near, far}`` is ``near``
+on ``[-r1, 0]`` and ``far`` on ``[-r, -r1]`` (Proposition 1, (3)-(6)); it may
+jump at ``-r1``, so every integral here is split there and done by composite
+Gauss-Legendre quadrature on each side (the nodes are interior, so the jump is
+never sampled).  A delay below ``r1`` uses ``near`` only; one above ``r2``
+uses the ``far`` formula's continuation (it must be finite there).
+
+This module only samples; :mod:`delaysyn.verify.spectrum` and
+:mod:`delaysyn.verify.hinf` do the mathematics.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from delaysyn.errors import DelaysynError
+from delaysyn.expr import evaluate
+from delaysyn.model import ExprMatrix, Problem
+
+#: Gauss-Legendre nodes per panel.  A panel of length h integrates exp(s tau) p(tau)
+#: to ~1e-16 when |s| h <= 6 (the error of the 16-point rule is ~(|s| h / 2)^32 / 32!).
+GL_ORDER = 16
+#: Largest |s| h per panel (see GL_ORDER).
+MAX_PHASE_PER_PANEL = 6.0
+#: Relative change of the kernel integrals below which a panel count is accepted.
+KERNEL_RTOL = 1e-14
+#: Cap on the kernel's own panel count (a kink or jump inside a segment converges only algebraically).
+MAX_BASE_PANELS = 512
+
+
+@functools.lru_cache(maxsize=16)
+def _legendre(order: int) -> tuple[np.ndarray, np.ndarray]:
+    x, w = np.polynomial.legendre.leggauss(order)
+    x.setflags(write=False)
+    w.setflags(write=False)
+    return x, w
+
+
+def gauss_legendre_panels(
+    a: float, b: float, panels: int, order: int = GL_ORDER
+) -> tuple[np.ndarray, np.ndarray]:
+    """Composite Gauss-Legendre rule on ``[a, b]``: ``panels`` equal panels of ``order`` nodes.
+
+    Parameters
+    ----------
+    a, b
+        The interval, ``a <= b`` (an empty interval gives an empty rule).
+    panels
+        Number of equal panels (>= 1).
+    order
+        Nodes per panel.
+
+    Returns
+    -------
+    nodes, weights : numpy.ndarray
+        Increasing nodes and their weights, ``panels * order`` each.
+    """
+    if b <= a:
+        return np.zeros(0), np.zeros(0)
+    x, w = _legendre(order)
+    edges = np.linspace(a, b, panels + 1)
+    half = np.diff(edges)[:, None] / 2
+    mid = (edges[:-1] + edges[1:])[:, None] / 2
+    return (mid + half * x).ravel(), (half * w).ravel()
+
+
+def kernel_samples(exprs: ExprMatrix, shape: tuple[int, int], tau: np.ndarray) -> np.ndarray:
+    """The matrix kernel ``exprs`` at the points ``tau``: an array ``(len(tau), rows, cols)``."""
+    rows, cols = shape
+    out = np.zeros((tau.size, rows, cols))
+    for i in range(rows):
+        for j in range(cols):
+            out[:, i, j] = np.broadcast_to(evaluate(exprs[i][j], tau), tau.shape)
+    return out
+
+
+_KERNEL_SHAPES = {"A2": ("n", "n"), "B2": ("n", "p"), "C2": ("m", "n"), "B5": ("m", "p")}
+
+
+def _raw_kernels(problem: Problem, tau: np.ndarray, segment: np.ndarray) -> dict[str, np.ndarray]:
+    """The four kernels of (1) at ``tau``, the ``near`` formula where ``segment`` is True."""
+    dims = {"n": problem.n, "p": problem.p, "m": problem.m}
+    vals = {}
+    for name, (rows, cols) in _KERNEL_SHAPES.items():
+        shape = (dims[rows], dims[cols])
+        kern = problem.kernels[name]
+        v = np.zeros((tau.size, *shape))
+        if segment.any():
+            v[segment] = kernel_samples(kern.near, shape, tau[segment])
+        if (~segment).any():
+            v[~segment] = kernel_samples(kern.far, shape, tau[~segment])
+        bad = ~np.isfinite(v).all(axis=(1, 2))
+        if bad.any():
+            raise DelaysynError(
+                f"is not finite at tau = {tau[bad][0]:.6g} (needed for a delay of {-tau.min():.6g})",
+                field=f"system.{name}",
+            )
+        vals[name] = v
+    return vals
+
+
+def closed_loop_kernels(
+    problem: Problem, K: np.ndarray, tau: np.ndarray, split: float, near: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """``Ak(tau) = tilde-A2 + tilde-B2 K`` and ``Ck(tau) = tilde-C2 + tilde-B5 K`` at ``tau``.
+
+    Parameters
+    ----------
+    problem
+        The problem (kernels of (1)).
+    K
+        The gain, ``p x n``.
+    tau
+        Points in ``[-r, 0]``.
+    split
+        The split point ``r1``: ``near`` is used where ``tau >= -split``, ``far`` elsewhere.
+    near
+        Optional boolean mask overriding that choice (for one-sided values at ``-r1``).
+
+    Returns
+    -------
+    Ak, Ck : numpy.ndarray
+        ``(len(tau), n, n)`` and ``(len(tau), m, n)``.
+
+    Raises
+    ------
+    DelaysynError
+        When a kernel is not finite at one of the points (e.g. a formula continued past ``-r2``).
+    """
+    tau = np.asarray(tau, dtype=float)
+    seg = tau >= -split if near is None else np.asarray(near, dtype=bool)
+    v = _raw_kernels(problem, tau, seg)
+    return v["A2"] + v["B2"] @ K, v["C2"] + v["B5"] @ K
+
+
+@dataclass(frozen=True)
+class Rule:
+    """A quadrature rule on ``[-r, 0]`` with the closed-loop kernels at its nodes."""
+
+    tau: np.ndarray  # (nq,)
+    weights: np.ndarray  # (nq,)
+    Ak: np.ndarray  # (nq, n, n)
+    Ck: np.ndarray  # (nq, m, n)
+
+
+@dataclass
+class ConstantDelayLoop:
+    """The closed loop for one constant delay ``r`` (see the module docstring).
+
+    Rules are built on demand and cached by their panel scale, so that the
+    frequency sweep of :mod:`delaysyn.verify.hinf` evaluates the kernels once
+    per band of frequencies, not once per frequency.
+
+    Attributes
+    ----------
+    problem, K, r, split
+        The problem, the gain (p x n), the constant delay and the kernels' split point r1.
+    A0, C0, D1, D2
+        ``A1 + B1 K``, ``C1 + B4 K``, ``D1``, ``D2``.
+    """
+
+    problem: Problem
+    K: np.ndarray
+    r: float
+    split: float
+    A0: np.ndarray = field(init=False)
+    C0: np.ndarray = field(init=False)
+    D1: np.ndarray = field(init=False)
+    D2: np.ndarray = field(init=False)
+    _rules: dict[int, Rule] = field(default_factory=dict, init=False, repr=False)
+    _base: tuple[int, ...] | None = field(default=None, init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        pb = self.problem
+        self.K = np.asarray(self.K, dtype=float).reshape(pb.p, pb.n)
+        self.r = float(self.r)
+        if not (math.isfinite(self.r) and self.r >= 0):
+            raise DelaysynError(f"the constant delay must be finite and >= 0, got {self.r}")
+        self.A0 = pb.A1 + pb.B1 @ self.K
+        self.C0 = pb.C1 + pb.B4 @ self.K
+        self.D1 = pb.D1
+        self.D2 = pb.D2
+
+    @property
+    def segments(self) -> list[tuple[float, float]]:
+        """The pieces of ``[-r, 0]`` on which the kernels are smooth: split at ``-r1``."""
+        if self.r == 0:
+            return []
+        if self.r <= self.split:
+            return [(-self.r, 0.0)]
+        out = [(-self.r, -self.split)]
+        if self.split > 0:
+            out.append((-self.split, 0.0))
+        return out
+
+    def _build(self, panels: tuple[int, ...]) -> Rule:
+        parts = [gauss_legendre_panels(a, b, k) for (a, b), k in zip(self.segments, panels, strict=True)]
+        tau = np.concatenate([p[0] for p in parts]) if parts else np.zeros(0)
+        w = np.concatenate([p[1] for p in parts]) if parts else np.zeros(0)
+        Ak, Ck = closed_loop_kernels(self.problem, self.K, tau, self.split)
+        return Rule(tau, w, Ak, Ck)
+
+    def base_panels(self) -> tuple[int, ...]:
+        """Panels per segment that resolve the kernels themselves (doubled until the integrals settle)."""
+        if self._base is None:
+            counts = []
+            for a, b in self.segments:
+                k = 1
+                prev = None
+                converged = False
+                while True:
+                    t, w = gauss_legendre_panels(a, b, k)
+                    Ak, Ck = closed_loop_kernels(self.problem, self.K, t, self.split)
+                    val = np.concatenate(
+                        [np.tensordot(w, Ak, 1).ravel(), np.tensordot(w * t, Ak, 1).ravel()]
+                        + [np.tensordot(w, Ck, 1).ravel()]
+                    )
+                    scale = max(np.abs(val).max(), 1e-300)
+                    if prev is not None and np.abs(val - prev).max() <= KERNEL_RTOL * scale:
+                        converged = True
+                        break
+                    if k >= MAX_BASE_PANELS:
+                        break
+                    prev = val
+                    k *= 2
+                counts.append(max(1, k // 2) if converged else k)  # converged: k / 2 already agreed
+            self._base = tuple(counts)
+        return self._base
+
+    def scales(self, s_max: np.ndarray | float) -> np.ndarray:
+        """The panel scale (a power of two) of the rule that resolves ``exp(s tau)`` for ``|s| <= s_max``.
+
+        A segment needs its kernel's own panel count ``k`` plus ``|s| L / MAX_PHASE_PER_PANEL``
+        panels; the scale is the smallest power of two ``>= 1 + that excess / k``, so that
+        nearby frequencies share one rule.
+        """
+        s_max = np.abs(np.atleast_1d(np.asarray(s_max, dtype=float)))
+        need = np.zeros(s_max.shape)
+        for (a, b), k in zip(self.segments, self.base_panels(), strict=True):
+            need = np.maximum(need, np.ceil(s_max * (b - a) / MAX_PHASE_PER_PANEL / k))
+        return (2 ** np.ceil(np.log2(need + 1))).astype(np.int64)
+
+    def rule_at_scale(self, scale: int) -> Rule:
+        """The rule with ``scale`` times the kernel's own panels on every segment (cached)."""
+        scale = int(scale)
+        if scale not in self._rules:
+            self._rules[scale] = self._build(tuple(k * scale for k in self.base_panels()))
+        return self._rules[scale]
+
+    def rule(self, s_max: float = 0.0) -> Rule:
+        """A rule exact to ~1e-15 for ``int kernel(tau) exp(s tau) poly(tau)`` with ``|s| <= s_max``."""
+        return self.rule_at_scale(int(self.scales(s_max)[0]))
+
+    def kernel_norm_integrals(self) -> tuple[float, float]:
+        """``int ||Ak(tau)||_2 dtau`` and ``int ||Ck(tau)||_2 dtau`` over ``[-r, 0]`` (for tail bounds)."""
+        rule = self.rule()
+        a = float(rule.weights @ _spectral_norms(rule.Ak)) if rule.tau.size else 0.0
+        c = float(rule.weights @ _spectral_norms(rule.Ck)) if rule.tau.size else 0.0
+        return a, c
+
+
+def _spectral_norms(M: np.ndarray) -> np.ndarray:
+    if M.shape[1] == 0 or M.shape[2] == 0:
+        return np.zeros(M.shape[0])
+    return np.linalg.norm(M, ord=2, axis=(1, 2))

@@ -1,0 +1,304 @@
+"""Characteristic roots of the closed loop for a constant delay (Breda, Maset & Vermiglio).
+
+For a constant delay ``r`` the closed loop of (1) under ``u = K x`` (see
+:mod:`delaysyn.verify.loop`) is the retarded functional differential equation
+``x' = A0 x + int_{-r}^0 Ak(tau) x(t + tau) dtau``, with characteristic matrix
+
+    Delta(s) = s I - A(s),     A(s) = A0 + int_{-r}^0 Ak(tau) e^{s tau} dtau,
+
+and it is exponentially stable iff every root of ``det Delta(s) = 0`` has a
+negative real part (the spectral abscissa is negative).  This is the check the
+paper makes with "the spectral method of Breda et al. (2015)" in Sections 4.1
+and 4.2; a constant delay is one admissible ``r(.)``, so a certificate of
+Theorem 1 on ``[r1, r2]`` implies stability for every constant ``r`` there.
+
+Method
+------
+1. **Pseudospectral discretisation of the infinitesimal generator** (Breda,
+   Maset & Vermiglio, SIAM J. Sci. Comput. 27 (2005)).  The generator acts on
+   ``phi in C([-r, 0]; R^n)`` as ``phi -> phi'`` with the domain condition
+   ``phi'(0) = A0 phi(0) + int Ak phi``.  On the ``N + 1`` Chebyshev points
+   ``theta_j = r (cos(j pi / N) - 1) / 2`` (``theta_0 = 0``, ``theta_N = -r``)
+   it becomes the ``(N + 1) n`` square matrix whose block row 0 is the domain
+   condition applied to the Lagrange interpolant
+   (``A0 delta_{j0} + int Ak(tau) l_j(tau) dtau``) and whose block rows
+   ``i >= 1`` are the Chebyshev differentiation matrix ``D[i, j] I_n``.  The
+   integrals are done by composite Gauss-Legendre quadrature split at ``-r1``
+   (:class:`~delaysyn.verify.loop.ConstantDelayLoop`), so a kernel that jumps
+   there costs no accuracy.  Its eigenvalues converge to the rightmost
+   characteristic roots with spectral (faster than any power of ``1/N``) accuracy.
+2. **Newton refinement** of the rightmost eigenvalues on the exact equation
+   ``det Delta(s) = 0``: ``s <- s - 1 / trace(Delta(s)^-1 Delta'(s))`` (Jacobi's
+   formula), ``Delta'(s) = I - int tau Ak(tau) e^{s tau} dtau``.  A refined
+   root is accepted when it stays within ``NEWTON_MAX_MOVE`` of its seed and
+   its relative residual ``sigma_min(Delta(s)) / (|s| + ||A0|| + int ||Ak||)``
+   is below ``RESIDUAL_TOL``; the roots are then exact to the quadrature
+   (~1e-13), independently of ``N``.
+
+Which eigenvalues are trusted: the collocation also has spurious
+high-frequency eigenvalues near ``|s| ~ 2 N / r``, so seeds are taken only in
+``|s| <= N / r``.  Every root with ``Re s >= 0`` satisfies
+``|s| <= a = ||A0|| + int ||Ak||`` (``|e^{s tau}| <= 1`` there), and ``N`` is
+raised to at least ``r (2 a + 1)`` (:func:`effective_degree`), so no root that
+could make the loop unstable lies outside the trusted disc.  A seed that does
+not refine is kept, unrefined (erring on the unstable side), if it lies right
+of every refined root and the degree-``2N`` discretisation reproduces it;
+otherwise it is a spurious eigenvalue and is dropped.
+
+Accuracy (``tests/test_verify.py``): on Example 4.1 at ``r = 1.25`` the
+rightmost eigenvalue of the discretisation converges geometrically in ``N``
+(error 4e-4, 4e-8, 4e-12 at N = 2, 4, 6; round-off ~1e-15 from N = 8), and the
+Newton-refined root does not depend on ``N`` to 1e-13.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from delaysyn.verify.blas import single_thread
+from delaysyn.verify.loop import ConstantDelayLoop, Rule
+
+#: Default degree N of the Chebyshev collocation (N + 1 points).
+DEFAULT_DEGREE = 32
+#: Default number of rightmost roots (one per conjugate pair) refined by Newton.
+DEFAULT_ROOTS = 6
+#: Newton stops when the step is below this times (1 + |s|).
+NEWTON_STEP_TOL = 1e-14
+NEWTON_MAX_ITER = 50
+#: A refined root must stay within this times (1 + |seed|) of its seed.
+NEWTON_MAX_MOVE = 1e-3
+#: Largest accepted relative residual of a refined root.
+RESIDUAL_TOL = 1e-10
+
+
+@dataclass(frozen=True)
+class Spectrum:
+    """The rightmost characteristic roots for one constant delay.
+
+    Attributes
+    ----------
+    r
+        The constant delay.
+    roots
+        The rightmost roots, real part descending, one of each conjugate pair (Im >= 0).
+    residuals
+        ``sigma_min(Delta(s)) / (|s| + ||A0|| + int ||Ak||)`` at each root.
+    refined
+        Whether Newton converged on each root (False: the discretisation's eigenvalue is kept).
+    eigenvalues
+        All eigenvalues of the discretised generator (degree ``degree``).
+    degree
+        The collocation degree N.
+    """
+
+    r: float
+    roots: np.ndarray
+    residuals: np.ndarray
+    refined: np.ndarray
+    eigenvalues: np.ndarray
+    degree: int
+
+    @property
+    def abscissa(self) -> float:
+        """The spectral abscissa ``max Re s``; negative iff the constant-delay loop is stable."""
+        return float(self.roots.real.max())
+
+    @property
+    def stable(self) -> bool:
+        return self.abscissa < 0
+
+
+@functools.lru_cache(maxsize=32)
+def chebyshev(N: int) -> tuple[np.ndarray, np.ndarray]:
+    """Chebyshev points ``x_j = cos(j pi / N)`` on [-1, 1] and the differentiation matrix (Trefethen)."""
+    if N == 0:
+        return np.ones(1), np.zeros((1, 1))
+    x = np.cos(np.pi * np.arange(N + 1) / N)
+    c = np.ones(N + 1)
+    c[0] = c[-1] = 2.0
+    c *= (-1.0) ** np.arange(N + 1)
+    dx = x[:, None] - x[None, :]
+    D = np.outer(c, 1 / c) / (dx + np.eye(N + 1))
+    D -= np.diag(D.sum(axis=1))
+    x.setflags(write=False)
+    D.setflags(write=False)
+    return x, D
+
+
+def lagrange_matrix(nodes: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """``L[q, j] = l_j(points[q])`` for the Chebyshev nodes (barycentric formula, second kind)."""
+    N = nodes.size - 1
+    wb = (-1.0) ** np.arange(N + 1)
+    wb[0] /= 2
+    wb[-1] /= 2
+    diff = points[:, None] - nodes[None, :]
+    exact = diff == 0
+    diff[exact] = 1.0
+    terms = wb / diff
+    L = terms / terms.sum(axis=1, keepdims=True)
+    rows = exact.any(axis=1)
+    L[rows] = exact[rows].astype(float)
+    return L
+
+
+def generator_matrix(loop: ConstantDelayLoop, N: int) -> np.ndarray:
+    """The pseudospectral discretisation of the infinitesimal generator, ``(N + 1) n`` square.
+
+    Block row 0: ``A0 delta_{j0} + int_{-r}^0 Ak(tau) l_j(tau) dtau`` (the domain
+    condition); block rows ``i >= 1``: ``D[i, j] I_n`` with ``D`` the Chebyshev
+    differentiation matrix scaled to ``[-r, 0]``.
+    """
+    n = loop.A0.shape[0]
+    if loop.r == 0:
+        return loop.A0.copy()
+    x, D = chebyshev(N)
+    theta = loop.r * (x - 1) / 2
+    rule = loop.rule(2.0 * N / loop.r)
+    L = lagrange_matrix(theta, rule.tau)
+    blocks = np.einsum("q,qab,qj->ajb", rule.weights, rule.Ak, L).reshape(n, (N + 1) * n)
+    blocks[:, :n] += loop.A0
+    lower = np.kron(D[1:, :] * (2 / loop.r), np.eye(n))
+    return np.vstack([blocks, lower])
+
+
+def characteristic_matrix(loop: ConstantDelayLoop, rule: Rule, s: complex) -> tuple[np.ndarray, np.ndarray]:
+    """``Delta(s) = s I - A(s)`` and ``Delta'(s) = I - int tau Ak(tau) e^{s tau} dtau``."""
+    n = loop.A0.shape[0]
+    e = rule.weights * np.exp(s * rule.tau)
+    A = loop.A0 + np.tensordot(e, rule.Ak, 1)
+    dA = np.tensordot(e * rule.tau, rule.Ak, 1)
+    eye = np.eye(n)
+    return s * eye - A, eye - dA
+
+
+def _scale(loop: ConstantDelayLoop, rule: Rule) -> float:
+    a = np.linalg.norm(loop.A0, 2)
+    if rule.tau.size:
+        a += float(rule.weights @ np.linalg.norm(rule.Ak, ord=2, axis=(1, 2)))
+    return a
+
+
+def residual(loop: ConstantDelayLoop, rule: Rule, s: complex) -> float:
+    """The relative residual ``sigma_min(Delta(s)) / (|s| + ||A0|| + int ||Ak||)``."""
+    Delta, _ = characteristic_matrix(loop, rule, s)
+    smin = np.linalg.svd(Delta, compute_uv=False)[-1]
+    return float(smin / (abs(s) + _scale(loop, rule) + 1e-300))
+
+
+def _canonical(s: complex) -> complex:
+    """Real if the imaginary part is round-off; otherwise the member of the pair with Im > 0."""
+    if abs(s.imag) <= 1e-12 * (1 + abs(s)):
+        return complex(s.real, 0.0)
+    return s.conjugate() if s.imag < 0 else s
+
+
+def newton(loop: ConstantDelayLoop, rule: Rule, s0: complex) -> tuple[complex, bool]:
+    """Newton's method on ``det Delta(s) = 0`` from ``s0``; returns (root, converged)."""
+    s = complex(s0)
+    for _ in range(NEWTON_MAX_ITER):
+        Delta, dDelta = characteristic_matrix(loop, rule, s)
+        try:
+            t = np.trace(np.linalg.solve(Delta, dDelta))
+        except np.linalg.LinAlgError:
+            return s, True  # Delta exactly singular: s is a root
+        if t == 0 or not np.isfinite(t):
+            return s, False
+        step = 1 / t
+        s -= step
+        if abs(step) <= NEWTON_STEP_TOL * (1 + abs(s)):
+            return s, True
+    return s, False
+
+
+def _rightmost_seeds(eigs: np.ndarray, count: int, radius: float) -> np.ndarray:
+    """The ``count`` rightmost eigenvalues within ``|s| <= radius``, one per conjugate pair (Im >= 0)."""
+    tol = 1e-8 * (1 + np.abs(eigs))
+    upper = eigs[(eigs.imag >= -tol) & (np.abs(eigs) <= radius)]
+    upper = upper[np.argsort(-upper.real, kind="stable")]
+    out: list[complex] = []
+    for e in upper:
+        if all(abs(e - o) > 1e-8 * (1 + abs(e)) for o in out):
+            out.append(complex(e.real, 0.0) if abs(e.imag) <= 1e-8 * (1 + abs(e)) else complex(e))
+        if len(out) == count:
+            break
+    return np.array(out, dtype=complex)
+
+
+def effective_degree(loop: ConstantDelayLoop, degree: int) -> int:
+    """The collocation degree actually used: at least ``degree`` and at least ``r (2 a + 1)``.
+
+    Every root with ``Re s >= 0`` satisfies ``|s| <= ||A(s)|| <= a = ||A0|| + int ||Ak||``
+    (because ``|e^{s tau}| <= 1`` for ``tau <= 0``), and the eigenvalues of the
+    discretisation are trusted within ``|s| <= N / r`` (beyond it lie the
+    spurious high-frequency modes of the collocation).  With ``N >= r (2 a + 1)``
+    every root that could make the loop unstable is inside the trusted disc.
+    """
+    if loop.r == 0:
+        return degree
+    return max(degree, math.ceil(loop.r * (2 * _scale(loop, loop.rule()) + 1)))
+
+
+@single_thread
+def spectrum(loop: ConstantDelayLoop, degree: int = DEFAULT_DEGREE, roots: int = DEFAULT_ROOTS) -> Spectrum:
+    """The rightmost characteristic roots of the constant-delay closed loop (see the module docstring).
+
+    Parameters
+    ----------
+    loop
+        The closed loop for one constant delay.
+    degree
+        The Chebyshev collocation degree N (N + 1 points).
+    roots
+        How many rightmost roots (one per conjugate pair) to refine by Newton.
+
+    Returns
+    -------
+    Spectrum
+    """
+    degree = effective_degree(loop, degree)
+    radius = degree / loop.r if loop.r > 0 else math.inf
+    eigs = np.linalg.eigvals(generator_matrix(loop, degree))
+    seeds = _rightmost_seeds(eigs, roots, radius)
+    rule = loop.rule(1.25 * float(np.abs(seeds).max(initial=0.0)) + 1.0)
+    found: list[complex] = []
+    res: list[float] = []
+    ok: list[bool] = []
+    failed: list[complex] = []
+    for seed in seeds:
+        s, conv = newton(loop, rule, seed)
+        rel = residual(loop, rule, s) if conv else np.inf
+        if conv and rel <= RESIDUAL_TOL and abs(s - seed) <= NEWTON_MAX_MOVE * (1 + abs(seed)):
+            s = _canonical(s)
+            if all(abs(s - f) > 1e-9 * (1 + abs(s)) for f in found):
+                found.append(s)
+                res.append(rel)
+                ok.append(True)
+        else:
+            failed.append(complex(seed))
+    # A seed that does not refine matters only if it lies right of every refined root: keep it
+    # (unrefined, erring on the unstable side) unless the degree-2N discretisation does not
+    # reproduce it, i.e. it is a spurious eigenvalue of the collocation.
+    best = max((f.real for f in found), default=-math.inf)
+    critical = [f for f in failed if f.real >= best]
+    if critical:
+        check = np.linalg.eigvals(generator_matrix(loop, 2 * degree))
+        for seed in critical:
+            if np.min(np.abs(check - seed)) <= 1e-4 * (1 + abs(seed)):
+                found.append(_canonical(seed))
+                res.append(residual(loop, rule, seed))
+                ok.append(False)
+    if not found:  # nothing trusted (should not happen): fall back to the discretisation
+        found, res, ok = [complex(eigs[np.argmax(eigs.real)])], [np.inf], [False]
+    order = np.argsort([-f.real for f in found], kind="stable")
+    return Spectrum(
+        r=loop.r,
+        roots=np.array(found, dtype=complex)[order],
+        residuals=np.array(res)[order],
+        refined=np.array(ok, dtype=bool)[order],
+        eigenvalues=eigs,
+        degree=degree,
+    )
