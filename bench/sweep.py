@@ -4,7 +4,8 @@ Run: `python bench/sweep.py [--repeat N]` (about 8 minutes per repeat on 2 cores
 runs). Writes bench/results/sweep.json, quoted in the README ("Sweeps"): the fastest of N runs of
 each configuration, this machine.
 
-* intervals: r1 = 0.80, 0.82, ..., 1.18 with r2 = r1 + 0.27 (Table 2's width), Theorem 1, K = 0;
+* intervals: r1 = 0.80, 0.82, ..., 1.18 with r2 = r1 + 0.27 (Table 2's width), Theorem 1, K = 0,
+  default options (so each row includes analyse's constant-delay lower bound, ~0.7 s);
 * reuse: the workers live for the whole sweep and parse the problem once (the default);
   no reuse: a fresh worker process per row that imports the solver stack and parses the
   problem again (what a shell loop over `delaysyn analyse` costs);

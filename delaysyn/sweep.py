@@ -423,6 +423,8 @@ def run_task(task: Task, reuse: bool = True) -> dict[str, Any]:
                 solver=opts.get("solver"),
                 margin=opts.get("margin"),
                 gamma=opts.get("gamma"),
+                time_limit=opts.get("time_limit"),
+                conservatism=opts.get("conservatism", True),
             )
             rec.update(_analysis_fields(res))
         else:

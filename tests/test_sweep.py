@@ -451,6 +451,7 @@ def test_kill_9_at_random_points_then_resume_five_times(tmp_path: Path) -> None:
         "0.2:1.1:0.1",
         "--workers",
         "2",
+        "--no-conservatism",
     ]
     t0 = time.perf_counter()
     ref = tmp_path / "ref.csv"
@@ -492,7 +493,7 @@ def test_kill_9_at_random_points_then_resume_five_times(tmp_path: Path) -> None:
 
 def test_tables_1_and_2_entries_through_the_sweep(tmp_path: Path) -> None:
     ex = str(PROBLEMS / "example_4_1.yaml")
-    base = [sys.executable, "-m", "delaysyn.cli", "sweep", ex, "--workers", "1"]
+    base = [sys.executable, "-m", "delaysyn.cli", "sweep", ex, "--workers", "1", "--no-conservatism"]
     runs = {
         "t1": ([*base, "--intervals", "1,1.23", "-o", str(tmp_path / "t1.csv")], (1.0, 1.23), 0.51356),
         "t2": (
@@ -506,7 +507,7 @@ def test_tables_1_and_2_entries_through_the_sweep(tmp_path: Path) -> None:
         for k, (c, _, _) in runs.items()
     }
     pb = delaysyn.load_problem(ex)
-    direct = {k: delaysyn.analyse(pb, *iv) for k, (_, iv, _) in runs.items()}
+    direct = {k: delaysyn.analyse(pb, *iv, conservatism=False) for k, (_, iv, _) in runs.items()}
     for k, (_, (r1, r2), paper) in runs.items():
         assert procs[k].wait() == 0, procs[k].stderr.read()
         (row,) = _rows(tmp_path / f"{k}.csv")
@@ -518,15 +519,19 @@ def test_tables_1_and_2_entries_through_the_sweep(tmp_path: Path) -> None:
 
 def test_max_r2_on_a_cheap_problem_and_its_resume(tmp_path: Path) -> None:
     out = tmp_path / "m.csv"
-    args = ["sweep", str(R1_ZERO), "--max-r2", "--r1", "0", "--tol", "0.01", "-o", str(out), "--workers", "0"]
+    # gamma <= 1 keeps the search away from r2 ~ 6.16, where the SDP is ill-conditioned and slow
+    args = ["sweep", str(R1_ZERO), "--max-r2", "--r1", "0", "--gamma-max", "1", "--tol", "0.01"]
+    args += ["-o", str(out), "--workers", "0", "--no-conservatism"]
     res = CliRunner().invoke(main, args)
     assert res.exit_code == 0, res.output
     (s,) = json.loads(out.with_suffix(".json").read_text())["searches"]
     assert s["reason"] == "bracketed" and 0 < s["failed"] - s["best"] <= 0.01
     rows = {float(r["r2"]): r for r in _rows(out)}
-    assert rows[s["best"]]["status"] == "certified" and rows[s["failed"]]["status"] != "certified"
-    assert len(rows) == s["solves"] and 5 < s["best"] < 8  # certified at 5, infeasible at 8 (measured)
-    assert f"largest certified r2 at r1 = 0: {s['best']:g} [0, {s['best']:g}]" in res.output
+    best, failed = rows[s["best"]], rows[s["failed"]]
+    assert best["status"] == "certified" and float(best["gamma"]) <= 1 == s["gamma_max"]
+    assert failed["status"] != "certified" or float(failed["gamma"]) > 1
+    assert len(rows) == s["solves"] and 5.2 < s["best"] < 5.8  # gamma 0.74 at 5.2, 1.2 at 5.73 (measured)
+    assert f"largest certified r2 at r1 = 0 with gamma <= 1: {s['best']:g} [0, {s['best']:g}]" in res.output
     assert f"{s['solves']} solves in {s['rounds']} rounds" in res.output
     again = CliRunner().invoke(main, [*args, "--resume"])
     assert again.exit_code == 0 and f"0 rows computed, {s['solves']} resumed" in again.output

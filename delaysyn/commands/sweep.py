@@ -65,6 +65,12 @@ CLI_NAMES = {"intervals": "--intervals", "r1": "--r1", "r2": "--r2", "width": "-
 @click.option("--solver", default=None, help="SDP solver installed for cvxpy (default CLARABEL).")
 @click.option("--margin", type=float, default=None, help="Margin of the strict LMIs (default 1e-7).")
 @click.option("--gamma", type=float, help="Check this L2-gain level instead of minimising gamma.")
+@click.option("--time-limit", type=float, help="Seconds per SDP solve (analyse); then the row is 'timeout'.")
+@click.option(
+    "--no-conservatism",
+    is_flag=True,
+    help="Skip analyse's constant-delay lower bound gamma_lower (about 0.7 s a row on Example 4.1).",
+)
 def sweep(problems: tuple[str, ...], output: str | None, **opts: Any) -> None:
     """Many delay intervals: one row per (file, [r1, r2]); or the largest certified r2 / width.
 
@@ -136,6 +142,8 @@ def _settings(opts: dict[str, Any]) -> dict[str, Any]:
         "solver": (opts["solver"] or DEFAULT_SOLVER).upper(),
         "margin": DEFAULT_MARGIN if opts["margin"] is None else opts["margin"],
         "gamma": opts["gamma"],
+        "time_limit": opts["time_limit"],
+        "conservatism": not opts["no_conservatism"],
     }
 
 
@@ -157,8 +165,9 @@ def _item(
     except DelaysynError as err:
         raise err.with_context(file=path) from None
     mode = opts["mode"] or section.get("mode") or "analyse"
-    if mode == "synthesise" and opts["gamma"] is not None:
-        raise DelaysynError("goes with --mode analyse (synthesis uses the file's supply)", field="--gamma")
+    for key in ("gamma", "time_limit"):
+        if mode == "synthesise" and opts[key] is not None:
+            raise DelaysynError("goes with --mode analyse only", field="--" + key.replace("_", "-"))
     item = {"path": path, "problem": pb, "text": text, "mode": mode}
     if search == "max_r2":
         item["at"] = sw.parse_values(opts["r1"], "--r1") if opts["r1"] is not None else (pb.r1,)
@@ -280,7 +289,8 @@ def _row_text(rec: dict[str, Any]) -> str:
     gamma = f" gamma {_fmt(rec.get('gamma'))}" if rec.get("gamma") is not None else ""
     secs = rec.get("total_time_s")
     took = f" ({secs:.2f} s)" if isinstance(secs, float) else ""
-    msg = f": {rec['message'][:80]}" if rec.get("status") == "solver_error" and rec.get("message") else ""
+    failed = rec.get("status") in ("solver_error", "timeout")
+    msg = f": {rec['message'][:80]}" if failed and rec.get("message") else ""
     return f"{rec['problem']} [{rec['r1']:g}, {rec['r2']:g}] {rec['status']}{gamma}{took}{msg}"
 
 
