@@ -17,10 +17,16 @@ from delaysyn.model import Decomposition, Problem
 from delaysyn.results import AnalysisResult
 
 
-def _check_gain(problem: Problem, K: Any) -> np.ndarray:
+def check_gain(problem: Problem, K: Any) -> np.ndarray:
+    """The gain K as a finite (p x n) array; None means the problem's own ``controller.K``.
+
+    A 0 x n gain (no input) may arrive as ``[]`` from JSON; it is accepted as such.
+    """
     if K is None:
         return np.asarray(problem.K, dtype=float)
     K = np.atleast_2d(np.asarray(K, dtype=float))
+    if K.size == 0 and problem.p == 0:
+        K = np.zeros((0, problem.n))
     if K.shape != (problem.p, problem.n):
         raise DelaysynError(
             f"has shape {K.shape[0]} x {K.shape[1]}, expected {problem.p} x {problem.n} (p x n)",
@@ -91,7 +97,7 @@ def analyse(
     timing: dict[str, float] = {}
     r1 = problem.r1 if r1 is None else float(r1)
     r2 = problem.r2 if r2 is None else float(r2)
-    K = _check_gain(problem, K)
+    K = check_gain(problem, K)
     solver = (solver or sdp.DEFAULT_SOLVER).upper()
     margin = sdp.DEFAULT_MARGIN if margin is None else float(margin)
     if gamma is None and problem.supply.kind == "l2_gain":

@@ -225,11 +225,9 @@ def verify(
     r2 = problem.r2 if r2 is None else float(r2)
     if not (0 <= r1 <= r2 and r2 > 0 and math.isfinite(r2)):
         raise DelaysynError(f"need 0 <= r1 <= r2 and r2 > 0, got r1 = {r1}, r2 = {r2}", field="delay")
-    K = problem.K if K is None else np.atleast_2d(np.asarray(K, dtype=float))
-    if K.size == 0 and problem.p == 0:  # JSON writes a 0 x n gain as []
-        K = np.zeros((0, problem.n))
-    if K.shape != (problem.p, problem.n):
-        raise DelaysynError(f"has shape {K.shape}, expected {(problem.p, problem.n)} (p x n)", field="K")
+    from delaysyn.analysis import check_gain
+
+    K = check_gain(problem, K)  # JSON writes a 0 x n gain as []
     t0 = time.perf_counter()
     grid = [check_delay(problem, K, r, r1, degree) for r in delay_grid(r1, r2, points)]
     t1 = time.perf_counter()
