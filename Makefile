@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 
-.PHONY: install test lint bench fuzz clean
+.PHONY: install test lint bench bench-solvers bench-scaling reference fuzz clean
 
 install:
 	$(PYTHON) -m venv $(VENV)
@@ -19,10 +19,24 @@ lint:
 bench:
 	$(BIN)/python bench/analyse.py
 
+# Every installed SDP solver on Tables 1-2 and Example 4.2 (bench/results/solvers.json).
+bench-solvers:
+	$(BIN)/python bench/solvers.py
+
+# Theorem 1 time against n and kappa (bench/results/scaling.json, docs/scaling.png).
+bench-scaling:
+	$(BIN)/python bench/scaling.py
+
+# High-precision reference gammas (SDPA-GMP) in a virtual environment of their own.
+reference:
+	$(PYTHON) -m venv .venv-gmp
+	.venv-gmp/bin/python -m pip install -e . sdpa-multiprecision
+	.venv-gmp/bin/python bench/reference_gmp.py
+
 # Long fuzzing campaign of the load path (YAML -> Problem -> Decomposition); figures in README.
 FUZZ_EXAMPLES ?= 10000
 fuzz:
 	FUZZ_EXAMPLES=$(FUZZ_EXAMPLES) $(BIN)/python tests/fuzz_front_door.py
 
 clean:
-	rm -rf $(VENV) build dist *.egg-info .pytest_cache .ruff_cache
+	rm -rf $(VENV) .venv-gmp build dist *.egg-info .pytest_cache .ruff_cache

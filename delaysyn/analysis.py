@@ -62,7 +62,11 @@ def analyse(
     K
         The state-feedback gain (p x n); default the problem's ``controller.K``.
     solver, margin
-        The SDP solver (default Clarabel) and the margin of the strict LMIs.
+        The SDP solver and the margin of the strict LMIs.  The default ``AUTO`` is
+        delaysyn's interior-point method (:mod:`delaysyn.ipm`), its result accepted
+        only when certified with a duality gap of at most ``sdp.ACCEPT_GAP``, else
+        Clarabel (:func:`delaysyn.sdp.solver_chain`); ``IPM`` or a cvxpy solver
+        name forces one.
     gamma
         For an L2-gain supply: check this level instead of minimising gamma.
     decomposition
@@ -90,6 +94,7 @@ def analyse(
     """
     from delaysyn import certificate, sdp
     from delaysyn.decomposition import decompose
+    from delaysyn.lmi import affine
     from delaysyn.lmi import theorem1 as th1
     from delaysyn.lmi.closed_loop import closed_loop
     from delaysyn.lmi.supply import supply_matrices
@@ -114,7 +119,6 @@ def analyse(
         raise err.with_context(file=problem.file) from None
     lay = cl.layout
     m_eff = problem.m if lay.dim("w") else 0
-    import cvxpy as cp
 
     minimise = problem.supply.kind == "l2_gain" and gamma is None and m_eff > 0
     fixed_mu = None if gamma is None else float(gamma) ** 2
@@ -125,40 +129,92 @@ def analyse(
         Jn = supply_matrices(problem.supply, m_eff, lay.dim("w"), mu_v)
         return th1.conditions(cl, K, th1.variables_from(vals), Jn)
 
-    # A solver's point can violate a constraint by its feasibility tolerance, which for badly scaled
-    # problems can exceed the margin: the certificate then fails, and the SDP is solved again with a
-    # margin 100 times larger (gamma can then move by up to ~1e-3: the result says which was used).
-    cert, outcome, status, used_margin = None, None, "solver_error", margin
-    for used_margin in (margin, 100 * margin):
+    def solve_with(name: str, used_margin: float, t_build: float, limit: float | None) -> sdp.SolveOutcome:
+        if name == sdp.IPM:  # the direct path: builders on Affine unknowns -> delaysyn.ipm
+            shapes = {k: ((r, c), sym) for k, (r, c, sym) in th1.variable_shapes(cl).items()}
+            if minimise:
+                shapes["mu"] = ((), False)
+            V, U = affine.variables(shapes)
+            J = supply_matrices(problem.supply, m_eff, lay.dim("w"), V["mu"] if minimise else fixed_mu)
+            conds = th1.conditions(cl, K, th1.variables_from(V), J)
+            return sdp.solve_affine(
+                conds,
+                U,
+                "mu" if minimise else None,
+                margin=used_margin,
+                build_start=t_build,
+                time_limit=limit,
+            )
+        import cvxpy as cp
+
         V = th1.make_cvx_variables(cl)
         mu = cp.Variable(name="mu") if minimise else fixed_mu
         J = supply_matrices(problem.supply, m_eff, lay.dim("w"), mu)
         conds = th1.conditions(cl, K, th1.variables_from(V), J)
         variables = {**V, "mu": mu} if minimise else V
-        outcome = sdp.solve(
-            variables,
-            conds,
-            mu if minimise else None,
-            margin=used_margin,
-            solver=solver,
-            build_start=t,
-            time_limit=time_limit,
+        return sdp.solve(
+            variables, conds, mu if minimise else None, margin=used_margin, solver=name,
+            build_start=t_build, time_limit=limit,
         )
-        timing["build"] = timing.get("build", 0.0) + outcome.build_time
-        timing["solve"] = timing.get("solve", 0.0) + outcome.solve_time
-        t = time.perf_counter()
-        status = {
-            "infeasible": "infeasible",
-            "infeasible_inaccurate": "infeasible",
-            "user_limit": "timeout" if time_limit is not None else "solver_error",
-        }.get(outcome.status, "solver_error")
-        if outcome.values:
-            cert = certificate.check(build, outcome.values)
-            status = "certified" if cert.ok else "unverified"
-        timing["verify"] = timing.get("verify", 0.0) + time.perf_counter() - t
-        if status != "unverified" or time_limit is not None:
+
+    # The solver chain (sdp.solver_chain): with AUTO, delaysyn's own IPM first; its result is
+    # accepted only when certified and (for a minimised gamma) its duality gap is at most
+    # sdp.ACCEPT_GAP, otherwise the robust path solves it again.  For each solver, a point that
+    # violates a constraint by more than the margin (certificate fails) is solved again with a
+    # margin 100 times larger (gamma can then move by up to ~1e-3: the result says which was used).
+    chain = sdp.solver_chain(solver)
+    tried: list[dict[str, Any]] = []
+    chosen = None  # (status, outcome, cert, margin)
+    kept = None  # a certified but possibly inaccurate fast-path result, used if nothing better comes
+    kept_infeasible = None  # the fast path's infeasibility verdict, used if the robust path fails
+    t_start = time.perf_counter()
+    for i_solver, name in enumerate(chain):
+        last = i_solver == len(chain) - 1
+        status, cert, accurate, used_margin = "timeout", None, False, margin
+        outcome = sdp.SolveOutcome(solver=name, status="user_limit", message="no time left")
+        for used_margin in (margin, 100 * margin):
+            limit = None if time_limit is None else time_limit - (time.perf_counter() - t_start)
+            if limit is not None and limit <= 0:
+                break
+            outcome = solve_with(name, used_margin, t, limit)
+            timing["build"] = timing.get("build", 0.0) + outcome.build_time
+            timing["solve"] = timing.get("solve", 0.0) + outcome.solve_time
+            t = time.perf_counter()
+            status = {
+                "infeasible": "infeasible",
+                "infeasible_inaccurate": "infeasible",
+                "user_limit": "timeout" if time_limit is not None else "solver_error",
+            }.get(outcome.status, "solver_error")
+            cert = None
+            if outcome.values:
+                cert = certificate.check(build, outcome.values)
+                status = "certified" if cert.ok else "unverified"
+            timing["verify"] = timing.get("verify", 0.0) + time.perf_counter() - t
+            gap_ok = outcome.gap is not None and outcome.gap <= sdp.ACCEPT_GAP
+            accurate = not (minimise and name == sdp.IPM) or gap_ok
+            verdict = status if (status != "certified" or accurate) else "certified_inaccurate"
+            tried.append({
+                "name": name, "status": outcome.status, "verdict": verdict, "margin": used_margin,
+                "gap": outcome.gap, "iterations": outcome.iterations, "solve_time": outcome.solve_time,
+            })
+            t = time.perf_counter()
+            if status != "unverified" or time_limit is not None:
+                break
+        if status == "certified" and not accurate and kept is None:
+            kept = (status, outcome, cert, used_margin)
+        if status == "infeasible" and not last and kept_infeasible is None:
+            kept_infeasible = (status, outcome, cert, used_margin)  # a Farkas direction (delaysyn.ipm)
+        if (status == "certified" and accurate) or status == "timeout" or last:
+            chosen = (status, outcome, cert, used_margin)
             break
-        t = time.perf_counter()
+    if chosen is None:  # pragma: no cover - the last solver always chooses
+        chosen = (status, outcome, cert, used_margin)
+    status, outcome, cert, used_margin = chosen
+    if status != "certified" and kept is not None:
+        status, outcome, cert, used_margin = kept  # a valid certificate beats a failed robust solve
+    elif status in ("solver_error", "unverified") and kept_infeasible is not None:
+        status, outcome, cert, used_margin = kept_infeasible  # the robust path could not confirm or refute
+    fallback_used = outcome.solver != chain[0]
 
     hint = _hint(problem, r1, r2) if status in ("solver_error", "unverified") else ""
 
@@ -214,7 +270,9 @@ def analyse(
             "solver_time": outcome.solver_time,
             "message": outcome.message,
             "hint": hint,
-
+            "gap": outcome.gap,
+            "fallback_used": fallback_used,
+            "tried": tried,
         },
         timing=timing,
         values=outcome.values,

@@ -18,7 +18,39 @@ import numpy as np
 
 #: Default margin for strict LMIs (absolute, on the normalised problem: J1 = -I).
 DEFAULT_MARGIN = 1e-7
-DEFAULT_SOLVER = "CLARABEL"
+#: ``AUTO``: delaysyn's own interior-point method (:mod:`delaysyn.ipm`) first, accepted
+#: only when its certificate holds and its duality gap is small; otherwise the robust
+#: path (MOSEK when cvxpy has it, then Clarabel).  See :func:`solver_chain`.
+DEFAULT_SOLVER = "AUTO"
+#: The solver of the robust path, and the one ``--solver`` names that are not ``AUTO`` or ``IPM`` go to.
+ROBUST_SOLVER = "CLARABEL"
+#: Our own solver's name (``--solver IPM``: the fast path alone, no fallback).
+IPM = "IPM"
+#: The fast path's result is accepted when its estimated relative duality gap is at most this.
+ACCEPT_GAP = 1e-6
+#: Settings of delaysyn.ipm for the direct path (None: ``delaysyn.ipm.Options()``).
+IPM_OPTIONS: Any = None
+
+
+def solver_chain(name: str | None) -> list[str]:
+    """The solvers tried in turn for ``--solver name``.
+
+    ``AUTO`` (the default) is ``[IPM, MOSEK, CLARABEL]``, MOSEK only when cvxpy
+    lists it as installed (a MOSEK without a licence fails and the chain goes
+    on).  Any other name forces that one solver.
+    """
+    name = (name or DEFAULT_SOLVER).upper()
+    if name != "AUTO":
+        return [name]
+    chain = [IPM]
+    try:
+        import cvxpy as cp
+
+        if "MOSEK" in cp.installed_solvers():
+            chain.append("MOSEK")
+    except ImportError:  # pragma: no cover - cvxpy is a dependency
+        pass
+    return [*chain, ROBUST_SOLVER]
 
 
 @dataclass
@@ -37,6 +69,7 @@ class SolveOutcome:
     lmi_sizes: dict[str, int] = field(default_factory=dict)
     attempts: int = 1
     solver_time: float | None = None  # the solver's own time (without cvxpy's compilation)
+    gap: float | None = None  # estimated relative duality gap (our IPM only)
 
 
 def solver_attempts(name: str) -> list[dict[str, Any]]:
@@ -74,7 +107,7 @@ def solve(
     objective: Any = None,
     *,
     margin: float = DEFAULT_MARGIN,
-    solver: str = DEFAULT_SOLVER,
+    solver: str = ROBUST_SOLVER,
     extra_constraints: list[Any] | None = None,
     build_start: float | None = None,
     time_limit: float | None = None,
@@ -110,6 +143,8 @@ def solve(
     n_vars = int(sum(_free_entries(v) for v in variables.values()))
     build_time = time.perf_counter() - t0
     name = solver.upper()
+    if name in ("AUTO", IPM):  # the cvxpy path: AUTO's robust solver
+        name = ROBUST_SOLVER
     t1 = time.perf_counter()
     status, message, values, value, iterations, attempts = "solver_error", "", {}, None, None, 0
     own = None
@@ -154,6 +189,132 @@ def solve(
         attempts=attempts,
         solver_time=own,
     )
+
+
+def solve_affine(
+    conditions: dict[str, tuple[Any, int]],
+    unknowns: Any,
+    objective: str | None = None,
+    *,
+    margin: float = DEFAULT_MARGIN,
+    build_start: float | None = None,
+    time_limit: float | None = None,
+    options: Any = None,
+) -> SolveOutcome:
+    """The direct path: conditions on :class:`delaysyn.lmi.affine.Affine` -> :func:`delaysyn.ipm.solve_lmi`.
+
+    ``sign * M >= margin I`` becomes the block ``sign * M(x) - margin I >= 0`` of
+    ``F0 + sum_k x_k F_k >= 0``; ``objective`` names the scalar unknown to minimise
+    (``"mu"``), or None for a feasibility problem.  ``SolveOutcome.gap`` is the
+    solver's estimated relative duality gap (``inf`` when it has no dual bound).
+    """
+    from delaysyn import ipm
+
+    t0 = build_start if build_start is not None else time.perf_counter()
+    F0, F, sizes = [], [], {}
+    for name, (M, sign) in conditions.items():
+        k = M.shape[0]
+        sizes[name] = k
+        if k == 0:
+            continue
+        C = sign * M.coeffs
+        F0.append(C[0] - margin * np.eye(k))
+        F.append(C[1:])
+    c = np.zeros(unknowns.count)
+    if isinstance(objective, str):
+        c[unknowns.offsets[objective]] = 1.0
+    elif objective is not None:  # an affine scalar: its constant does not move the minimiser
+        c = np.asarray(objective.coeffs[1:], dtype=float).reshape(unknowns.count)
+    build_time = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    opts = options or IPM_OPTIONS or ipm.Options()
+    if time_limit is not None:
+        opts = ipm.Options(**{**vars(opts), "time_limit": time_limit})
+    try:
+        res = ipm.solve_lmi(c, F0, F, opts)
+    except (np.linalg.LinAlgError, ValueError, FloatingPointError) as exc:  # pragma: no cover
+        return SolveOutcome(
+            solver=IPM, status="solver_error", message=str(exc).splitlines()[0],
+            build_time=build_time, solve_time=time.perf_counter() - t1,
+            n_vars=unknowns.count, lmi_sizes=sizes,
+        )
+    values = unknowns.values(res.x) if res.feasible else {}  # no point to check otherwise
+    return SolveOutcome(
+        solver=IPM,
+        status=res.status,
+        values=values,
+        objective=res.primal if objective is not None and res.feasible else None,
+        iterations=res.iterations,
+        solve_time=time.perf_counter() - t1,
+        build_time=build_time,
+        message=res.message,
+        n_vars=unknowns.count,
+        lmi_sizes=sizes,
+        attempts=1,
+        solver_time=res.time,
+        gap=res.gap,
+    )
+
+
+def solve_chain(
+    shapes: dict[str, tuple[tuple[int, ...], bool]],
+    make: Any,
+    *,
+    check: Any,
+    solver: str | None = None,
+    margin: float = DEFAULT_MARGIN,
+    build_start: float | None = None,
+) -> tuple[SolveOutcome, list[dict[str, Any]]]:
+    """Solve ``make(variables)`` along :func:`solver_chain` and return the first accepted outcome.
+
+    Parameters
+    ----------
+    shapes
+        Variable name -> (shape, symmetric); ``()`` is a scalar.
+    make
+        ``variables -> (conditions, objective, extra)``: the conditions ``{name: (M, sign)}``,
+        an objective expression or None, and, for the cvxpy path only, extra cvxpy
+        constraints (the direct path gets them as conditions from ``make``; ``make``
+        is told which path it builds for by the type of the variables,
+        :func:`delaysyn.lmi.algebra.is_affine`).
+    check
+        ``values -> bool``: the caller's certificate.  The direct path's result is accepted
+        when ``check`` holds (its gap is not required: these are steps of a synthesis,
+        each re-analysed in the end); otherwise the next solver of the chain runs.
+
+    Returns
+    -------
+    (outcome, tried)
+        The accepted (or last) outcome, and one row per solver tried.
+    """
+    from delaysyn.lmi import affine
+
+    tried: list[dict[str, Any]] = []
+    chain = solver_chain(solver)
+    out = SolveOutcome(solver=chain[0], status="solver_error")
+    for name in chain:
+        t0 = time.perf_counter() if build_start is None else build_start
+        build_start = None
+        if name == IPM:
+            V, U = affine.variables(shapes)
+            conds, objective, _ = make(V)
+            out = solve_affine(conds, U, objective, margin=margin, build_start=t0)
+        else:
+            import cvxpy as cp
+
+            V = {
+                k: cp.Variable(shape, symmetric=sym, name=k) if shape else cp.Variable(name=k)
+                for k, (shape, sym) in shapes.items()
+            }
+            conds, objective, extra = make(V)
+            out = solve(
+                V, conds, objective, margin=margin, solver=name, build_start=t0, extra_constraints=extra
+            )
+        ok = bool(out.values) and bool(check(out.values))
+        tried.append({"name": name, "status": out.status, "accepted": ok, "solve_time": out.solve_time})
+        if ok or out.status == "infeasible" and name != IPM:
+            break
+    return out, tried
 
 
 def _free_entries(v: Any) -> int:

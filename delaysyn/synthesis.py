@@ -143,33 +143,41 @@ def solve_theorem2(
     cl: Any, J_of: Callable[[Any], Any], alpha: np.ndarray, minimise: bool, *, solver: str, margin: float
 ) -> dict[str, Any]:
     """Theorem 2 (47)-(49) at ``alpha``, verified; returns {status, K, gamma_theorem2, values, solve_time}."""
-    import cvxpy as cp
-
     from delaysyn import certificate, sdp
     from delaysyn.lmi import theorem1 as th1
     from delaysyn.lmi import theorem2 as th2
 
     t0 = time.perf_counter()
-    V = th2.make_cvx_variables(cl)
-    mu = cp.Variable(name="mu") if minimise else None
-    conds = th2.conditions(cl, th1.variables_from(V), V["X"], V.get("V"), J_of(mu), alpha)
-    variables = {**V, **({"mu": mu} if minimise else {})}
-    out = sdp.solve(variables, conds, mu if minimise else None, margin=margin, solver=solver, build_start=t0)
-    res: dict[str, Any] = {
-        "status": {"infeasible": "infeasible"}.get(out.status, "solver_error"),
-        "K": None,
-        "gamma_theorem2": None,
-        "values": {},
-        "solve_time": out.solve_time,
-        "solver_status": out.status,
-    }
-    if not out.values:
-        return res
 
     def build(vals: dict[str, Any]) -> dict[str, tuple[Any, int]]:
         mu_v = float(vals["mu"]) if minimise else None
         return th2.conditions(cl, th1.variables_from(vals), vals["X"], vals.get("V"), J_of(mu_v), alpha)
 
+    def make(V: dict[str, Any]) -> tuple[dict[str, tuple[Any, int]], Any, None]:
+        mu = V.get("mu")
+        conds = th2.conditions(cl, th1.variables_from(V), V["X"], V.get("V"), J_of(mu), alpha)
+        return conds, mu, None
+
+    out, tried = sdp.solve_chain(
+        th2.variable_shapes(cl, minimise),
+        make,
+        check=lambda vals: certificate.check(build, vals).ok,
+        solver=solver,
+        margin=margin,
+        build_start=t0,
+    )
+    res: dict[str, Any] = {
+        "status": {"infeasible": "infeasible"}.get(out.status, "solver_error"),
+        "K": None,
+        "gamma_theorem2": None,
+        "values": {},
+        "solve_time": sum(t["solve_time"] for t in tried),
+        "solver_status": out.status,
+    }
+    res["solver"] = out.solver
+    res["tried"] = tried
+    if not out.values:
+        return res
     cert = certificate.check(build, out.values)
     res["status"] = "certified" if cert.ok else "unverified"
     res["values"] = out.values

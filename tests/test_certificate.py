@@ -32,17 +32,18 @@ def test_handmade_basis_reproduces_table_2(solved) -> None:
     ],
     ids=["P negated", "gamma halved", "R1 indefinite", "NaN"],
 )
-def test_corrupted_solution_is_unverified(solved, monkeypatch, corrupt) -> None:
+@pytest.mark.parametrize("path, solver", [("solve", "CLARABEL"), ("solve_affine", "IPM")])
+def test_corrupted_solution_is_unverified(solved, monkeypatch, corrupt, path, solver) -> None:
     pb, dec, good = solved
-    real = sdp.solve
+    real = getattr(sdp, path)
 
     def broken_solver(*args, **kwargs):
         out = real(*args, **kwargs)
         out.values = corrupt(out.values)
         return out
 
-    monkeypatch.setattr(sdp, "solve", broken_solver)
-    res = analysis.analyse(pb, decomposition=dec)
+    monkeypatch.setattr(sdp, path, broken_solver)
+    res = analysis.analyse(pb, decomposition=dec, solver=solver)
     assert res.solver["status"] == "optimal"  # the solver was happy ...
     assert res.status == "unverified"  # ... the certificate is not
     assert min(res.margins.values()) <= 0 or any(np.isnan(list(res.margins.values())))

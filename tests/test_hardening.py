@@ -79,7 +79,12 @@ def analyse_text(text: str, **kw):
 
 
 def test_very_short_interval_says_what_to_do() -> None:
+    # Clarabel fails here; delaysyn.ipm (the default path) certifies it, at least the constant-delay gain
     res = analyse_text(BASE.format(r1=0.5, r2=0.500001, A2=MILD))
+    const = analyse_text(BASE.format(r1=0.5, r2=0.5, A2=MILD))
+    assert res.status == const.status == "certified" and res.solver["name"] == "IPM"
+    assert res.gamma >= const.gamma * (1 - 1e-6)
+    res = analyse_text(BASE.format(r1=0.5, r2=0.500001, A2=MILD), solver="CLARABEL")
     assert res.status == "solver_error"
     assert res.gamma is None
     assert res.solver["hint"].startswith("the far segment is very short (r2 - r1 = 1.0e-06)")
@@ -139,7 +144,7 @@ def test_a_solver_that_raises_is_a_solver_error(monkeypatch) -> None:
         raise cp.error.SolverError("deliberately broken solver")
 
     monkeypatch.setattr(cp.Problem, "solve", broken)
-    res = analyse_text(BASE.format(r1=0.2, r2=0.6, A2=MILD))
+    res = analyse_text(BASE.format(r1=0.2, r2=0.6, A2=MILD), solver="CLARABEL")
     assert res.status == "solver_error"
     assert res.solver["message"] == "deliberately broken solver"
     assert res.solver["attempts"] == len(sdp.solver_attempts("CLARABEL"))
@@ -154,13 +159,15 @@ def test_a_solver_that_returns_garbage_is_unverified(monkeypatch) -> None:
         return out
 
     monkeypatch.setattr(sdp, "solve", garbage)
-    res = analyse_text(BASE.format(r1=0.2, r2=0.6, A2=MILD))
+    res = analyse_text(BASE.format(r1=0.2, r2=0.6, A2=MILD), solver="CLARABEL")
     assert res.status == "unverified" and res.gamma is None
 
 
 def test_time_limit_gives_timeout() -> None:
     pb = delaysyn.load_problem(Path(__file__).resolve().parents[1] / "problems" / "example_4_1.yaml")
-    res = delaysyn.analyse(pb, time_limit=0.3)  # a full solve takes ~4 s
+    res = delaysyn.analyse(pb, time_limit=0.02)  # a full solve takes ~0.5 s (IPM), ~5 s (Clarabel)
     assert res.status == "timeout"
     assert res.gamma is None and res.solver["status"] == "user_limit"
     jsonschema.validate(res.to_dict(), SCHEMA)
+    res = delaysyn.analyse(pb, time_limit=0.3, solver="CLARABEL")
+    assert res.status == "timeout" and res.solver["name"] == "CLARABEL"

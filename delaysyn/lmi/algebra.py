@@ -12,24 +12,36 @@ from typing import Any
 
 import numpy as np
 
+from delaysyn.lmi import affine
+from delaysyn.lmi.affine import is_affine
 
-def is_symbolic(x: Any) -> bool:
+
+def is_cvxpy(x: Any) -> bool:
     """True for a cvxpy expression (checked without importing cvxpy)."""
     return type(x).__module__.startswith("cvxpy")
 
 
+def is_symbolic(x: Any) -> bool:
+    """True for an expression in unknowns: cvxpy, or :class:`delaysyn.lmi.affine.Affine`."""
+    return is_cvxpy(x) or is_affine(x)
+
+
 def bmat(rows: Sequence[Sequence[Any]]) -> Any:
-    """``np.block`` for numbers, ``cvxpy.bmat`` as soon as one block is symbolic."""
-    if any(is_symbolic(b) for row in rows for b in row):
+    """``np.block`` for numbers, ``cvxpy.bmat`` or the affine stack as soon as one block is symbolic."""
+    if any(is_cvxpy(b) for row in rows for b in row):
         import cvxpy as cp
 
         return cp.bmat([list(r) for r in rows])
+    if any(is_affine(b) for row in rows for b in row):
+        return affine.bmat([list(r) for r in rows])
     return np.block([[np.asarray(b, dtype=float) for b in row] for row in rows])
 
 
 def kron(A: np.ndarray, X: Any) -> Any:
     """``A kron X`` with a constant ``A`` and a numeric or symbolic ``X``."""
-    if is_symbolic(X):
+    if is_affine(X):
+        return affine.kron(A, X)
+    if is_cvxpy(X):
         import cvxpy as cp
 
         if X.shape == (0, 0) or A.size == 0:

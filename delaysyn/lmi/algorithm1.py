@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from delaysyn.lmi import theorem1 as th1
-from delaysyn.lmi.algebra import bmat, sy, sym
+from delaysyn.lmi.algebra import bmat, is_affine, sy, sym
 from delaysyn.lmi.closed_loop import ClosedLoop
 from delaysyn.lmi.supply import SupplyMatrices
 from delaysyn.lmi.theorem2 import bold_P, fixed_rows, pad_output, positivity_conditions
@@ -105,7 +105,7 @@ class Settings:
     gamma_tol: float = 1e-4
     w_gamma: float = 1.0
     margin: float = 1e-7
-    solver: str = "CLARABEL"
+    solver: str = "AUTO"
 
 
 @dataclass
@@ -124,41 +124,61 @@ def _square_cone(t: Any, D: Any) -> Any:
     return cp.SOC(t + 1, cp.hstack([cp.reshape(t - 1, (1,), order="F"), 2 * cp.vec(D, order="F")]))
 
 
+def _regulariser(t: Any, D: Any) -> tuple[str, Any]:
+    """``||D||_F^2 <= t``: a second-order cone for cvxpy, else the LMI ``[[I, vec D], [vec D', t]] >= 0``."""
+    if is_affine(D):
+        d = D.reshape(-1, 1)
+        k = d.shape[0]
+        return "cone", bmat([[np.eye(k), d], [d.T, t.reshape(1, 1)]])
+    return "soc", _square_cone(t, D)
+
+
 def _one_step(
     cl: ClosedLoop,
     J_of: Callable[[Any], SupplyMatrices],
     prev: Point,
     minimise: bool,
     s: Settings,
+    check: Callable[[dict[str, Any]], bool],
 ) -> tuple[Any, dict[str, Any]]:
-    """Solve one convex step (71) around ``prev``; returns (outcome, Theorem-1 values incl. K)."""
-    import cvxpy as cp
+    """Solve one convex step (71) around ``prev``; returns (outcome, Theorem-1 values incl. K).
 
+    Solved along :func:`delaysyn.sdp.solve_chain` (delaysyn.ipm first with the default
+    ``AUTO``); a step is accepted when ``check`` (the Theorem 1 certificate at the
+    step's own K) holds.
+    """
     from delaysyn import sdp
 
     t0 = time.perf_counter()
-    V = th1.make_cvx_variables(cl)
     p, n = cl.problem.p, cl.n
-    K = cp.Variable((p, n), name="K")
-    Z = cp.Variable((n, n), symmetric=True, name="Z")
-    mu = cp.Variable(name="mu") if minimise else None
-    J = J_of(mu)
-    v = th1.variables_from(V)
-    conds = positivity_conditions(cl, v)
-    conds["(71)"] = (lmi_71(cl, v, K, Z, J, prev.values["P"], prev.K), -1)
-    H, H_prev = V["P"][:n, :], prev.values["P"][:n, :]
-    # ||D||_F^2 <= t as the cone ||[t - 1; 2 vec D]|| <= t + 1: better conditioned for Clarabel
-    # than a quadratic objective (measured: 25 instead of 83 interior-point iterations).
-    tH, tK = cp.Variable(name="tH"), cp.Variable(name="tK")
-    extra = [_square_cone(tH, H - H_prev), _square_cone(tK, K - prev.K)]
-    objective = s.rho1 * tH + s.rho2 * tK
+    shapes: dict[str, tuple[tuple[int, ...], bool]] = {
+        k: ((r, c), sym_) for k, (r, c, sym_) in th1.variable_shapes(cl).items()
+    }
+    shapes.update(K=((p, n), False), Z=((n, n), True), tH=((), False), tK=((), False))
     if minimise:
-        mu_prev = float(prev.values["mu"])
-        objective = objective + s.w_gamma * mu / max(mu_prev, 1e-300)
-    variables = {**V, "K": K, "Z": Z, **({"mu": mu} if minimise else {})}
-    out = sdp.solve(
-        variables, conds, objective, margin=s.margin, solver=s.solver, build_start=t0, extra_constraints=extra
-    )
+        shapes["mu"] = ((), False)
+    H_prev = prev.values["P"][:n, :]
+
+    def make(V: dict[str, Any]) -> tuple[dict[str, tuple[Any, int]], Any, list[Any]]:
+        v = th1.variables_from(V)
+        conds = positivity_conditions(cl, v)
+        conds["(71)"] = (lmi_71(cl, v, V["K"], V["Z"], J_of(V.get("mu")), prev.values["P"], prev.K), -1)
+        # ||D||_F^2 <= t as the cone ||[t - 1; 2 vec D]|| <= t + 1: better conditioned for Clarabel
+        # than a quadratic objective (measured: 25 instead of 83 interior-point iterations).
+        extra = []
+        for name, t, D in (("tH", V["tH"], V["P"][:n, :] - H_prev), ("tK", V["tK"], V["K"] - prev.K)):
+            kind, c = _regulariser(t, D)
+            if kind == "cone":
+                conds[f"||{name[1:]} - {name[1:]}~||^2 <= {name}"] = (c, +1)
+            else:
+                extra.append(c)
+        objective = s.rho1 * V["tH"] + s.rho2 * V["tK"]
+        if minimise:
+            mu_prev = float(prev.values["mu"])
+            objective = objective + s.w_gamma * V["mu"] / max(mu_prev, 1e-300)
+        return conds, objective, extra
+
+    out, _ = sdp.solve_chain(shapes, make, check=check, solver=s.solver, margin=s.margin, build_start=t0)
     return out, out.values
 
 
@@ -199,8 +219,17 @@ def run(
 
     best, prev = start, start
     result = Run(best=start)
+    def step_certified(vals: dict[str, Any]) -> bool:
+        K = np.atleast_2d(vals["K"]).reshape(cl.problem.p, cl.n)
+
+        def build(values: dict[str, Any]) -> dict[str, tuple[Any, int]]:
+            mu_v = float(values["mu"]) if minimise else None
+            return th1.conditions(cl, K, th1.variables_from(values), J_of(mu_v))
+
+        return certificate.check(build, {k: vals[k] for k in (*TH1_NAMES, "mu") if k in vals}).ok
+
     for it in range(1, settings.iterations + 1):
-        out, vals = _one_step(cl, J_of, prev, minimise, settings)
+        out, vals = _one_step(cl, J_of, prev, minimise, settings, step_certified)
         row: dict[str, Any] = {
             "iteration": it,
             "gamma": None,

@@ -200,6 +200,17 @@ def conditions(
     return out
 
 
+def variable_shapes(cl: ClosedLoop, minimise: bool) -> dict[str, tuple[tuple[int, ...], bool]]:
+    """Name -> (shape, symmetric) of Theorem 2's unknowns: the primed Theorem 1 matrices, X, V (and mu)."""
+    out = {k: ((r, c), s) for k, (r, c, s) in th1.variable_shapes(cl).items()}
+    out["X"] = ((cl.n, cl.n), True)
+    if cl.problem.p:
+        out["V"] = ((cl.problem.p, cl.n), False)
+    if minimise:
+        out["mu"] = ((), False)
+    return out
+
+
 def make_cvx_variables(cl: ClosedLoop) -> dict[str, Any]:
     """The primed Theorem 1 variables plus X (n x n symmetric) and V (p x n)."""
     import cvxpy as cp

@@ -1,0 +1,476 @@
+"""A primal-dual interior-point method for LMI problems with few unknowns.
+
+Solves the block-diagonal LMI problem
+
+    minimise    c' x
+    subject to  S_b = F_b0 + sum_k x_k F_bk  >= 0   for every block b,
+
+and its dual ``max -sum_b <F_b0, Z_b>`` s.t. ``sum_b <F_bk, Z_b> = c_k``, ``Z_b >= 0``,
+with the Nesterov-Todd scaling and Mehrotra's predictor-corrector, from an
+infeasible start (the textbook method of SDPT3 and CVXOPT's ``conelp``;
+Todd, Toh and Tutuncu, SIAM J. Optim. 8 (1998); Vandenberghe, "The CVXOPT
+linear and quadratic cone program solvers", 2010, sections 2-4).
+
+Why delaysyn has its own: Theorem 1 has few scalar unknowns (188 for
+Example 4.1) and one large LMI (47 x 47).  Clarabel factors a dense
+(k(k+1)/2)^2 block for each such cone at every iteration (4-6 s here);
+SDPA forms the small N x N Schur complement (0.4 s) but stops early with a
+Cholesky breakdown and returns gammas up to 7e-4 too large (measured in
+``bench/solvers.py``).  Here the Schur system ``M dx = r`` with
+``M = B B'``, ``B_k = vec(R^-1 F_k R^-T)``, is solved through a QR
+factorisation of ``B'`` instead of a Cholesky factorisation of ``M``: the
+condition number that matters is cond(B), not cond(B)^2, and the method goes
+on converging where a Cholesky factorisation of M breaks down.  Large
+problems (where the QR of the tall ``B'`` costs more than forming ``M``)
+use a Cholesky factorisation with a QR fallback.
+
+The result is never trusted by itself: the caller rebuilds every LMI from
+``x`` (:mod:`delaysyn.certificate`) and falls back to Clarabel when it fails.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import scipy.linalg as sla
+
+
+@dataclass
+class IPMResult:
+    """Outcome of :func:`solve_lmi`."""
+
+    status: str  # "optimal", "optimal_inaccurate", "solver_error"
+    x: np.ndarray
+    primal: float  # c' x
+    dual: float  # -sum <F0, Z>
+    iterations: int
+    gap: float  # relative duality gap |primal - dual| / max(1, |primal|)
+    pres: float  # relative primal residual
+    dres: float  # relative dual residual
+    time: float
+    message: str = ""
+    feasible: bool = False  # x is primal feasible (F(x) >= 0 was met exactly at some iterate)
+    history: list[tuple[float, float, float, float]] | None = None  # (c'x, gap, pres, dres) per iteration
+
+
+@dataclass(frozen=True)
+class Options:
+    max_iter: int = 80
+    tol_gap: float = 1e-9  # relative gap between the best feasible c'x and the best dual bound
+    tol_feas: float = 1e-9
+    tol_inaccurate: float = 1e-6  # below this gap the result is "optimal_inaccurate"
+    tol_dual_bound: float = 1e-5  # dual iterates with a larger relative residual give no bound
+    refine: int = 2  # iterative-refinement steps of each Newton direction
+    exact_slack: bool = True  # S = F(x) as soon as F(x) is positive definite
+    init_s: float = (
+        10.0  # initial slack: least-squares S + (init_s + shift) I  (measured in bench/solvers.py)
+    )
+    init_z: float = 1.0
+    threads_from: float = 2e7  # one BLAS thread below this many entries in the F_k (threads cost more)
+    polish_from: float = 1e-6  # polish the dual once an iteration gains less than this (relative)
+    time_limit: float | None = None  # seconds; then the status is "user_limit"
+    farkas: float = 1e-9  # infeasible when trace-normalised Z has |A*Z| <= farkas * (-<F0, Z>) ...
+    farkas_trace: float = 1e12  # ... and tr Z has grown past this, with no feasible x found
+    stall: int = 4  # stop when the best iterate has not improved for this many iterations
+    step: float = 0.99  # fraction of the distance to the boundary
+    qr_limit: int = 0  # QR of B' up to this many unknowns, else Cholesky of M (faster; as accurate here)
+
+
+def _sym(X: np.ndarray) -> np.ndarray:
+    return (X + np.swapaxes(X, -1, -2)) / 2
+
+
+@dataclass
+class _Newton:
+    """The Newton system of one iteration in the scaled space (R^-1 . R^-T), for any right-hand side."""
+
+    lam: list[np.ndarray]  # the scaled point diag(lam) = R^-1 S R^-T = R' Z R, per block
+    Ft: list[np.ndarray]  # R^-1 F_k R^-T, per block
+    rpt: list[np.ndarray]  # R^-1 rp R^-T, per block
+    tri: list[tuple[np.ndarray, np.ndarray, np.ndarray]]  # svec indices and weights, per block
+    schur: Any  # (r, rd) -> dx solving M dx = B r - rd
+    rd: np.ndarray  # the dual residual c - A*(Z)
+    refine: int
+
+    def direction(self, rc: list[np.ndarray]) -> tuple[np.ndarray, list, list]:
+        """(dx, dS~, dZ~) for the complementarity right-hand side ``lam o (dS~ + dZ~) = rc``."""
+        # Y = dS~ + dZ~ from lam o Y = rc; then  M dx = <F~, Y - rp~> - rd
+        Y = [r * (2 / (lb[:, None] + lb[None, :])) for r, lb in zip(rc, self.lam, strict=True)]
+        rhs = np.concatenate(
+            [(y - r)[iu, ju] * w for y, r, (iu, ju, w) in zip(Y, self.rpt, self.tri, strict=True)]
+        )
+        dx = self.schur(rhs, self.rd)
+        for k in range(self.refine + 1):
+            dSt = [np.tensordot(dx, f, 1) + r for f, r in zip(self.Ft, self.rpt, strict=True)]
+            dZt = [y - s for y, s in zip(Y, dSt, strict=True)]
+            if k == self.refine:
+                break
+            # iterative refinement of the dual equation <F~_k, dZ~> = rd_k
+            z_vec = np.concatenate([z[iu, ju] * w for z, (iu, ju, w) in zip(dZt, self.tri, strict=True)])
+            dx = dx + self.schur(-z_vec, -self.rd)
+        return dx, dSt, dZt
+
+    def step(self, dSt: list, dZt: list) -> float:
+        """The largest step keeping both diag(lam) + a dS~ and diag(lam) + a dZ~ in the cone."""
+        a = np.inf
+        for lb, ds, dz in zip(self.lam, dSt, dZt, strict=True):
+            a = min(a, _max_step(lb, _sym(ds)), _max_step(lb, _sym(dz)))
+        return a
+
+
+def _scale(v: float) -> float:
+    """Denominator of the relative gaps: |v|, floored at 1e-10 (gamma^2 = 1.7e-5 occurs in Example 4.2)."""
+    return max(abs(v), 1e-10)
+
+
+def _congruence_all(Ri: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """``Ri @ F[j] @ Ri.T`` for every slice j, as two large matrix products."""
+    N, k, _ = F.shape
+    T = (Ri @ F.transpose(1, 0, 2).reshape(k, N * k)).reshape(k, N, k).transpose(1, 0, 2)
+    return (T.reshape(N * k, k) @ Ri.T).reshape(N, k, k)
+
+
+def _is_pd(S: np.ndarray) -> bool:
+    try:
+        np.linalg.cholesky(S)
+    except np.linalg.LinAlgError:
+        return False
+    return True
+
+
+def _max_step(L: np.ndarray, D: np.ndarray) -> float:
+    """Largest alpha with diag(L) + alpha D >= 0 (L a positive vector, D symmetric)."""
+    s = 1 / np.sqrt(L)
+    lam = np.linalg.eigvalsh(s[:, None] * D * s[None, :])[0]
+    return np.inf if lam >= 0 else -1.0 / lam
+
+
+def solve_lmi(
+    c: np.ndarray,
+    F0: list[np.ndarray],
+    F: list[np.ndarray],
+    options: Options | None = None,
+) -> IPMResult:
+    """Minimise ``c'x`` subject to ``F0[b] + sum_k x_k F[b][k] >= 0`` for every block ``b``.
+
+    Parameters
+    ----------
+    c
+        The objective, length N.
+    F0
+        The constant term of each block, ``(k_b, k_b)`` symmetric.
+    F
+        The coefficients of each block, ``(N, k_b, k_b)``, each slice symmetric.
+    """
+    opt = options or Options()
+    size = sum(np.size(f) for f in F)
+    if size < opt.threads_from:
+        from delaysyn.verify.blas import single_thread_blas
+
+        with single_thread_blas():
+            return _solve(c, F0, F, opt)
+    return _solve(c, F0, F, opt)
+
+
+def _solve(c: np.ndarray, F0: list[np.ndarray], F: list[np.ndarray], opt: Options) -> IPMResult:
+    t0 = time.perf_counter()
+    c = np.asarray(c, dtype=float)
+    N = c.size
+    F0 = [_sym(np.asarray(f, dtype=float)) for f in F0]
+    F = [_sym(np.asarray(f, dtype=float)) for f in F]
+    # Column scaling: every unknown's coefficient of unit Frobenius norm (x = d * xs).
+    norms = np.sqrt(sum(np.einsum("kij,kij->k", f, f) for f in F))
+    d = 1.0 / np.where(norms > 0, norms, 1.0)
+    F = [f * d[:, None, None] for f in F]
+    cs = c * d
+    nu = sum(f.shape[0] for f in F0)
+    # svec: the upper triangle with off-diagonal weight sqrt(2) keeps <A, B> = svec(A)' svec(B)
+    tri = []
+    for f in F0:
+        iu, ju = np.triu_indices(f.shape[0])
+        tri.append((iu, ju, np.where(iu == ju, 1.0, np.sqrt(2.0))))
+    nF0 = np.sqrt(sum(np.sum(f * f) for f in F0))
+    nc = np.linalg.norm(cs)
+
+    def A(x: np.ndarray) -> list[np.ndarray]:
+        return [np.tensordot(x, f, 1) for f in F]
+
+    def At(Z: list[np.ndarray]) -> np.ndarray:
+        return sum(np.einsum("kij,ij->k", f, z) for f, z in zip(F, Z, strict=True))
+
+    # Initial point (Vandenberghe 2010, section 4): least-squares x and Z, shifted into the cone.
+    B0 = np.hstack([f.reshape(N, -1) for f in F])
+    Q0, R0 = np.linalg.qr(B0.T)
+    f0 = np.concatenate([f.ravel() for f in F0])
+    x = -sla.solve_triangular(R0, Q0.T @ f0)
+    S = [f0b + ab for f0b, ab in zip(F0, A(x), strict=True)]
+    z = Q0 @ sla.solve_triangular(R0, cs, trans="T")
+    Z, o = [], 0
+    for f in F0:
+        k = f.shape[0]
+        Z.append(_sym(z[o : o + k * k].reshape(k, k)))
+        o += k * k
+    shift_s = max(0.0, -min(np.linalg.eigvalsh(s)[0] for s in S))
+    shift_z = max(0.0, -min(np.linalg.eigvalsh(s)[0] for s in Z))
+    S = [s + (opt.init_s + shift_s) * np.eye(s.shape[0]) for s in S]
+    Z = [s + (opt.init_z + shift_z) * np.eye(s.shape[0]) for s in Z]
+
+    history: list[tuple[float, float, float, float]] = []
+    status, message, it = "solver_error", "iteration limit", 0
+    fallback = None  # the best iterate by residuals, if no primal-feasible one is ever found
+    best_p, best_x, best_lower, best_dres, last_gain = np.inf, None, -np.inf, np.inf, 0
+    duals: list[tuple[float, np.ndarray, float]] = []  # (-<F0, Z>, c - A*(Z), relative residual)
+    s_exact = False  # S = F(x) exactly: x is primal feasible
+    for it in range(1, opt.max_iter + 1):
+        rp = [f0b + ab - s for f0b, ab, s in zip(F0, A(x), S, strict=True)]  # F0 + A x - S
+        rd = cs - At(Z)
+        mu = sum(np.sum(s * z) for s, z in zip(S, Z, strict=True)) / nu
+        pobj = float(cs @ x)
+        dobj = -float(sum(np.sum(f * z) for f, z in zip(F0, Z, strict=True)))
+        pres = 0.0 if s_exact else np.sqrt(sum(np.sum(r * r) for r in rp)) / (1 + nF0)
+        dres = np.linalg.norm(rd) / (1 + nc)
+        gap = abs(pobj - dobj) / _scale(pobj)
+        history.append((pobj, gap, pres, dres))
+        score = max(gap, pres, dres)
+        if fallback is None or score < fallback[0]:
+            fallback = (score, x.copy(), pobj, dobj, gap, pres, dres)
+        # Any primal-feasible x is an upper bound (the caller's certificate re-checks it);
+        # a dual Z gives the lower bound -<F0, Z> - |rd' x*| (weak duality), estimated with
+        # the best x in place of x*: every dual candidate is re-scored when the best x changes.
+        if s_exact and not np.any(cs):  # a feasibility problem: any feasible point is the answer
+            best_p, best_x, best_lower = 0.0, x.copy(), 0.0
+            status, message = "optimal", ""
+            break
+        new_dual = dres <= opt.tol_dual_bound
+        if new_dual:
+            duals.append((dobj, rd.copy(), dres))
+        if s_exact and pobj < best_p:
+            if pobj < best_p - 1e-12 * _scale(pobj):
+                last_gain = it
+            step_gain = (best_p - pobj) / _scale(pobj)
+            best_p, best_x = pobj, x.copy()
+            if step_gain < opt.polish_from:
+                # the primal value has settled: try to close the gap from complementarity
+                polished = _dual_polish(cs, F0, F, best_x, opt)
+                if polished is not None:
+                    duals.append(polished)
+                    new_dual = True
+            new_dual = new_dual or bool(duals)
+        if new_dual and best_x is not None:
+            lower, dres_b = _best_bound(duals, best_x)
+            if lower > best_lower + 1e-12 * _scale(lower):
+                last_gain = it
+            best_lower, best_dres = lower, dres_b
+        if np.isfinite(best_p) and (best_p - best_lower) <= opt.tol_gap * _scale(best_p):
+            status, message = "optimal", ""
+            break
+        # Primal infeasibility (Farkas): Z >= 0 with A*(Z) ~ 0 and <F0, Z> < 0 means no x has F(x) >= 0.
+        tz = sum(np.trace(zb) for zb in Z)
+        far_b = -dobj / tz
+        eps_f = np.linalg.norm(cs - rd) / tz
+        # (any x with F(x) >= 0 then has ||x|| >= -far_b / eps_f.  A problem whose solution is merely
+        # large also has a large Z: measured, eps_f / |far_b| = 1e-8 and tr Z = 5e8 at gamma = 1e4,
+        # against 3e-11 and tr Z > 1e12 from iteration ~40 on an infeasible Table-2-like interval)
+        if best_x is None and tz >= opt.farkas_trace and far_b < -1e-9 and eps_f <= opt.farkas * -far_b:
+            status, message = "infeasible", f"Farkas certificate: <F0, Z>/tr Z = {far_b:.2e}"
+            break
+        if opt.time_limit is not None and time.perf_counter() - t0 > opt.time_limit:
+            status, message = "user_limit", "time limit"
+            break
+        if np.isfinite(best_p) and it - last_gain > opt.stall:
+            message = f"no progress in {opt.stall} iterations"
+            break
+        try:
+            # Nesterov-Todd scaling: R^-1 S R^-T = R' Z R = diag(lam) (Vandenberghe 2010, 4.3).
+            Rs, Rinv, lam = [], [], []
+            for s, zb in zip(S, Z, strict=True):
+                Ls = np.linalg.cholesky(s)
+                Lz = np.linalg.cholesky(zb)
+                U, sv, Vt = np.linalg.svd(Lz.T @ Ls)
+                R = Ls @ Vt.T / np.sqrt(sv)[None, :]
+                Rs.append(R)
+                Rinv.append(np.sqrt(sv)[:, None] * (Vt @ np.linalg.inv(Ls)))
+                lam.append(sv)
+        except np.linalg.LinAlgError:
+            message = "lost positive definiteness"
+            break
+        Ft = [_congruence_all(Ri, f) for Ri, f in zip(Rinv, F, strict=True)]  # R^-1 F_k R^-T
+        Bt = np.hstack([f[:, iu, ju] * w for f, (iu, ju, w) in zip(Ft, tri, strict=True)])  # svec rows
+        rpt = [Ri @ r @ Ri.T for Ri, r in zip(Rinv, rp, strict=True)]
+        schur = _schur(Bt, N <= opt.qr_limit)
+
+        newton = _Newton(lam, Ft, rpt, tri, schur, rd, opt.refine)
+        direction, step = newton.direction, newton.step
+
+        # Predictor (sigma = 0): lam o Y = -lam o lam
+        rc_aff = [-np.diag(lb * lb) for lb in lam]
+        dx_a, dSt_a, dZt_a = direction(rc_aff)
+        a_aff = min(1.0, step(dSt_a, dZt_a))
+        mu_aff = (
+            sum(
+                np.sum((np.diag(lb) + a_aff * ds) * (np.diag(lb) + a_aff * dz))
+                for lb, ds, dz in zip(lam, dSt_a, dZt_a, strict=True)
+            )
+            / nu
+        )
+        sigma = min(1.0, max(0.0, mu_aff / mu)) ** 3
+        # Corrector: lam o Y = sigma mu I - lam o lam - sym(dS~_a dZ~_a)
+        rc = [
+            sigma * mu * np.eye(lb.size) - np.diag(lb * lb) - _sym(ds @ dz)
+            for lb, ds, dz in zip(lam, dSt_a, dZt_a, strict=True)
+        ]
+        dx, dSt, dZt = direction(rc)
+        alpha = min(1.0, opt.step * step(dSt, dZt))
+        dS = [R @ ds @ R.T for R, ds in zip(Rs, dSt, strict=True)]
+        dZ = [Ri.T @ dz @ Ri for Ri, dz in zip(Rinv, dZt, strict=True)]
+        for _ in range(20):  # back off while rounding makes the new point leave the cone
+            S_new = [_sym(s + alpha * ds) for s, ds in zip(S, dS, strict=True)]
+            Z_new = [_sym(zb + alpha * dz) for zb, dz in zip(Z, dZ, strict=True)]
+            if all(_is_pd(m) for m in S_new + Z_new):
+                break
+            alpha *= 0.7
+        else:
+            message = "lost positive definiteness"
+            break
+        x = x + alpha * dx
+        S, Z = S_new, Z_new
+        if opt.exact_slack or (1 - alpha) * pres <= opt.tol_feas:
+            # S = F(x) exactly as soon as F(x) is in the cone, so rounding cannot drift it away
+            exact = [f0b + ab for f0b, ab in zip(F0, A(x), strict=True)]
+            s_exact = all(_is_pd(s) for s in exact)
+            if s_exact:
+                S = exact
+        if alpha < 1e-8:
+            message = "step too short"
+            break
+
+    if best_x is not None and status not in ("optimal", "infeasible", "user_limit"):
+        polished = _dual_polish(cs, F0, F, best_x, opt)
+        if polished is not None:
+            duals.append(polished)
+        if duals:
+            best_lower, best_dres = _best_bound(duals, best_x)
+        if best_p - best_lower <= opt.tol_gap * _scale(best_p):
+            status, message = "optimal", ""
+    if best_x is not None:
+        xb, pobj, dobj, pres, dres = best_x, best_p, best_lower, 0.0, best_dres
+        gap = (best_p - best_lower) / _scale(best_p)
+        if status == "solver_error" and gap <= opt.tol_inaccurate:
+            status = "optimal_inaccurate"
+    else:
+        _, xb, pobj, dobj, gap, pres, dres = fallback
+    return IPMResult(
+        status=status,
+        x=xb * d,
+        primal=pobj,
+        dual=dobj,
+        iterations=it,
+        gap=gap,
+        pres=pres,
+        dres=dres,
+        time=time.perf_counter() - t0,
+        message=message,
+        feasible=best_x is not None,
+        history=history,
+    )
+
+
+def _dual_polish(
+    c: np.ndarray, F0: list[np.ndarray], F: list[np.ndarray], x: np.ndarray, opt: Options
+) -> tuple[float, np.ndarray, float] | None:
+    """A dual candidate from complementarity at the primal point ``x``: (-<F0, Z>, rd, residual) or None.
+
+    At an optimum ``S Z = 0``, so ``Z = U W U'`` with ``U`` the near-null eigenvectors of
+    ``S = F(x)``.  ``W`` is found by least squares from ``<F_k, U W U'> = c_k``,
+    projected onto the PSD cone; ``-<F0, Z> - |rd' x|`` is then a lower bound (weak
+    duality), valid whatever ``W``, and tight when the guess of the null space is right.
+    """
+    best, best_lower = None, -np.inf
+    S = [f0 + np.tensordot(x, f, 1) for f0, f in zip(F0, F, strict=True)]
+    eig = [np.linalg.eigh(s) for s in S]
+    for rel in (1e-6, 1e-5, 1e-4, 1e-3):
+        Us = [V[:, w <= rel * max(abs(w[-1]), 1e-300)] for w, V in eig]
+        cols, tris = [], []
+        for U, f in zip(Us, F, strict=True):
+            r = U.shape[1]
+            if r == 0:
+                tris.append(None)
+                continue
+            G = U.T @ f @ U  # (N, r, r)
+            iu, ju = np.triu_indices(r)
+            wgt = np.where(iu == ju, 1.0, 2.0)
+            cols.append(G[:, iu, ju] * wgt)
+            tris.append((iu, ju))
+        if not cols:
+            continue
+        Amat = np.hstack(cols)
+        w_vec = np.linalg.lstsq(Amat, c, rcond=None)[0]
+        Z, o = [], 0
+        for U, t in zip(Us, tris, strict=True):
+            if t is None:
+                Z.append(np.zeros((U.shape[0], U.shape[0])))
+                continue
+            r = U.shape[1]
+            W = np.zeros((r, r))
+            W[t] = w_vec[o : o + len(t[0])]
+            o += len(t[0])
+            W = W + np.triu(W, 1).T
+            lam, V = np.linalg.eigh(W)
+            W = (V * np.maximum(lam, 0)) @ V.T
+            Z.append(U @ W @ U.T)
+        rd = c - sum(np.einsum("kij,ij->k", f, z) for f, z in zip(F, Z, strict=True))
+        dobj = -float(sum(np.sum(f0 * z) for f0, z in zip(F0, Z, strict=True)))
+        dres = np.linalg.norm(rd) / (1 + np.linalg.norm(c))
+        if dres <= opt.tol_dual_bound and dobj - abs(float(rd @ x)) > best_lower:
+            best, best_lower = (dobj, rd, dres), dobj - abs(float(rd @ x))
+    return best
+
+
+def _best_bound(duals: list[tuple[float, np.ndarray, float]], x: np.ndarray) -> tuple[float, float]:
+    """max_j (-<F0, Z_j> - |rd_j' x|) over the dual candidates, and that candidate's residual."""
+    vals = [d - abs(float(r @ x)) for d, r, _ in duals]
+    j = int(np.argmax(vals))
+    return vals[j], duals[j][2]
+
+
+def _schur(Bt: np.ndarray, use_qr: bool):
+    """A solver for ``B B' dx = B r - rd`` (``B`` is N x m).
+
+    QR of ``B'`` when ``use_qr`` (cond(B) rather than cond(B)^2), else a Cholesky
+    factorisation of ``M = B B'``; where either breaks down (a degenerate optimum
+    makes M numerically singular), the SVD of ``B'`` with the directions below
+    ``1e-13 sigma_max`` dropped (the minimum-norm step).
+    """
+    if use_qr:
+        Q, R = np.linalg.qr(Bt.T)
+        dR = np.abs(np.diag(R))
+        if np.min(dR) > 1e-12 * np.max(dR):
+
+            def solve_qr(r: np.ndarray, rd: np.ndarray) -> np.ndarray:
+                # R'R dx = R'Q' r - rd  ->  dx = R^-1 (Q' r - R^-T rd)
+                return sla.solve_triangular(R, Q.T @ r - sla.solve_triangular(R, rd, trans="T"))
+
+            return solve_qr
+    else:
+        M = Bt @ Bt.T
+        try:
+            cf = sla.cho_factor(M)
+        except np.linalg.LinAlgError:
+            return _schur(Bt, True)
+
+        def solve_c(r: np.ndarray, rd: np.ndarray) -> np.ndarray:
+            return sla.cho_solve(cf, Bt @ r - rd)
+
+        return solve_c
+    U, sv, Vt = np.linalg.svd(Bt.T, full_matrices=False)
+    keep = sv > 1e-13 * sv[0]
+    U, sv, Vt = U[:, keep], sv[keep], Vt[keep]
+
+    def solve_svd(r: np.ndarray, rd: np.ndarray) -> np.ndarray:
+        # B' = U s V'  ->  M = V s^2 V',  B r = V s U' r
+        return Vt.T @ ((U.T @ r) / sv - (Vt @ rd) / sv**2)
+
+    return solve_svd

@@ -1,0 +1,246 @@
+"""Issue 7: the solver layer (delaysyn.ipm, the direct affine build, the AUTO chain and its fallback).
+
+The reference gammas are the SDPA-GMP solutions of bench/results/reference_gmp.json (an
+independent multiple-precision solver on the same conditions; `make reference`).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import delaysyn
+from delaysyn import ipm, sdp
+from delaysyn.decomposition import decompose
+from delaysyn.lmi import affine
+from delaysyn.lmi import theorem1 as th1
+from delaysyn.lmi.closed_loop import closed_loop
+from delaysyn.lmi.supply import supply_matrices
+
+ROOT = Path(__file__).resolve().parents[1]
+REFERENCE = {
+    c["case"]: c["gamma"]
+    for c in json.loads((ROOT / "bench/results/reference_gmp.json").read_text())["cases"]
+}
+TABLE = [
+    (0.98, 1.25),
+    (1.0, 1.23),
+    (1.02, 1.21),
+    (1.04, 1.19),
+    (0.8, 1.07),
+    (1.0, 1.27),
+    (1.2, 1.47),
+    (1.32, 1.59),
+]
+
+
+@pytest.fixture(scope="module")
+def ex41():
+    return delaysyn.load_problem(ROOT / "problems" / "example_4_1.yaml")
+
+
+# -- the affine build -------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "name, r1, r2", [("example_4_1", 0.98, 1.25), ("r1_zero", None, None), ("constant_delay", None, None)]
+)
+def test_affine_build_equals_the_numeric_builders(name, r1, r2) -> None:
+    pb = delaysyn.load_problem(ROOT / "problems" / f"{name}.yaml")
+    r1 = pb.r1 if r1 is None else r1
+    r2 = pb.r2 if r2 is None else r2
+    cl = closed_loop(pb, decompose(pb, r1, r2))
+    K = np.random.default_rng(1).standard_normal((pb.p, pb.n))
+    shapes = {k: ((r, c), s) for k, (r, c, s) in th1.variable_shapes(cl).items()}
+    shapes["mu"] = ((), False)
+    V, U = affine.variables(shapes)
+    q = cl.layout.dim("w")
+    conds = th1.conditions(cl, K, th1.variables_from(V), supply_matrices(pb.supply, pb.m, q, V["mu"]))
+    for seed in range(3):
+        x = np.random.default_rng(seed).standard_normal(U.count)
+        vals = U.values(x)
+        num = th1.conditions(
+            cl, K, th1.variables_from(vals), supply_matrices(pb.supply, pb.m, q, float(vals["mu"]))
+        )
+        assert conds.keys() == num.keys()
+        for k, (M, sign) in conds.items():
+            F = M.coeffs[0] + np.tensordot(x, M.coeffs[1:], 1)
+            assert sign == num[k][1]
+            assert np.abs(F - num[k][0]).max() <= 1e-12 * max(1.0, np.abs(num[k][0]).max())
+
+
+def test_affine_refuses_a_product_of_unknowns() -> None:
+    V, _ = affine.variables({"X": ((2, 2), True), "Y": ((2, 2), False)})
+    with pytest.raises(TypeError, match="not affine"):
+        V["X"] @ V["Y"]
+    with pytest.raises(TypeError, match="not affine"):
+        V["X"] * V["Y"]
+
+
+def test_unknowns_round_trip() -> None:
+    V, U = affine.variables({"S": ((3, 3), True), "G": ((2, 3), False), "t": ((), False)})
+    assert U.count == 6 + 6 + 1
+    x = np.arange(1.0, U.count + 1)
+    vals = U.values(x)
+    assert np.array_equal(vals["S"], vals["S"].T)
+    for name in ("S", "G"):
+        assert np.array_equal(V[name].coeffs[0] + np.tensordot(x, V[name].coeffs[1:], 1), vals[name])
+    assert float(vals["t"]) == 13.0
+
+
+# -- the interior-point method on problems with known answers ---------------------------------
+
+
+def test_ipm_bounded_real_lemma_gives_the_hinf_norm() -> None:
+    # G(s) = 2 / (s + 3): ||G||_inf = 2/3.  min mu s.t. [[2aP + c^2, P b], [b P, -mu]] < 0, P > 0.
+    a, b, c = -3.0, 2.0, 1.0
+    F0 = [np.zeros((1, 1)), -np.array([[c * c, 0.0], [0.0, 0.0]])]
+    F = [
+        np.array([[[1.0]], [[0.0]]]),
+        -np.array([[[2 * a, b], [b, 0.0]], [[0.0, 0.0], [0.0, -1.0]]]),
+    ]
+    res = ipm.solve_lmi(np.array([0.0, 1.0]), F0, F)
+    assert res.status == "optimal"
+    assert np.sqrt(res.x[1]) == pytest.approx(2 / 3, rel=1e-7)
+    assert abs(res.gap) <= 1e-8
+
+
+def test_ipm_detects_infeasibility_with_a_farkas_certificate() -> None:
+    # x >= 1 and x <= -1
+    F0 = [np.array([[-1.0]]), np.array([[-1.0]])]
+    F = [np.array([[[1.0]]]), np.array([[[-1.0]]])]
+    res = ipm.solve_lmi(np.array([1.0]), F0, F)
+    assert res.status == "infeasible"
+    assert "Farkas" in res.message
+
+
+def test_ipm_feasibility_problem_stops_at_a_feasible_point() -> None:
+    F0 = [np.array([[1.0, 0.0], [0.0, -2.0]])]
+    F = [np.array([[[0.0, 1.0], [1.0, 0.0]], [[0.0, 0.0], [0.0, 1.0]]])]
+    res = ipm.solve_lmi(np.zeros(2), F0, F)
+    assert res.status == "optimal"
+    S = F0[0] + np.tensordot(res.x, F[0], 1)
+    assert np.linalg.eigvalsh(S)[0] > 0
+
+
+# -- the default path on the paper's tables ---------------------------------------------------
+
+
+@pytest.mark.parametrize("r1, r2", TABLE, ids=[f"[{a:g},{b:g}]" for a, b in TABLE])
+def test_default_path_matches_the_multiple_precision_reference(ex41, r1, r2) -> None:
+    res = delaysyn.analyse(ex41, r1, r2, conservatism=False)
+    assert res.status == "certified"
+    assert res.solver["name"] == "IPM" and res.solver["fallback_used"] is False
+    assert res.solver["gap"] <= sdp.ACCEPT_GAP
+    assert res.gamma == pytest.approx(REFERENCE[f"4.1 [{r1:g}, {r2:g}]"], rel=1e-6)
+
+
+def test_default_path_on_example_4_2_with_the_paper_gain() -> None:
+    pb = delaysyn.load_problem(ROOT / "problems" / "example_4_2.yaml")
+    res = delaysyn.analyse(pb, 0.5, 1.0, [[0.6505, -2.6021]], conservatism=False)
+    assert res.status == "certified" and res.solver["name"] == "IPM"
+    assert res.gamma == pytest.approx(REFERENCE["4.2 [0.5, 1] paper K"], rel=1e-6)
+
+
+def test_clarabel_agrees_with_the_default_path_where_it_is_accurate(ex41) -> None:
+    fast = delaysyn.analyse(ex41, 0.98, 1.25, conservatism=False)
+    slow = delaysyn.analyse(ex41, 0.98, 1.25, solver="CLARABEL", conservatism=False)
+    assert slow.solver["name"] == "CLARABEL" and slow.status == "certified"
+    assert fast.gamma == pytest.approx(slow.gamma, rel=1e-5)
+    assert fast.gamma <= slow.gamma * (1 + 1e-9)  # the IPM's point is at least as good here
+
+
+@pytest.mark.parametrize("r1, r2", [(0.5, 0.7), (1.5, 1.7)])
+def test_infeasibility_is_detected_and_confirmed_by_the_robust_path(ex41, r1, r2) -> None:
+    # the IPM stops on a Farkas direction; AUTO does not take "infeasible" from the fast path alone
+    res = delaysyn.analyse(ex41, r1, r2, solver="IPM", conservatism=False)
+    assert res.status == "infeasible" and "Farkas" in res.solver["message"]
+    assert res.solver["iterations"] < 40
+    res = delaysyn.analyse(ex41, r1, r2, conservatism=False)
+    assert res.status == "infeasible" and res.gamma is None
+    assert [t["name"] for t in res.solver["tried"]] == ["IPM", "CLARABEL"]
+    assert res.solver["tried"][0]["verdict"] == "infeasible"
+    # Clarabel raises on these (solver_error): the verdict is then the IPM's Farkas direction
+    assert res.solver["tried"][1]["verdict"] in ("infeasible", "solver_error")
+    assert res.solver["name"] == ("CLARABEL" if res.solver["tried"][1]["verdict"] == "infeasible" else "IPM")
+
+
+# -- fallback: a fast path that fails or lies is re-solved by the robust path ------------------
+
+
+def test_mistuned_fast_solver_falls_back_to_clarabel(ex41, monkeypatch) -> None:
+    monkeypatch.setattr(sdp, "IPM_OPTIONS", ipm.Options(max_iter=3))
+    res = delaysyn.analyse(ex41, 1.0, 1.23, conservatism=False)
+    assert res.status == "certified" and res.solver["name"] == "CLARABEL"
+    assert res.solver["fallback_used"] is True
+    assert res.solver["tried"][0]["name"] == "IPM" and res.solver["tried"][0]["verdict"] != "certified"
+    assert res.gamma == pytest.approx(REFERENCE["4.1 [1, 1.23]"], rel=1e-5)
+
+
+def _lying(transform):
+    real = sdp.solve_affine
+
+    def fake(*args, **kwargs):
+        out = real(*args, **kwargs)
+        out.values = transform(out.values)
+        out.gap = 0.0
+        return out
+
+    return fake
+
+
+def test_a_fast_solve_with_a_violated_lmi_is_re_solved(ex41, monkeypatch) -> None:
+    monkeypatch.setattr(sdp, "solve_affine", _lying(lambda v: {**v, "mu": v["mu"] * 0.9}))
+    res = delaysyn.analyse(ex41, 1.0, 1.23, conservatism=False)
+    assert [t["verdict"] for t in res.solver["tried"]][:2] == ["unverified", "unverified"]
+    assert res.status == "certified" and res.solver["name"] == "CLARABEL"
+    # forced, with no fallback, the same lie is reported as such
+    res = delaysyn.analyse(ex41, 1.0, 1.23, solver="IPM", conservatism=False)
+    assert res.status == "unverified" and res.gamma is None
+
+
+def test_an_inaccurate_fast_result_is_replaced_but_kept_if_the_robust_path_fails(ex41, monkeypatch) -> None:
+    real = sdp.solve_affine
+
+    def inaccurate(*args, **kwargs):
+        out = real(*args, **kwargs)
+        out.gap = 1e-3
+        return out
+
+    monkeypatch.setattr(sdp, "solve_affine", inaccurate)
+    res = delaysyn.analyse(ex41, 1.0, 1.23, conservatism=False)
+    assert res.solver["name"] == "CLARABEL" and res.solver["tried"][0]["verdict"] == "certified_inaccurate"
+
+    import cvxpy as cp
+
+    def broken(self, *args, **kwargs):
+        raise cp.error.SolverError("deliberately broken solver")
+
+    monkeypatch.setattr(cp.Problem, "solve", broken)
+    res = delaysyn.analyse(ex41, 1.0, 1.23, conservatism=False)
+    assert res.status == "certified" and res.solver["name"] == "IPM"  # still a valid certificate
+    assert res.solver["gap"] == 1e-3
+
+
+def test_solver_chain() -> None:
+    assert sdp.solver_chain("clarabel") == ["CLARABEL"]
+    assert sdp.solver_chain("IPM") == ["IPM"]
+    chain = sdp.solver_chain(None)
+    assert chain[0] == "IPM" and chain[-1] == "CLARABEL"
+
+
+def test_direct_path_has_no_auxiliary_unknowns(ex41) -> None:
+    res = delaysyn.analyse(ex41, 0.98, 1.25, conservatism=False)
+    # P (18 x 18), Q1, R1, Q2, R2 (2 x 2 symmetric), Y (2 x 2) and mu
+    assert res.sdp["n_vars"] == 171 + 4 * 3 + 4 + 1
+    assert res.sdp["lmi_sizes"]["(35)"] == 47
+
+
+def test_gamma_check_with_the_fast_path(ex41) -> None:
+    res = delaysyn.analyse(ex41, 0.98, 1.25, gamma=0.552, conservatism=False)
+    assert res.status == "certified" and res.solver["name"] == "IPM"
+    res = delaysyn.analyse(ex41, 0.98, 1.25, gamma=0.55, conservatism=False)
+    assert res.status != "certified"
