@@ -92,7 +92,7 @@ def analyse(
     >>> res.status, round(res.gamma, 4)       # doctest: +SKIP
     ('certified', 0.5511)
     """
-    from delaysyn import certificate, sdp
+    from delaysyn import certificate, ipm, sdp  # noqa: F401  (ipm: imported before the timing starts)
     from delaysyn.decomposition import decompose
     from delaysyn.lmi import affine
     from delaysyn.lmi import theorem1 as th1
@@ -190,7 +190,7 @@ def analyse(
                 cert = certificate.check(build, outcome.values)
                 status = "certified" if cert.ok else "unverified"
             timing["verify"] = timing.get("verify", 0.0) + time.perf_counter() - t
-            gap_ok = outcome.gap is not None and outcome.gap <= sdp.ACCEPT_GAP
+            gap_ok = outcome.gap is not None and sdp.gamma_gap(outcome.gap) <= sdp.ACCEPT_GAP
             accurate = not (minimise and name == sdp.IPM) or gap_ok
             verdict = status if (status != "certified" or accurate) else "certified_inaccurate"
             tried.append({
@@ -270,7 +270,8 @@ def analyse(
             "solver_time": outcome.solver_time,
             "message": outcome.message,
             "hint": hint,
-            "gap": outcome.gap,
+            "gap": outcome.gap,  # the solver's relative duality gap on its objective (IPM only)
+            "accept_gap": sdp.ACCEPT_GAP,  # the fast path's gamma must be proven to this
             "fallback_used": fallback_used,
             "tried": tried,
         },

@@ -59,7 +59,7 @@ class IPMResult:
 @dataclass(frozen=True)
 class Options:
     max_iter: int = 80
-    tol_gap: float = 1e-9  # relative gap between the best feasible c'x and the best dual bound
+    tol_gap: float = 1e-6  # relative gap between the best feasible c'x and the best dual bound
     tol_feas: float = 1e-9
     tol_inaccurate: float = 1e-6  # below this gap the result is "optimal_inaccurate"
     tol_dual_bound: float = 1e-5  # dual iterates with a larger relative residual give no bound
@@ -70,7 +70,8 @@ class Options:
     )
     init_z: float = 1.0
     threads_from: float = 2e7  # one BLAS thread below this many entries in the F_k (threads cost more)
-    polish_from: float = 1e-6  # polish the dual once an iteration gains less than this (relative)
+    polish_from: float = 1e-6  # polish the dual once an iteration gains less than this (relative) ...
+    polish_every: int = 3  # ... and at most every this many iterations
     time_limit: float | None = None  # seconds; then the status is "user_limit"
     farkas: float = 1e-9  # infeasible when trace-normalised Z has |A*Z| <= farkas * (-<F0, Z>) ...
     farkas_trace: float = 1e12  # ... and tr Z has grown past this, with no feasible x found
@@ -104,7 +105,7 @@ class _Newton:
         )
         dx = self.schur(rhs, self.rd)
         for k in range(self.refine + 1):
-            dSt = [np.tensordot(dx, f, 1) + r for f, r in zip(self.Ft, self.rpt, strict=True)]
+            dSt = [_combine(dx, f) + r for f, r in zip(self.Ft, self.rpt, strict=True)]
             dZt = [y - s for y, s in zip(Y, dSt, strict=True)]
             if k == self.refine:
                 break
@@ -119,6 +120,11 @@ class _Newton:
         for lb, ds, dz in zip(self.lam, dSt, dZt, strict=True):
             a = min(a, _max_step(lb, _sym(ds)), _max_step(lb, _sym(dz)))
         return a
+
+
+def _combine(x: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """``sum_k x_k F[k]`` as one matrix-vector product."""
+    return (x @ F.reshape(F.shape[0], -1)).reshape(F.shape[1:])
 
 
 def _scale(v: float) -> float:
@@ -196,7 +202,7 @@ def _solve(c: np.ndarray, F0: list[np.ndarray], F: list[np.ndarray], opt: Option
     nc = np.linalg.norm(cs)
 
     def A(x: np.ndarray) -> list[np.ndarray]:
-        return [np.tensordot(x, f, 1) for f in F]
+        return [_combine(x, f) for f in F]
 
     def At(Z: list[np.ndarray]) -> np.ndarray:
         return sum(np.einsum("kij,ij->k", f, z) for f, z in zip(F, Z, strict=True))
@@ -222,7 +228,8 @@ def _solve(c: np.ndarray, F0: list[np.ndarray], F: list[np.ndarray], opt: Option
     status, message, it = "solver_error", "iteration limit", 0
     fallback = None  # the best iterate by residuals, if no primal-feasible one is ever found
     best_p, best_x, best_lower, best_dres, last_gain = np.inf, None, -np.inf, np.inf, 0
-    duals: list[tuple[float, np.ndarray, float]] = []  # (-<F0, Z>, c - A*(Z), relative residual)
+    S_best: list[np.ndarray] = []
+    last_polish = -10
     s_exact = False  # S = F(x) exactly: x is primal feasible
     for it in range(1, opt.max_iter + 1):
         rp = [f0b + ab - s for f0b, ab, s in zip(F0, A(x), S, strict=True)]  # F0 + A x - S
@@ -237,33 +244,30 @@ def _solve(c: np.ndarray, F0: list[np.ndarray], F: list[np.ndarray], opt: Option
         score = max(gap, pres, dres)
         if fallback is None or score < fallback[0]:
             fallback = (score, x.copy(), pobj, dobj, gap, pres, dres)
-        # Any primal-feasible x is an upper bound (the caller's certificate re-checks it);
-        # a dual Z gives the lower bound -<F0, Z> - |rd' x*| (weak duality), estimated with
-        # the best x in place of x*: every dual candidate is re-scored when the best x changes.
+        # Any primal-feasible x is an upper bound (the caller's certificate re-checks it); a dual
+        # Z, corrected to A*(Z) = c exactly, gives a lower bound by weak duality (_dual_bound).
         if s_exact and not np.any(cs):  # a feasibility problem: any feasible point is the answer
             best_p, best_x, best_lower = 0.0, x.copy(), 0.0
             status, message = "optimal", ""
             break
-        new_dual = dres <= opt.tol_dual_bound
-        if new_dual:
-            duals.append((dobj, rd.copy(), dres))
+        candidates = [Z] if dres <= opt.tol_dual_bound else []
         if s_exact and pobj < best_p:
             if pobj < best_p - 1e-12 * _scale(pobj):
                 last_gain = it
             step_gain = (best_p - pobj) / _scale(pobj)
             best_p, best_x = pobj, x.copy()
-            if step_gain < opt.polish_from:
+            S_best = [f0b + ab for f0b, ab in zip(F0, A(best_x), strict=True)]
+            if step_gain < opt.polish_from and it - last_polish >= opt.polish_every:
                 # the primal value has settled: try to close the gap from complementarity
-                polished = _dual_polish(cs, F0, F, best_x, opt)
-                if polished is not None:
-                    duals.append(polished)
-                    new_dual = True
-            new_dual = new_dual or bool(duals)
-        if new_dual and best_x is not None:
-            lower, dres_b = _best_bound(duals, best_x)
-            if lower > best_lower + 1e-12 * _scale(lower):
-                last_gain = it
-            best_lower, best_dres = lower, dres_b
+                candidates += _dual_polish(cs, F0, F, best_x)
+                last_polish = it
+        if best_x is not None:
+            for cand in candidates:
+                lower, dres_b = _dual_bound(cand, cs, F0, F, R0, S_best, At)
+                if lower > best_lower:
+                    if lower > best_lower + 1e-12 * _scale(lower):
+                        last_gain = it
+                    best_lower, best_dres = lower, dres_b
         if np.isfinite(best_p) and (best_p - best_lower) <= opt.tol_gap * _scale(best_p):
             status, message = "optimal", ""
             break
@@ -348,11 +352,10 @@ def _solve(c: np.ndarray, F0: list[np.ndarray], F: list[np.ndarray], opt: Option
             break
 
     if best_x is not None and status not in ("optimal", "infeasible", "user_limit"):
-        polished = _dual_polish(cs, F0, F, best_x, opt)
-        if polished is not None:
-            duals.append(polished)
-        if duals:
-            best_lower, best_dres = _best_bound(duals, best_x)
+        for cand in _dual_polish(cs, F0, F, best_x):
+            lower, dres_b = _dual_bound(cand, cs, F0, F, R0, S_best, At)
+            if lower > best_lower:
+                best_lower, best_dres = lower, dres_b
         if best_p - best_lower <= opt.tol_gap * _scale(best_p):
             status, message = "optimal", ""
     if best_x is not None:
@@ -378,18 +381,16 @@ def _solve(c: np.ndarray, F0: list[np.ndarray], F: list[np.ndarray], opt: Option
     )
 
 
-def _dual_polish(
-    c: np.ndarray, F0: list[np.ndarray], F: list[np.ndarray], x: np.ndarray, opt: Options
-) -> tuple[float, np.ndarray, float] | None:
-    """A dual candidate from complementarity at the primal point ``x``: (-<F0, Z>, rd, residual) or None.
+def _dual_polish(c: np.ndarray, F0: list[np.ndarray], F: list[np.ndarray], x: np.ndarray) -> list[list]:
+    """Dual guesses from complementarity at the primal point ``x`` (for :func:`_dual_bound`).
 
     At an optimum ``S Z = 0``, so ``Z = U W U'`` with ``U`` the near-null eigenvectors of
-    ``S = F(x)``.  ``W`` is found by least squares from ``<F_k, U W U'> = c_k``,
-    projected onto the PSD cone; ``-<F0, Z> - |rd' x|`` is then a lower bound (weak
-    duality), valid whatever ``W``, and tight when the guess of the null space is right.
+    ``S = F(x)``.  ``W`` is found by least squares from ``<F_k, U W U'> = c_k`` and projected
+    onto the PSD cone; one guess for each threshold of "near-null" (1e-6 ... 1e-3 of the
+    block's largest eigenvalue).
     """
-    best, best_lower = None, -np.inf
-    S = [f0 + np.tensordot(x, f, 1) for f0, f in zip(F0, F, strict=True)]
+    out = []
+    S = [f0 + _combine(x, f) for f0, f in zip(F0, F, strict=True)]
     eig = [np.linalg.eigh(s) for s in S]
     for rel in (1e-6, 1e-5, 1e-4, 1e-3):
         Us = [V[:, w <= rel * max(abs(w[-1]), 1e-300)] for w, V in eig]
@@ -401,13 +402,11 @@ def _dual_polish(
                 continue
             G = U.T @ f @ U  # (N, r, r)
             iu, ju = np.triu_indices(r)
-            wgt = np.where(iu == ju, 1.0, 2.0)
-            cols.append(G[:, iu, ju] * wgt)
+            cols.append(G[:, iu, ju] * np.where(iu == ju, 1.0, 2.0))
             tris.append((iu, ju))
         if not cols:
             continue
-        Amat = np.hstack(cols)
-        w_vec = np.linalg.lstsq(Amat, c, rcond=None)[0]
+        w_vec = np.linalg.lstsq(np.hstack(cols), c, rcond=None)[0]
         Z, o = [], 0
         for U, t in zip(Us, tris, strict=True):
             if t is None:
@@ -419,21 +418,41 @@ def _dual_polish(
             o += len(t[0])
             W = W + np.triu(W, 1).T
             lam, V = np.linalg.eigh(W)
-            W = (V * np.maximum(lam, 0)) @ V.T
-            Z.append(U @ W @ U.T)
-        rd = c - sum(np.einsum("kij,ij->k", f, z) for f, z in zip(F, Z, strict=True))
-        dobj = -float(sum(np.sum(f0 * z) for f0, z in zip(F0, Z, strict=True)))
-        dres = np.linalg.norm(rd) / (1 + np.linalg.norm(c))
-        if dres <= opt.tol_dual_bound and dobj - abs(float(rd @ x)) > best_lower:
-            best, best_lower = (dobj, rd, dres), dobj - abs(float(rd @ x))
-    return best
+            Z.append(U @ ((V * np.maximum(lam, 0)) @ V.T) @ U.T)
+        out.append(Z)
+    return out
 
 
-def _best_bound(duals: list[tuple[float, np.ndarray, float]], x: np.ndarray) -> tuple[float, float]:
-    """max_j (-<F0, Z_j> - |rd_j' x|) over the dual candidates, and that candidate's residual."""
-    vals = [d - abs(float(r @ x)) for d, r, _ in duals]
-    j = int(np.argmax(vals))
-    return vals[j], duals[j][2]
+def _dual_bound(
+    Z: list[np.ndarray],
+    c: np.ndarray,
+    F0: list[np.ndarray],
+    F: list[np.ndarray],
+    R0: np.ndarray,
+    S_ref: list[np.ndarray],
+    At: Any,
+) -> tuple[float, float]:
+    """A lower bound on the optimum from a dual guess ``Z``: (bound, relative residual of the guess).
+
+    ``Z`` is first made exactly dual feasible by the least-norm correction
+    ``Z' = Z + sum_k y_k F_k`` with ``(B0 B0') y = c - A*(Z)`` (``B0 B0' = R0' R0``), so that
+    ``A*(Z') = c``.  Then for every feasible x, with ``S = F(x) >= 0``:
+    ``c'x = <S, Z'> - <F0, Z'> >= -<F0, Z'> - <S, Z'_->`` with ``Z'_-`` the negative part of
+    ``Z'``.  ``<S*, Z'_->`` at the optimum is estimated by its value at ``S_ref`` (the best
+    primal point); ``Z'_-`` is small and lives where ``S_ref`` is nearly singular, so this
+    estimate is what limits the bound (it is exact when ``Z' >= 0``).
+    """
+    rd = c - At(Z)
+    y = sla.solve_triangular(R0, sla.solve_triangular(R0, rd, trans="T"))
+    Zc = [z + _combine(y, f) for z, f in zip(Z, F, strict=True)]
+    neg = 0.0
+    for z, s in zip(Zc, S_ref, strict=True):
+        lam, V = np.linalg.eigh(_sym(z))
+        if lam[0] < 0:
+            Vn = V[:, lam < 0]
+            neg += float(np.sum(-lam[lam < 0] * np.einsum("ij,ik,kj->j", Vn, s, Vn)))  # <S, Z'_->
+    lower = -float(sum(np.sum(f0 * z) for f0, z in zip(F0, Zc, strict=True))) - neg
+    return lower, float(np.linalg.norm(rd) / (1 + np.linalg.norm(c)))
 
 
 def _schur(Bt: np.ndarray, use_qr: bool):
@@ -458,7 +477,7 @@ def _schur(Bt: np.ndarray, use_qr: bool):
         M = Bt @ Bt.T
         try:
             cf = sla.cho_factor(M)
-        except np.linalg.LinAlgError:
+        except np.linalg.LinAlgError:  # QR of B' then (cond(B) instead of cond(B)^2)
             return _schur(Bt, True)
 
         def solve_c(r: np.ndarray, rd: np.ndarray) -> np.ndarray:

@@ -26,30 +26,36 @@ DEFAULT_SOLVER = "AUTO"
 ROBUST_SOLVER = "CLARABEL"
 #: Our own solver's name (``--solver IPM``: the fast path alone, no fallback).
 IPM = "IPM"
-#: The fast path's result is accepted when its estimated relative duality gap is at most this.
-ACCEPT_GAP = 1e-6
+#: The fast path's gamma is accepted when its duality gap bounds it to this relative accuracy
+#: (1 - sqrt(lower / upper) for mu = gamma^2): tighter than Clarabel's own error on these problems
+#: (up to 1.5e-5 against SDPA-GMP, bench/solvers.py).
+ACCEPT_GAP = 1e-5
+#: For the steps of a synthesis (Theorem 2, Algorithm 1): the relative gap of the step's objective.
+ACCEPT_GAP_STEP = 1e-4
 #: Settings of delaysyn.ipm for the direct path (None: ``delaysyn.ipm.Options()``).
 IPM_OPTIONS: Any = None
+
+
+def gamma_gap(mu_gap: float) -> float:
+    """The relative accuracy of gamma = sqrt(mu) proven by a relative gap ``mu_gap`` on mu."""
+    return 1.0 - float(np.sqrt(max(0.0, 1.0 - mu_gap)))
 
 
 def solver_chain(name: str | None) -> list[str]:
     """The solvers tried in turn for ``--solver name``.
 
-    ``AUTO`` (the default) is ``[IPM, MOSEK, CLARABEL]``, MOSEK only when cvxpy
-    lists it as installed (a MOSEK without a licence fails and the chain goes
-    on).  Any other name forces that one solver.
+    ``AUTO`` (the default) is ``[IPM, MOSEK, CLARABEL]``, MOSEK only when its
+    Python package is installed (a MOSEK without a licence fails and the chain
+    goes on).  Any other name forces that one solver.
     """
     name = (name or DEFAULT_SOLVER).upper()
     if name != "AUTO":
         return [name]
-    chain = [IPM]
-    try:
-        import cvxpy as cp
+    import importlib.util
 
-        if "MOSEK" in cp.installed_solvers():
-            chain.append("MOSEK")
-    except ImportError:  # pragma: no cover - cvxpy is a dependency
-        pass
+    chain = [IPM]
+    if importlib.util.find_spec("mosek") is not None:  # without importing cvxpy (0.7 s)
+        chain.append("MOSEK")
     return [*chain, ROBUST_SOLVER]
 
 
@@ -264,6 +270,7 @@ def solve_chain(
     solver: str | None = None,
     margin: float = DEFAULT_MARGIN,
     build_start: float | None = None,
+    accept_gap: float = ACCEPT_GAP_STEP,
 ) -> tuple[SolveOutcome, list[dict[str, Any]]]:
     """Solve ``make(variables)`` along :func:`solver_chain` and return the first accepted outcome.
 
@@ -279,8 +286,8 @@ def solve_chain(
         :func:`delaysyn.lmi.algebra.is_affine`).
     check
         ``values -> bool``: the caller's certificate.  The direct path's result is accepted
-        when ``check`` holds (its gap is not required: these are steps of a synthesis,
-        each re-analysed in the end); otherwise the next solver of the chain runs.
+        when ``check`` holds and (with an objective) its relative duality gap is at most
+        ``accept_gap``; otherwise the next solver of the chain runs.
 
     Returns
     -------
@@ -311,6 +318,8 @@ def solve_chain(
                 V, conds, objective, margin=margin, solver=name, build_start=t0, extra_constraints=extra
             )
         ok = bool(out.values) and bool(check(out.values))
+        if ok and name == IPM and objective is not None:
+            ok = out.gap is not None and out.gap <= accept_gap
         tried.append({"name": name, "status": out.status, "accepted": ok, "solve_time": out.solve_time})
         if ok or out.status == "infeasible" and name != IPM:
             break

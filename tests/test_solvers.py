@@ -105,7 +105,8 @@ def test_ipm_bounded_real_lemma_gives_the_hinf_norm() -> None:
     res = ipm.solve_lmi(np.array([0.0, 1.0]), F0, F)
     assert res.status == "optimal"
     assert np.sqrt(res.x[1]) == pytest.approx(2 / 3, rel=1e-7)
-    assert abs(res.gap) <= 1e-8
+    assert -1e-12 <= res.gap <= ipm.Options().tol_gap  # the dual bound is a lower bound
+    assert res.dual <= (2 / 3) ** 2 + 1e-12 <= res.primal + 1e-12
 
 
 def test_ipm_detects_infeasibility_with_a_farkas_certificate() -> None:
@@ -134,7 +135,7 @@ def test_default_path_matches_the_multiple_precision_reference(ex41, r1, r2) -> 
     res = delaysyn.analyse(ex41, r1, r2, conservatism=False)
     assert res.status == "certified"
     assert res.solver["name"] == "IPM" and res.solver["fallback_used"] is False
-    assert res.solver["gap"] <= sdp.ACCEPT_GAP
+    assert sdp.gamma_gap(res.solver["gap"]) <= sdp.ACCEPT_GAP == res.solver["accept_gap"]
     assert res.gamma == pytest.approx(REFERENCE[f"4.1 [{r1:g}, {r2:g}]"], rel=1e-6)
 
 

@@ -21,7 +21,12 @@ from delaysyn.errors import DelaysynError
 @click.option("--r2", type=float, help="Override the upper delay bound.")
 @click.option("--gain", help="State-feedback gain K as a matrix, e.g. '[[0.65, -2.6]]'.")
 @click.option("--gamma", type=float, help="Check this L2-gain level instead of minimising gamma.")
-@click.option("--solver", default=None, help="SDP solver installed for cvxpy (default CLARABEL).")
+@click.option(
+    "--solver",
+    default=None,
+    help="AUTO (default: delaysyn's interior-point method, re-solved by Clarabel unless certified and "
+    "accurate), IPM (that alone), or a solver installed for cvxpy (CLARABEL, MOSEK, ...).",
+)
 @click.option("--margin", type=float, default=None, help="Margin of the strict LMIs (default 1e-7).")
 @click.option("--certificate", type=click.Path(dir_okay=False), help="Save the decision matrices (.npz).")
 @click.option("--max-gamma", type=float, help="Exit 1 when a certified gamma exceeds this level (CI gate).")
@@ -145,6 +150,10 @@ def _print_analysis(res: Any) -> None:
         name = min(res.margins, key=res.margins.get)
         t.add_row("smallest margin", f"{res.margins[name]:.3e} in {name}")
     t.add_row("solver", f"{res.solver['name']} {res.solver['status']} {res.solver['message'] or ''}".strip())
+    tried = res.solver.get("tried") or []
+    if len(tried) > 1:  # the fast path was not accepted: say what each solver gave
+        said = ", ".join(f"{x['name']} {x['verdict']}" for x in tried)
+        t.add_row("tried", f"{said}; used {res.solver['name']}")
     if res.solver.get("hint"):
         t.add_row("hint", res.solver["hint"])
     t.add_row("time", ", ".join(f"{k} {v:.2f}s" for k, v in res.timing.items()))

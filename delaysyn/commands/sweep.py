@@ -62,7 +62,12 @@ CLI_NAMES = {"intervals": "--intervals", "r1": "--r1", "r2": "--r2", "width": "-
 @click.option(
     "--no-reuse", is_flag=True, help="A fresh process and problem parse per row (for measurements)."
 )
-@click.option("--solver", default=None, help="SDP solver installed for cvxpy (default CLARABEL).")
+@click.option(
+    "--solver",
+    default=None,
+    help="AUTO (default: delaysyn's interior-point method, re-solved by Clarabel unless certified and "
+    "accurate), IPM (that alone), or a solver installed for cvxpy (CLARABEL, MOSEK, ...).",
+)
 @click.option("--margin", type=float, default=None, help="Margin of the strict LMIs (default 1e-7).")
 @click.option("--gamma", type=float, help="Check this L2-gain level instead of minimising gamma.")
 @click.option("--time-limit", type=float, help="Seconds per SDP solve (analyse); then the row is 'timeout'.")

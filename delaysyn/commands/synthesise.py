@@ -25,7 +25,12 @@ from delaysyn.errors import DelaysynError
 @click.option("--rho1", type=float, help="Weight of ||H - H~||_F^2 in Algorithm 1.")
 @click.option("--rho2", type=float, help="Weight of ||K - K~||_F^2 in Algorithm 1.")
 @click.option("--epsilon", type=float, help="Relative-step tolerance of Algorithm 1.")
-@click.option("--solver", default=None, help="SDP solver installed for cvxpy (default CLARABEL).")
+@click.option(
+    "--solver",
+    default=None,
+    help="AUTO (default: delaysyn's interior-point method, re-solved by Clarabel unless certified and "
+    "accurate), IPM (that alone), or a solver installed for cvxpy (CLARABEL, MOSEK, ...).",
+)
 @click.option("--margin", type=float, default=None, help="Margin of the strict LMIs.")
 @click.option(
     "--verify", "run_verify", is_flag=True, help="Check the result with `delaysyn verify` (exit 1 if not ok)."
