@@ -1,7 +1,8 @@
 """Benchmark: Algorithm 1 on Example 4.2 without feedthrough: time per iteration and its parts.
 
 Run: `python bench/synthesise.py`. Writes bench/results/synthesise.json (quoted in the README).
-One run, this machine, BLAS pinned to one thread.
+One run of each solver path (the default AUTO, i.e. delaysyn.ipm with Clarabel as fallback, and
+Clarabel alone), this machine, BLAS pinned to one thread.
 """
 
 from __future__ import annotations
@@ -25,29 +26,40 @@ def main() -> None:
     from delaysyn.synthesis import synthesise
 
     pb = delaysyn.load_problem(ROOT / "problems" / "example_4_2_no_feedthrough.yaml")
-    stamps: list[float] = []
-    t0 = time.perf_counter()
-    res = synthesise(
-        pb, iterations=ITERATIONS, gamma_tol=0.0, callback=lambda row: stamps.append(time.perf_counter())
-    )
-    total = time.perf_counter() - t0
-    steps = [b - a for a, b in zip(stamps[:-1], stamps[1:], strict=True)]
-    solver = [r["solve_time"] for r in res.iterations[1:]]
-    per_iter = sum(steps) / len(steps)
-    per_solve = sum(solver) / len(solver)
-    out = {
+    out: dict = {
         "problem": "example_4_2_no_feedthrough [0.5, 1]",
-        "status": res.status,
-        "gamma": res.gamma,
-        "iterations": len(res.iterations),
-        "gammas": [r["gamma"] for r in res.iterations],
-        "time_per_iteration_s": per_iter,
-        "solve_time_per_iteration_s": per_solve,
-        "share_outside_solver": 1 - per_solve / per_iter,
-        "timing_s": res.timing,
-        "total_s": total,
         "machine": f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}",
     }
+    for solver in ("AUTO", "CLARABEL"):
+        stamps: list[float] = []
+        t0 = time.perf_counter()
+        res = synthesise(
+            pb,
+            iterations=ITERATIONS,
+            gamma_tol=0.0,
+            solver=solver,
+            callback=lambda row, stamps=stamps: stamps.append(time.perf_counter()),
+        )
+        total = time.perf_counter() - t0
+        steps = [b - a for a, b in zip(stamps[:-1], stamps[1:], strict=True)]
+        solve = [r["solve_time"] for r in res.iterations[1:]]
+        per_iter = sum(steps) / len(steps)
+        per_solve = sum(solve) / len(solve)
+        out[solver] = {
+            "status": res.status,
+            "gamma": res.gamma,
+            "gamma_theorem2": res.theorem2.get("gamma_theorem2"),
+            "iterations": len(res.iterations),
+            "gammas": [r["gamma"] for r in res.iterations],
+            "time_per_iteration_s": per_iter,
+            "solve_time_per_iteration_s": per_solve,
+            "share_outside_solver": 1 - per_solve / per_iter,
+            "timing_s": res.timing,
+            "total_s": total,
+        }
+    clar, auto = out["CLARABEL"], out["AUTO"]
+    out["speedup_per_iteration"] = clar["time_per_iteration_s"] / auto["time_per_iteration_s"]
+    out["speedup_total"] = clar["total_s"] / auto["total_s"]
     print(json.dumps(out, indent=2))
     dest = ROOT / "bench" / "results"
     dest.mkdir(parents=True, exist_ok=True)

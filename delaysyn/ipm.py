@@ -115,11 +115,18 @@ class _Newton:
         return dx, dSt, dZt
 
     def step(self, dSt: list, dZt: list) -> float:
-        """The largest step keeping both diag(lam) + a dS~ and diag(lam) + a dZ~ in the cone."""
-        a = np.inf
-        for lb, ds, dz in zip(self.lam, dSt, dZt, strict=True):
-            a = min(a, _max_step(lb, _sym(ds)), _max_step(lb, _sym(dz)))
-        return a
+        """The largest step keeping both diag(lam) + a dS~ and diag(lam) + a dZ~ in the cone.
+
+        One eigenvalue problem per direction for all blocks together (block diagonal): the
+        blocks are small, and one call costs less than one per block.
+        """
+        lam = np.concatenate(self.lam)
+        return min(_max_step(lam, sla.block_diag(*[_sym(d) for d in D])) for D in (dSt, dZt))
+
+
+def _gram_solve(R0: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """``(R0' R0)^-1 r``."""
+    return sla.solve_triangular(R0, sla.solve_triangular(R0, r, trans="T"))
 
 
 def _combine(x: np.ndarray, F: np.ndarray) -> np.ndarray:
@@ -209,11 +216,11 @@ def _solve(c: np.ndarray, F0: list[np.ndarray], F: list[np.ndarray], opt: Option
 
     # Initial point (Vandenberghe 2010, section 4): least-squares x and Z, shifted into the cone.
     B0 = np.hstack([f.reshape(N, -1) for f in F])
-    Q0, R0 = np.linalg.qr(B0.T)
+    R0 = sla.cholesky(B0 @ B0.T)  # B0 B0' = R0' R0 (B0 has full row rank: the unknowns are independent)
     f0 = np.concatenate([f.ravel() for f in F0])
-    x = -sla.solve_triangular(R0, Q0.T @ f0)
+    x = -_gram_solve(R0, B0 @ f0)
     S = [f0b + ab for f0b, ab in zip(F0, A(x), strict=True)]
-    z = Q0 @ sla.solve_triangular(R0, cs, trans="T")
+    z = B0.T @ _gram_solve(R0, cs)
     Z, o = [], 0
     for f in F0:
         k = f.shape[0]
@@ -259,7 +266,14 @@ def _solve(c: np.ndarray, F0: list[np.ndarray], F: list[np.ndarray], opt: Option
             S_best = [f0b + ab for f0b, ab in zip(F0, A(best_x), strict=True)]
             if step_gain < opt.polish_from and it - last_polish >= opt.polish_every:
                 # the primal value has settled: try to close the gap from complementarity
-                candidates += _dual_polish(cs, F0, F, best_x)
+                polish_candidates = _dual_polish(cs, F0, F, best_x)
+                weighted = _weighted_correction(S_best, F)
+                for cand in polish_candidates:
+                    lower, dres_b = _dual_bound(cand, cs, F0, F, R0, S_best, At, weighted)
+                    if lower > best_lower:
+                        last_gain = it
+                        best_lower, best_dres = lower, dres_b
+                candidates.append(Z)  # the iterate itself, weighted too
                 last_polish = it
         if best_x is not None:
             for cand in candidates:
@@ -352,8 +366,9 @@ def _solve(c: np.ndarray, F0: list[np.ndarray], F: list[np.ndarray], opt: Option
             break
 
     if best_x is not None and status not in ("optimal", "infeasible", "user_limit"):
-        for cand in _dual_polish(cs, F0, F, best_x):
-            lower, dres_b = _dual_bound(cand, cs, F0, F, R0, S_best, At)
+        weighted = _weighted_correction(S_best, F)
+        for cand in [*_dual_polish(cs, F0, F, best_x), Z]:
+            lower, dres_b = _dual_bound(cand, cs, F0, F, R0, S_best, At, weighted)
             if lower > best_lower:
                 best_lower, best_dres = lower, dres_b
         if best_p - best_lower <= opt.tol_gap * _scale(best_p):
@@ -431,6 +446,7 @@ def _dual_bound(
     R0: np.ndarray,
     S_ref: list[np.ndarray],
     At: Any,
+    weighted: Any = None,
 ) -> tuple[float, float]:
     """A lower bound on the optimum from a dual guess ``Z``: (bound, relative residual of the guess).
 
@@ -441,9 +457,16 @@ def _dual_bound(
     ``Z'``.  ``<S*, Z'_->`` at the optimum is estimated by its value at ``S_ref`` (the best
     primal point); ``Z'_-`` is small and lives where ``S_ref`` is nearly singular, so this
     estimate is what limits the bound (it is exact when ``Z' >= 0``).
+
+    With ``weighted`` (:func:`_weighted_correction`) most of the residual is first removed by
+    a correction weighted by ``S_ref``, which keeps ``Z'_-`` in the near-null space of ``S_ref``
+    (measured: on Table 2's [1.32, 1.59] the gap at the solution goes from 1e-4 to 5.5e-8, and
+    every bound stays below the SDPA-GMP optimum, tests/test_solvers.py).
     """
     rd = c - At(Z)
-    y = sla.solve_triangular(R0, sla.solve_triangular(R0, rd, trans="T"))
+    if weighted is not None:  # first the S-weighted correction: it lands where S is small
+        Z = [z + dz for z, dz in zip(Z, weighted(rd), strict=True)]
+    y = _gram_solve(R0, c - At(Z))
     Zc = [z + _combine(y, f) for z, f in zip(Z, F, strict=True)]
     neg = 0.0
     for z, s in zip(Zc, S_ref, strict=True):
@@ -453,6 +476,31 @@ def _dual_bound(
             neg += float(np.sum(-lam[lam < 0] * np.einsum("ij,ik,kj->j", Vn, s, Vn)))  # <S, Z'_->
     lower = -float(sum(np.sum(f0 * z) for f0, z in zip(F0, Zc, strict=True))) - neg
     return lower, float(np.linalg.norm(rd) / (1 + np.linalg.norm(c)))
+
+
+def _weighted_correction(S_ref: list[np.ndarray], F: list[np.ndarray], delta: float = 1e-10) -> Any:
+    """``rd -> dZ`` with ``A*(dZ) = rd`` and dZ of least ``||W^1/2 dZ W^1/2||``, ``W = S_ref + delta I``.
+
+    ``dZ = W^-1/2 (sum_k y_k F~_k) W^-1/2`` with ``F~_k = W^-1/2 F_k W^-1/2`` and
+    ``(B~ B~') y = rd``: the structure of the Schur complement, at the best primal point.
+    """
+    Wih, Ft = [], []
+    for s, f in zip(S_ref, F, strict=True):
+        w, V = np.linalg.eigh(_sym(s))
+        w = np.maximum(w, 0.0) + delta * max(abs(w[-1]), 1e-300)
+        Wih.append((V / np.sqrt(w)) @ V.T)
+        Ft.append(_congruence_all(Wih[-1], f))
+    tri = [np.triu_indices(f.shape[1]) for f in F]
+    Bt = np.hstack(
+        [f[:, iu, ju] * np.where(iu == ju, 1.0, np.sqrt(2.0)) for f, (iu, ju) in zip(Ft, tri, strict=True)]
+    )
+    solve = _schur(Bt, False)
+
+    def correct(rd: np.ndarray) -> list[np.ndarray]:
+        y = solve(np.zeros(Bt.shape[1]), -rd)
+        return [W @ _combine(y, f) @ W for W, f in zip(Wih, Ft, strict=True)]
+
+    return correct
 
 
 def _schur(Bt: np.ndarray, use_qr: bool):

@@ -136,7 +136,11 @@ def test_default_path_matches_the_multiple_precision_reference(ex41, r1, r2) -> 
     assert res.status == "certified"
     assert res.solver["name"] == "IPM" and res.solver["fallback_used"] is False
     assert sdp.gamma_gap(res.solver["gap"]) <= sdp.ACCEPT_GAP == res.solver["accept_gap"]
-    assert res.gamma == pytest.approx(REFERENCE[f"4.1 [{r1:g}, {r2:g}]"], rel=1e-6)
+    ref = REFERENCE[f"4.1 [{r1:g}, {r2:g}]"]
+    assert res.gamma == pytest.approx(ref, rel=1e-6)
+    # the duality gap is honest: upper and lower bound bracket the multiple-precision optimum
+    mu, lower = res.gamma**2, res.gamma**2 * (1 - res.solver["gap"])
+    assert lower <= ref**2 * (1 + 1e-9) and mu >= ref**2 * (1 - 1e-9)
 
 
 def test_default_path_on_example_4_2_with_the_paper_gain() -> None:
