@@ -63,7 +63,7 @@ class Options:
     tol_feas: float = 1e-9
     tol_inaccurate: float = 1e-6  # below this gap the result is "optimal_inaccurate"
     tol_dual_bound: float = 1e-5  # dual iterates with a larger relative residual give no bound
-    refine: int = 2  # iterative-refinement steps of each Newton direction
+    refine: int = 1  # iterative-refinement steps of each Newton direction
     exact_slack: bool = True  # S = F(x) as soon as F(x) is positive definite
     init_s: float = (
         10.0  # initial slack: least-squares S + (init_s + shift) I  (measured in bench/solvers.py)

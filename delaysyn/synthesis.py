@@ -286,8 +286,11 @@ def synthesise(
     def J_of(mu: Any) -> Any:
         return supply_matrices(problem.supply, m_eff, lay.dim("w"), mu if minimise else fixed_mu)
 
-    def final_analysis(K: np.ndarray) -> AnalysisResult:
-        return analyse(problem, r1, r2, K, solver=solver, margin=margin, decomposition=dec)
+    def final_analysis(K: np.ndarray, conservatism: bool = False) -> AnalysisResult:
+        # the constant-delay lower bound (seconds) only for the reported result, not for start points
+        return analyse(
+            problem, r1, r2, K, solver=solver, margin=margin, decomposition=dec, conservatism=conservatism
+        )
 
     # -- Theorem 2 ------------------------------------------------------------------------
     t = time.perf_counter()
@@ -400,7 +403,7 @@ def synthesise(
 
     # -- the final, fresh analysis of the best gain --------------------------------------------
     t = time.perf_counter()
-    final = final_analysis(run.best.K)
+    final = final_analysis(run.best.K, conservatism=True)
     timing["final"] = time.perf_counter() - t
     timing["total"] = time.perf_counter() - t_all
     return SynthesisResult(
