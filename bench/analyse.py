@@ -1,8 +1,9 @@
 """Benchmark: one `analyse` of Example 4.1 on [0.98, 1.25], its parts, and our time over the solver's.
 
 A warm-up call (another interval, untimed in the ratio: it imports scipy and the solver stack,
-``first_call_s``) comes first.  The ratio is for Theorem 1 alone (``conservatism=False``); the constant-delay lower bound that
-`delaysyn analyse` adds by default is timed separately (``conservatism_report_s``).
+``first_call_s``) comes first.  The ratio is for Theorem 1 alone (``conservatism=False``); the
+constant-delay lower bound that `delaysyn analyse` adds by default is timed separately
+(``conservatism_report_s``).
 
 Run: `make bench` (or `python bench/analyse.py`). Writes bench/results/analyse.json, quoted in the README.
 One run, this machine; BLAS is pinned to one thread as in a sweep worker.

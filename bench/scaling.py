@@ -91,7 +91,11 @@ def main() -> None:
     ap.add_argument("--clarabel-max-n", type=int, default=4)
     ap.add_argument("--clarabel-limit", type=float, default=300.0)
     ap.add_argument("--out", default=str(ROOT / "bench" / "results" / "scaling.json"))
+    ap.add_argument("--plot-only", action="store_true", help="redraw docs/scaling.png from --out")
     args = ap.parse_args()
+    if args.plot_only:
+        plot(json.loads(Path(args.out).read_text())["rows"])
+        return
     import delaysyn
     from delaysyn.problem import load_problem_text
 

@@ -16,16 +16,21 @@ Example 4.1) and one large LMI (47 x 47).  Clarabel factors a dense
 (k(k+1)/2)^2 block for each such cone at every iteration (4-6 s here);
 SDPA forms the small N x N Schur complement (0.4 s) but stops early with a
 Cholesky breakdown and returns gammas up to 7e-4 too large (measured in
-``bench/solvers.py``).  Here the Schur system ``M dx = r`` with
-``M = B B'``, ``B_k = vec(R^-1 F_k R^-T)``, is solved through a QR
-factorisation of ``B'`` instead of a Cholesky factorisation of ``M``: the
-condition number that matters is cond(B), not cond(B)^2, and the method goes
-on converging where a Cholesky factorisation of M breaks down.  Large
-problems (where the QR of the tall ``B'`` costs more than forming ``M``)
-use a Cholesky factorisation with a QR fallback.
+``bench/solvers.py``).  Here:
+
+* the Schur system ``M dx = r``, ``M = B B'``, ``B_k = svec(R^-1 F_k R^-T)``, is
+  solved by a Cholesky factorisation of M and, where that breaks down at the
+  degenerate optimum, through a QR factorisation of ``B'`` (cond(B) instead of
+  cond(B)^2), then an SVD;
+* once ``F(x)`` is positive definite the slack is set to ``F(x)`` exactly, and
+  the best primal point is returned (an upper bound the caller re-checks);
+* the duality gap is a real bound (:func:`_dual_bound`): dual guesses are made
+  exactly dual feasible before weak duality is applied.
 
 The result is never trusted by itself: the caller rebuilds every LMI from
-``x`` (:mod:`delaysyn.certificate`) and falls back to Clarabel when it fails.
+``x`` (:mod:`delaysyn.certificate`) and, with ``--solver AUTO``, solves the
+problem again with Clarabel when the certificate fails or the gap is too large
+(docs/solvers.md).
 """
 
 from __future__ import annotations

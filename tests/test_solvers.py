@@ -7,6 +7,7 @@ independent multiple-precision solver on the same conditions; `make reference`).
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -25,16 +26,8 @@ REFERENCE = {
     c["case"]: c["gamma"]
     for c in json.loads((ROOT / "bench/results/reference_gmp.json").read_text())["cases"]
 }
-TABLE = [
-    (0.98, 1.25),
-    (1.0, 1.23),
-    (1.02, 1.21),
-    (1.04, 1.19),
-    (0.8, 1.07),
-    (1.0, 1.27),
-    (1.2, 1.47),
-    (1.32, 1.59),
-]
+sys.path.insert(0, str(ROOT / "bench"))
+from cases import TABLE_INTERVALS as TABLE  # noqa: E402  (the benchmark's cases, one list for both)
 
 
 @pytest.fixture(scope="module")
