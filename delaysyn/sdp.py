@@ -200,7 +200,7 @@ def solve(
 def solve_affine(
     conditions: dict[str, tuple[Any, int]],
     unknowns: Any,
-    objective: str | None = None,
+    objective: Any = None,
     *,
     margin: float = DEFAULT_MARGIN,
     build_start: float | None = None,
@@ -211,8 +211,9 @@ def solve_affine(
 
     ``sign * M >= margin I`` becomes the block ``sign * M(x) - margin I >= 0`` of
     ``F0 + sum_k x_k F_k >= 0``; ``objective`` names the scalar unknown to minimise
-    (``"mu"``), or None for a feasibility problem.  ``SolveOutcome.gap`` is the
-    solver's estimated relative duality gap (``inf`` when it has no dual bound).
+    (``"mu"``), or is an affine scalar expression, or None for a feasibility problem.
+    ``SolveOutcome.gap`` is the solver's relative duality gap, from an exactly dual-feasible
+    guess (:func:`delaysyn.ipm._dual_bound`; ``inf`` when it has no dual bound).
     """
     from delaysyn import ipm
 
