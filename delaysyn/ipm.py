@@ -262,7 +262,9 @@ def _solve(c: np.ndarray, F0: list[np.ndarray], F: list[np.ndarray], opt: Option
             best_p, best_x, best_lower = 0.0, x.copy(), 0.0
             status, message = "optimal", ""
             break
-        candidates = [Z] if dres <= opt.tol_dual_bound else []
+        # (the iterate's own bound is worth computing only once its raw gap is small)
+        near = np.isfinite(best_p) and (best_p - dobj) <= 1e-3 * _scale(best_p)
+        candidates = [Z] if dres <= opt.tol_dual_bound and near else []
         if s_exact and pobj < best_p:
             if pobj < best_p - 1e-12 * _scale(pobj):
                 last_gain = it
