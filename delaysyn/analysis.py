@@ -164,7 +164,6 @@ def analyse(
     # margin 100 times larger (gamma can then move by up to ~1e-3: the result says which was used).
     chain = sdp.solver_chain(solver)
     tried: list[dict[str, Any]] = []
-    chosen = None  # (status, outcome, cert, margin)
     kept = None  # a certified but possibly inaccurate fast-path result, used if nothing better comes
     kept_infeasible = None  # the fast path's infeasibility verdict, used if the robust path fails
     t_start = time.perf_counter()
@@ -205,11 +204,7 @@ def analyse(
         if status == "infeasible" and not last and kept_infeasible is None:
             kept_infeasible = (status, outcome, cert, used_margin)  # a Farkas direction (delaysyn.ipm)
         if (status == "certified" and accurate) or status == "timeout" or last:
-            chosen = (status, outcome, cert, used_margin)
-            break
-    if chosen is None:  # pragma: no cover - the last solver always chooses
-        chosen = (status, outcome, cert, used_margin)
-    status, outcome, cert, used_margin = chosen
+            break  # this solver's (status, outcome, cert, used_margin) is the answer
     if status != "certified" and kept is not None:
         status, outcome, cert, used_margin = kept  # a valid certificate beats a failed robust solve
     elif status in ("solver_error", "unverified") and kept_infeasible is not None:

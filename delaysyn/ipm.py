@@ -186,7 +186,7 @@ def solve_lmi(
     opt = options or Options()
     size = sum(np.size(f) for f in F)
     if size < opt.threads_from:
-        from delaysyn.verify.blas import single_thread_blas
+        from delaysyn.blas import single_thread_blas
 
         with single_thread_blas():
             return _solve(c, F0, F, opt)
@@ -270,7 +270,7 @@ def _solve(c: np.ndarray, F0: list[np.ndarray], F: list[np.ndarray], opt: Option
                 last_gain = it
             step_gain = (best_p - pobj) / _scale(pobj)
             best_p, best_x = pobj, x.copy()
-            S_best = [f0b + ab for f0b, ab in zip(F0, A(best_x), strict=True)]
+            S_best = S  # = F(best_x) exactly (s_exact)
             if step_gain < opt.polish_from and it - last_polish >= opt.polish_every:
                 # the primal value has settled: try to close the gap from complementarity
                 polish_candidates = _dual_polish(cs, F0, F, best_x)
@@ -280,7 +280,8 @@ def _solve(c: np.ndarray, F0: list[np.ndarray], F: list[np.ndarray], opt: Option
                     if lower > best_lower:
                         last_gain = it
                         best_lower, best_dres = lower, dres_b
-                candidates.append(Z)  # the iterate itself, weighted too
+                if not candidates:
+                    candidates.append(Z)  # the iterate itself (plain correction, below)
                 last_polish = it
         if best_x is not None:
             for cand in candidates:

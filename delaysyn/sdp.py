@@ -1,4 +1,11 @@
-"""The solver layer: matrix conditions -> cvxpy problem -> numbers and a status.
+"""The solver layer: matrix conditions -> a solver -> numbers and a status.
+
+Two paths, chained by :func:`solver_chain` (docs/solvers.md):
+
+* the direct path, :func:`solve_affine`: conditions built on
+  :class:`delaysyn.lmi.affine.Affine` unknowns, solved by :mod:`delaysyn.ipm`;
+* the cvxpy path, :func:`solve`: the same conditions on cvxpy variables, solved by
+  Clarabel (or any solver cvxpy has).
 
 Strict inequalities ``sign * M > 0`` are imposed as ``sign * M >= margin * I``
 on explicitly symmetric matrices (cvxpy's PSD constraint would otherwise use

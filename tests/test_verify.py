@@ -328,7 +328,7 @@ def test_analyse_verify_flag(tmp_path: Path) -> None:
 def test_single_thread_blas_restores_the_thread_count() -> None:
     from threadpoolctl import threadpool_info, threadpool_limits
 
-    from delaysyn.verify.blas import single_thread_blas
+    from delaysyn.blas import single_thread_blas
 
     if not [p for p in threadpool_info() if p["user_api"] == "blas"]:
         pytest.skip("no BLAS thread pool found here")

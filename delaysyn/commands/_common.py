@@ -16,6 +16,14 @@ from delaysyn.errors import DelaysynError
 
 EXIT_OK, EXIT_NOT_CERTIFIED, EXIT_BAD_INPUT = 0, 1, 2
 
+#: ``--solver``, the same for analyse, synthesise and sweep (delaysyn.sdp.solver_chain).
+solver_option = click.option(
+    "--solver",
+    default=None,
+    help="AUTO (default: delaysyn's interior-point method, re-solved by Clarabel unless certified and "
+    "accurate), IPM (that alone), or a solver installed for cvxpy (CLARABEL, MOSEK, ...).",
+)
+
 
 def _fail(err: DelaysynError) -> None:
     click.echo(f"error: {err}", err=True)

@@ -9,7 +9,15 @@ from typing import Any
 
 import click
 
-from delaysyn.commands._common import EXIT_NOT_CERTIFIED, EXIT_OK, _fail, _fmt, _load, _parse_gain
+from delaysyn.commands._common import (
+    EXIT_NOT_CERTIFIED,
+    EXIT_OK,
+    _fail,
+    _fmt,
+    _load,
+    _parse_gain,
+    solver_option,
+)
 from delaysyn.commands.verify import verify_json, verify_ok, verify_result
 from delaysyn.errors import DelaysynError
 
@@ -21,12 +29,7 @@ from delaysyn.errors import DelaysynError
 @click.option("--r2", type=float, help="Override the upper delay bound.")
 @click.option("--gain", help="State-feedback gain K as a matrix, e.g. '[[0.65, -2.6]]'.")
 @click.option("--gamma", type=float, help="Check this L2-gain level instead of minimising gamma.")
-@click.option(
-    "--solver",
-    default=None,
-    help="AUTO (default: delaysyn's interior-point method, re-solved by Clarabel unless certified and "
-    "accurate), IPM (that alone), or a solver installed for cvxpy (CLARABEL, MOSEK, ...).",
-)
+@solver_option
 @click.option("--margin", type=float, default=None, help="Margin of the strict LMIs (default 1e-7).")
 @click.option("--certificate", type=click.Path(dir_okay=False), help="Save the decision matrices (.npz).")
 @click.option("--max-gamma", type=float, help="Exit 1 when a certified gamma exceeds this level (CI gate).")

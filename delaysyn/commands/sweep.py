@@ -15,7 +15,7 @@ from typing import Any
 
 import click
 
-from delaysyn.commands._common import EXIT_NOT_CERTIFIED, EXIT_OK, _fail, _fmt
+from delaysyn.commands._common import EXIT_NOT_CERTIFIED, EXIT_OK, _fail, _fmt, solver_option
 from delaysyn.errors import DelaysynError
 
 EXIT_INTERRUPTED = 130
@@ -62,12 +62,7 @@ CLI_NAMES = {"intervals": "--intervals", "r1": "--r1", "r2": "--r2", "width": "-
 @click.option(
     "--no-reuse", is_flag=True, help="A fresh process and problem parse per row (for measurements)."
 )
-@click.option(
-    "--solver",
-    default=None,
-    help="AUTO (default: delaysyn's interior-point method, re-solved by Clarabel unless certified and "
-    "accurate), IPM (that alone), or a solver installed for cvxpy (CLARABEL, MOSEK, ...).",
-)
+@solver_option
 @click.option("--margin", type=float, default=None, help="Margin of the strict LMIs (default 1e-7).")
 @click.option("--gamma", type=float, help="Check this L2-gain level instead of minimising gamma.")
 @click.option("--time-limit", type=float, help="Seconds per SDP solve (analyse); then the row is 'timeout'.")

@@ -8,7 +8,7 @@ from typing import Any
 
 import click
 
-from delaysyn.commands._common import EXIT_NOT_CERTIFIED, EXIT_OK, _fail, _fmt, _load
+from delaysyn.commands._common import EXIT_NOT_CERTIFIED, EXIT_OK, _fail, _fmt, _load, solver_option
 from delaysyn.commands.verify import verify_json, verify_ok, verify_result
 from delaysyn.errors import DelaysynError
 
@@ -25,12 +25,7 @@ from delaysyn.errors import DelaysynError
 @click.option("--rho1", type=float, help="Weight of ||H - H~||_F^2 in Algorithm 1.")
 @click.option("--rho2", type=float, help="Weight of ||K - K~||_F^2 in Algorithm 1.")
 @click.option("--epsilon", type=float, help="Relative-step tolerance of Algorithm 1.")
-@click.option(
-    "--solver",
-    default=None,
-    help="AUTO (default: delaysyn's interior-point method, re-solved by Clarabel unless certified and "
-    "accurate), IPM (that alone), or a solver installed for cvxpy (CLARABEL, MOSEK, ...).",
-)
+@solver_option
 @click.option("--margin", type=float, default=None, help="Margin of the strict LMIs.")
 @click.option(
     "--verify", "run_verify", is_flag=True, help="Check the result with `delaysyn verify` (exit 1 if not ok)."

@@ -39,7 +39,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from delaysyn.verify.blas import single_thread
+from delaysyn.blas import single_thread
 from delaysyn.verify.loop import ConstantDelayLoop
 from delaysyn.verify.spectrum import Spectrum, spectrum
 

@@ -26,10 +26,10 @@ from typing import Any
 
 import numpy as np
 
+from delaysyn.blas import single_thread
 from delaysyn.errors import DelaysynError
 from delaysyn.model import Problem
 from delaysyn.results import jsonable
-from delaysyn.verify.blas import single_thread
 from delaysyn.verify.hinf import HinfResult, hinf_norm
 from delaysyn.verify.loop import ConstantDelayLoop
 from delaysyn.verify.spectrum import DEFAULT_DEGREE, DEFAULT_ROOTS, Spectrum, spectrum

@@ -59,7 +59,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from delaysyn.verify.blas import single_thread
+from delaysyn.blas import single_thread
 from delaysyn.verify.loop import ConstantDelayLoop, Rule
 
 #: Default degree N of the Chebyshev collocation (N + 1 points).

@@ -18,9 +18,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from delaysyn.blas import single_thread
 from delaysyn.errors import DelaysynError
 from delaysyn.model import Problem
-from delaysyn.verify.blas import single_thread
 from delaysyn.verify.loop import ConstantDelayLoop
 from delaysyn.verify.spectrum import DEFAULT_DEGREE, spectrum
 

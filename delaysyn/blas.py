@@ -1,4 +1,4 @@
-"""Run the BLAS on one thread while the constant-delay checks run.
+"""Run the BLAS on one thread for small dense problems (the checks of verify/, delaysyn.ipm).
 
 The checks do many small dense eigenvalue problems (the collocation matrices are
 ``(N + 1) n`` square, typically 60-250).  For these sizes a threaded OpenBLAS is
