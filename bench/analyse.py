@@ -5,7 +5,12 @@ A warm-up call (another interval, untimed in the ratio: it imports scipy and the
 constant-delay lower bound that `delaysyn analyse` adds by default is timed separately
 (``conservatism_report_s``).
 
-Run: `make bench` (or `python bench/analyse.py`). Writes bench/results/analyse.json, quoted in the README.
+It also measures, on every shipped problem, the share of `analyse` spent in the rigorous
+enclosures (proving the kernels bounded, the breakpoints, the reconstruction bounds; caches
+cleared before each run): ``enclosure_share``.
+
+Run: `make bench` (or `python bench/analyse.py`). Writes bench/results/analyse.json, quoted in
+docs/benchmarks.md.
 One run, this machine; BLAS is pinned to one thread as in a sweep worker.
 """
 
@@ -22,6 +27,43 @@ import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+class _Timer:
+    """Wraps a function and adds up the time spent in it (calls are not nested)."""
+
+    def __init__(self, fn):
+        self.fn, self.total = fn, 0.0
+
+    def __call__(self, *args, **kwargs):
+        t = time.perf_counter()
+        try:
+            return self.fn(*args, **kwargs)
+        finally:
+            self.total += time.perf_counter() - t
+
+
+def enclosure_share() -> dict[str, dict[str, float]]:
+    """Seconds of `analyse` (Theorem 1 alone, from the file) spent in the enclosures, per problem."""
+    import delaysyn
+    from delaysyn import decomposition, problem, resolution
+
+    timers = [_Timer(resolution.partition_of), _Timer(decomposition.residual_bound)]
+    decomposition.partition_of = problem.partition_of = resolution.partition_of = timers[0]
+    decomposition.residual_bound = timers[1]
+    out = {}
+    for path in sorted((ROOT / "problems").glob("*.yaml")):
+        timers[0].fn.cache_clear()
+        for tm in timers:
+            tm.total = 0.0
+        t = time.perf_counter()
+        res = delaysyn.analyse(delaysyn.load_problem(path), conservatism=False)
+        total = time.perf_counter() - t
+        spent = sum(tm.total for tm in timers)
+        share = spent / total
+        out[path.stem] = {"status": res.status, "analyse_s": total, "enclosures_s": spent, "share": share}
+        print(f"{path.stem:32s} analyse {total:7.3f} s  enclosures {spent:6.3f} s  share {share:6.1%}")
+    return out
 
 
 def main() -> None:
@@ -60,6 +102,7 @@ def main() -> None:
         "n_vars": res.sdp["n_vars"],
         "lmi_sizes": res.sdp["lmi_sizes"],
         "machine": f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}",
+        "enclosure_share": enclosure_share(),
     }
     print(json.dumps(out, indent=2))
     dest = ROOT / "bench" / "results"

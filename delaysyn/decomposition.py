@@ -30,9 +30,10 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
-from numpy.polynomial.legendre import leg2poly, leggauss
+from numpy.polynomial.legendre import leg2poly
 from scipy.linalg import solve_triangular
 
+from delaysyn.enclosure import NEGLIGIBLE, Unbounded, enclose, residual_bound
 from delaysyn.errors import DelaysynError, NumericalError
 from delaysyn.expr import (
     Const,
@@ -48,6 +49,7 @@ from delaysyn.expr import (
     to_string,
 )
 from delaysyn.model import KERNEL_NAMES, Decomposition, Kernel, Problem, Segment
+from delaysyn.resolution import composite_rule, partition_of, split_panels
 
 __all__ = [
     "Quadrature",
@@ -101,16 +103,6 @@ class Quadrature(NamedTuple):
     panels: int
 
 
-def _rule(a: float, b: float, panels: int, order: int) -> tuple[np.ndarray, np.ndarray]:
-    x, w = leggauss(order)
-    edges = np.linspace(a, b, panels + 1)
-    half = 0.5 * np.diff(edges)
-    mid = 0.5 * (edges[:-1] + edges[1:])
-    nodes = (mid[:, None] + half[:, None] * x[None, :]).ravel()
-    weights = (half[:, None] * w[None, :]).ravel()
-    return nodes, weights
-
-
 def _samples(functions: Sequence[Expr], tau: np.ndarray) -> np.ndarray:
     if not functions:
         return np.zeros((0, tau.size))
@@ -133,15 +125,18 @@ def gram(
     a: float,
     b: float,
     *,
+    edges: np.ndarray | None = None,
     rtol: float = 1e-12,
     order: int = 16,
     max_panels: int = 4096,
 ) -> Quadrature:
     """Gram matrix of ``functions`` on [a, b] by composite Gauss-Legendre quadrature (8)-(9).
 
-    The number of panels is doubled until two successive Gram matrices agree
-    to ``rtol`` relative to their diagonal (``|dG_ij| <= rtol sqrt(G_ii G_jj)``)
-    or ``max_panels`` is reached; ``error`` is the last change.
+    The rule starts with one panel between consecutive ``edges`` (the
+    breakpoints of :func:`delaysyn.resolution.partition_of`; default ``[a, b]``)
+    and every panel is halved until two successive Gram matrices agree to
+    ``rtol`` relative to their diagonal (``|dG_ij| <= rtol sqrt(G_ii G_jj)``) or
+    ``max_panels`` panels are reached; ``error`` is the last change.
 
     Raises
     ------
@@ -149,12 +144,13 @@ def gram(
         If a function is not finite at a node.
     """
     a, b = float(a), float(b)
+    base = np.array([a, b]) if edges is None else np.asarray(edges, dtype=float)
     funcs = list(functions)
-    panels = 1
+    split = 1
     prev: np.ndarray | None = None
     error = math.inf
     while True:
-        nodes, weights = _rule(a, b, panels, order)
+        nodes, weights = composite_rule(split_panels(base, split), order)
         S = _samples(funcs, nodes)
         if not np.isfinite(S).all():
             k = int(np.argmax(~np.isfinite(S).all(axis=1)))
@@ -171,10 +167,10 @@ def gram(
         if prev is not None:
             d = np.sqrt(np.maximum(np.diag(G), np.finfo(float).tiny))
             error = float(np.max(np.abs(G - prev) / np.outer(d, d))) if funcs else 0.0
-            if error <= rtol or panels >= max_panels:
-                return Quadrature(nodes, weights, G, S, error, panels)
+            if error <= rtol or (base.size - 1) * split >= max_panels:
+                return Quadrature(nodes, weights, G, S, error, (base.size - 1) * split)
         prev = G
-        panels *= 2
+        split *= 2
 
 
 # ---------------------------------------------------------------------------
@@ -398,40 +394,42 @@ def _entries(problem: Problem, segment: str) -> tuple[dict[str, tuple[tuple[Expr
     return mats, entries
 
 
-def _check_points(a: float, b: float) -> np.ndarray:
-    nodes, _ = _rule(a, b, 8, 16)
-    return np.concatenate([[a], nodes, [b]])
+def _unbounded_near(g: Expr, a: float, b: float) -> float | None:
+    """Where ``g`` is not provably bounded on [a, b] (by its enclosures), or None if it is."""
+    try:
+        partition_of((g,), a, b, tight=False)
+    except Unbounded as exc:
+        return exc.where
+    return None
 
 
-def _bad_point(e: Expr, tau: np.ndarray) -> float | None:
-    vals = np.broadcast_to(evaluate(e, tau), tau.shape)
-    return _first_bad(vals, tau)
+def _check_kernels_bounded(entries: Sequence[_Entry], segment: str, a: float, b: float) -> None:
+    """Prove every kernel entry bounded on [a, b] by its enclosures."""
+    try:
+        partition_of(tuple(en.expr for en in entries), a, b, tight=False)
+    except Unbounded as exc:
+        en = entries[exc.index]
+        raise DelaysynError(
+            f"unbounded near tau = {_fmt(exc.where)} (a pole, log of 0, sqrt of a negative number or an "
+            "overflow; a kernel must be bounded on [-r2, 0])",
+            field=en.kernel.field(segment, en.i, en.j),
+        ) from None
 
 
-def _check_kernels_finite(entries: Iterable[_Entry], segment: str, tau: np.ndarray) -> None:
-    for en in entries:
-        where = _bad_point(en.expr, tau)
-        if where is not None:
-            raise DelaysynError(
-                f"not finite at tau = {_fmt(where)} (a kernel must be square-integrable on [-r2, 0])",
-                field=en.kernel.field(segment, en.i, en.j),
-            )
-
-
-def _check_f(g: Expr, tau: np.ndarray, field: str) -> Expr:
-    """Check that an f function is differentiable with a finite value and derivative; return g'."""
+def _check_f(g: Expr, a: float, b: float, field: str) -> Expr:
+    """Check that an f function is C1 with a provably bounded value and derivative; return g'."""
     if not is_differentiable(g, TAU):
         raise DelaysynError(
             f"f function '{to_string(g)}' is not differentiable (abs or a comparison)", field=field
         )
-    where = _bad_point(g, tau)
+    where = _unbounded_near(g, a, b)
     if where is not None:
-        raise DelaysynError(f"f function '{to_string(g)}' is not finite at tau = {_fmt(where)}", field=field)
+        raise DelaysynError(f"f function '{to_string(g)}' is unbounded near tau = {_fmt(where)}", field=field)
     dg = diff(g, TAU)
-    where = _bad_point(dg, tau)
+    where = _unbounded_near(dg, a, b)
     if where is not None:
         raise DelaysynError(
-            f"the derivative of f function '{to_string(g)}' is not finite at tau = {_fmt(where)} "
+            f"the derivative of f function '{to_string(g)}' is unbounded near tau = {_fmt(where)} "
             "(f must be continuously differentiable on the segment)",
             field=field,
         )
@@ -477,11 +475,11 @@ class _Basis:
     df: tuple[Expr, ...]  # f'
     quad: Quadrature
     functions: tuple[Expr, ...]  # the rows of quad.samples
+    sups: np.ndarray  # rigorous bounds of sup |g| on the segment, one per function
 
 
 def _auto_basis(problem: Problem, segment: str, a: float, b: float, entries: list[_Entry]) -> _Basis:
     """The automatic f and phi of Proposition 1 on [a, b] (see the module docstring)."""
-    check = _check_points(a, b)
     # 1. kernel atoms: differentiable ones (with a finite derivative) are f candidates
     f_cand: list[Expr] = [ONE]
     nondiff: list[Expr] = []
@@ -494,7 +492,7 @@ def _auto_basis(problem: Problem, segment: str, a: float, b: float, entries: lis
             seen.add(atom)
             if is_differentiable(atom, TAU):
                 d_atom = diff(atom, TAU)
-                if _bad_point(d_atom, check) is None and _bad_point(atom, check) is None:
+                if _unbounded_near(d_atom, a, b) is None:
                     f_cand.append(atom)
                     derivs[atom] = d_atom
                     continue
@@ -506,7 +504,7 @@ def _auto_basis(problem: Problem, segment: str, a: float, b: float, entries: lis
     ]
     for g, field in extra:
         g = _as_expr(g)
-        dg = _check_f(g, check, field)
+        dg = _check_f(g, a, b, field)
         if g not in seen:
             seen.add(g)
             f_cand.append(g)
@@ -516,7 +514,7 @@ def _auto_basis(problem: Problem, segment: str, a: float, b: float, entries: lis
     for g in f_cand:
         d_atoms[g] = [atom for atom in expand(derivs[g], TAU)[1]]
     functions = tuple(_unique([*f_cand, *nondiff, *(x for g in f_cand for x in d_atoms[g])]))
-    quad = _quadrature(functions, a, b)
+    quad, sups = _quadrature(functions, a, b)
     row = {g: k for k, g in enumerate(functions)}
     span = _Span(np.sqrt(quad.weights))
     f = [g for g in f_cand if span.try_add(quad.samples[row[g]])]
@@ -528,7 +526,7 @@ def _auto_basis(problem: Problem, segment: str, a: float, b: float, entries: lis
         in_fhat.add(atom)
         if span.try_add(quad.samples[row[atom]]):
             phi.append(atom)
-    return _Basis(tuple(f), tuple(phi), tuple(derivs[g] for g in f), quad, functions)
+    return _Basis(tuple(f), tuple(phi), tuple(derivs[g] for g in f), quad, functions, sups)
 
 
 def _user_basis(
@@ -544,18 +542,17 @@ def _user_basis(
     phi = tuple(_as_expr(g) for g in spec.get("phi", ()) or ())
     if not f and not phi:
         raise DelaysynError("a user basis needs at least one function", field=f"basis.{segment}")
-    check = _check_points(a, b)
-    df = tuple(_check_f(g, check, f"basis.{segment}.f[{k}]") for k, g in enumerate(f))
+    df = tuple(_check_f(g, a, b, f"basis.{segment}.f[{k}]") for k, g in enumerate(f))
     for k, g in enumerate(phi):
-        where = _bad_point(g, check)
+        where = _unbounded_near(g, a, b)
         if where is not None:
             raise DelaysynError(
-                f"phi function '{to_string(g)}' is not finite at tau = {_fmt(where)}",
+                f"phi function '{to_string(g)}' is unbounded near tau = {_fmt(where)}",
                 field=f"basis.{segment}.phi[{k}]",
             )
     kernel_atoms = [atom for en in entries for atom in expand(en.expr, TAU)[1]]
     functions = tuple(_unique([*f, *phi, *(x for d in df for x in expand(d, TAU)[1]), *kernel_atoms]))
-    quad = _quadrature(functions, a, b)
+    quad, sups = _quadrature(functions, a, b)
     row = {g: k for k, g in enumerate(functions)}
     span = _Span(np.sqrt(quad.weights))
     for kind, group in (("f", f), ("phi", phi)):
@@ -566,71 +563,115 @@ def _user_basis(
                     f"on segment {segment} (f first, then phi)",
                     field=f"basis.{segment}.{kind}[{k}]",
                 )
-    return _Basis(f, phi, df, quad, functions)
+    return _Basis(f, phi, df, quad, functions, sups)
 
 
-def _quadrature(functions: Sequence[Expr], a: float, b: float) -> Quadrature:
+def _quadrature(functions: Sequence[Expr], a: float, b: float) -> tuple[Quadrature, np.ndarray]:
+    """The Gram quadrature on the breakpoints that resolve ``functions``, and their sup bounds."""
+    functions = tuple(functions)
     try:
-        return gram(functions, a, b)
+        part = partition_of(functions, a, b)
+        return gram(functions, a, b, edges=part.edges), part.sup
+    except Unbounded as exc:
+        raise NumericalError(
+            f"on [{_fmt(a)}, {_fmt(b)}]: '{to_string(functions[exc.index])}' is unbounded near "
+            f"tau = {_fmt(exc.where)}"
+        ) from None
     except NumericalError as exc:
         raise NumericalError(f"on [{_fmt(a)}, {_fmt(b)}]: {exc.message}") from None
 
 
-def _segment(problem: Problem, segment: str, a: float, b: float) -> Segment:
-    """Proposition 1 on one segment: f, phi, M (7), coefficient matrices (3)-(6), G (8)-(9), F."""
+def _check_length(segment: str, a: float, b: float) -> None:
     length = b - a
     if length <= _MIN_RELATIVE_LENGTH * max(1.0, abs(a), abs(b)):
         raise NumericalError(
             f"the {segment} segment [{_fmt(a)}, {_fmt(b)}] is too short (length {length:.3g}): "
             "its Gram matrix F is singular to working precision; use r1 = 0 or r1 = r2 instead"
         )
-    mats, entries = _entries(problem, segment)
-    check = _check_points(a, b)
-    _check_kernels_finite(entries, segment, check)
-    user = (problem.basis.user or {}).get(segment)
-    basis = (
-        _user_basis(segment, a, b, user, entries)
-        if user is not None
-        else _auto_basis(problem, segment, a, b, entries)
-    )
-    quad = basis.quad
-    _check_kernels_finite(entries, segment, quad.nodes)
+
+
+@dataclass
+class _Fit:
+    """fhat on a segment: the grid for least squares and the enclosure data for the error bounds."""
+
+    grid: _Grid
+    fhat: tuple[Expr, ...]
+    sups: np.ndarray  # sup |fhat_k| (rigorous)
+    edges: np.ndarray  # the breakpoints that resolve every function of the basis
+    worst: float = 0.0  # the largest relative reconstruction error bound so far
+
+    def certify(self, g: Expr, coef: np.ndarray, what: str, field: str | None) -> None:
+        """Bound ``sup |g - coef @ fhat|`` rigorously; refuse unless below RECONSTRUCTION_TOL of g's size."""
+        # expanded, so that like atoms cancel symbolically (polynomials down to their monomials)
+        c0, atoms = expand(
+            add(g, *(mul(Const(-float(c)), f) for c, f in zip(coef, self.fhat, strict=True) if c != 0.0)),
+            TAU,
+        )
+        r = add(Const(c0), *(mul(Const(k), atom) for atom, k in atoms.items()))
+        if isinstance(r, Const) and r.value == 0.0:
+            return
+        lo, hi = enclose(g, self.edges[:-1], self.edges[1:])
+        scale = max(float(np.max(np.maximum(np.abs(lo), np.abs(hi)))), float(np.abs(coef) @ self.sups))
+        tol = max(RECONSTRUCTION_TOL * scale, NEGLIGIBLE)
+        bound, _ = residual_bound(r, self.edges, tol)
+        if bound > tol:
+            raise DelaysynError(
+                f"{what} is not represented by the basis: |{what} - coefficients @ fhat| may reach "
+                f"{bound:.3g} on [{_fmt(self.grid.a)}, {_fmt(self.grid.b)}], more than "
+                f"{RECONSTRUCTION_TOL:g} of its size {scale:.3g} (give basis functions that span it)",
+                field=field,
+            )
+        if bound > NEGLIGIBLE:
+            self.worst = max(self.worst, bound / scale)
+
+
+def _fit(basis: _Basis, a: float, b: float) -> _Fit:
     fhat = basis.phi + basis.f
-    kappa = len(fhat)
     row = {g: k for k, g in enumerate(basis.functions)}
     idx = [row[g] for g in fhat]
     ends = _samples(fhat, np.array([a, b]))
-    if not np.isfinite(ends).all():  # pragma: no cover - checked on the check points already
-        k = int(np.argmax(~np.isfinite(ends).all(axis=1)))
-        raise NumericalError(f"'{to_string(fhat[k])}' is not finite at an end of [{_fmt(a)}, {_fmt(b)}]")
+    quad = basis.quad
     grid = _Grid(a, b, quad.nodes, quad.weights, fhat, np.hstack([quad.samples[idx], ends]))
-    user_given = user is not None
-    # M: f' = M fhat  (7)
-    M = np.zeros((len(basis.f), kappa))
+    edges = partition_of(tuple(basis.functions), a, b).edges
+    return _Fit(grid, fhat, basis.sups[idx], edges)
+
+
+def _derivative_matrix(basis: _Basis, fit: _Fit, segment: str, user_given: bool) -> np.ndarray:
+    """M with f' = M fhat (7), every row's error bounded by the enclosures."""
+    M = np.zeros((len(basis.f), len(fit.fhat)))
     for i, (g, dg) in enumerate(zip(basis.f, basis.df, strict=True)):
-        coef, missing = grid.represent(dg)
+        coef, missing = fit.grid.represent(dg)
+        field = f"basis.{segment}.f[{i}]" if user_given else f"basis ({segment} segment)"
         if missing is not None:
             if user_given:
                 raise DelaysynError(
                     f"the derivative of f function '{to_string(g)}' is not in the span of fhat = [phi; f] "
                     f"on segment {segment} ('{to_string(missing)}' is not spanned)",
-                    field=f"basis.{segment}.f[{i}]",
+                    field=field,
                 )
             raise NumericalError(  # pragma: no cover - the automatic phi spans f' by construction
                 f"internal: f' of '{to_string(g)}' not reconstructed on segment {segment}"
             )
+        fit.certify(dg, coef, f"the derivative of '{to_string(g)}'", field)
         M[i] = coef
-    # coefficient matrices: kernel = coeff @ (fhat kron I)  (3)-(6)
+    return M
+
+
+def _coefficient_matrices(
+    problem: Problem, mats: dict, fit: _Fit, segment: str, user_given: bool
+) -> dict[str, np.ndarray]:
+    """kernel = coeff @ (fhat kron I)  (3)-(6), every entry's error bounded by the enclosures."""
     sizes = _kernel_sizes(problem)
+    kappa = len(fit.fhat)
     coeffs: dict[str, np.ndarray] = {}
     for name in KERNEL_NAMES:
         rows, cols = sizes[name]
         C = np.zeros((rows, kappa * cols))
         for i, r in enumerate(mats[name]):
             for j, e in enumerate(r):
-                coef, missing = grid.represent(e)
+                coef, missing = fit.grid.represent(e)
+                field = problem.kernels[name].field(segment, i, j) if name in problem.kernels else None
                 if missing is not None:
-                    field = problem.kernels[name].field(segment, i, j) if name in problem.kernels else None
                     if user_given:
                         raise DelaysynError(
                             f"'{to_string(missing)}' is not in the span of the user basis "
@@ -640,11 +681,33 @@ def _segment(problem: Problem, segment: str, a: float, b: float) -> Segment:
                     raise NumericalError(  # pragma: no cover - automatic atoms are spanned by construction
                         f"internal: kernel entry not reconstructed on segment {segment}", field=field
                     )
+                fit.certify(e, coef, "the kernel entry", field)
                 C[i, np.arange(kappa) * cols + j] = coef
         coeffs[name] = C
-    G = quad.gram[np.ix_(idx, idx)]
+    return coeffs
+
+
+def _segment(problem: Problem, segment: str, a: float, b: float) -> Segment:
+    """Proposition 1 on one segment: f, phi, M (7), coefficient matrices (3)-(6), G (8)-(9), F."""
+    _check_length(segment, a, b)
+    mats, entries = _entries(problem, segment)
+    _check_kernels_bounded(entries, segment, a, b)
+    user = (problem.basis.user or {}).get(segment)
+    basis = (
+        _user_basis(segment, a, b, user, entries)
+        if user is not None
+        else _auto_basis(problem, segment, a, b, entries)
+    )
+    fit = _fit(basis, a, b)
+    M = _derivative_matrix(basis, fit, segment, user is not None)
+    coeffs = _coefficient_matrices(problem, mats, fit, segment, user is not None)
+    row = {g: k for k, g in enumerate(basis.functions)}
+    idx = [row[g] for g in fit.fhat]
+    G = basis.quad.gram[np.ix_(idx, idx)]
     nf = len(basis.f)
+    kappa = len(fit.fhat)
     F = G[kappa - nf :, kappa - nf :]
+    ends = fit.grid.values[:, -2:]
     # F may be singular to working precision (a short segment, or Legendre polynomials on top of
     # smooth atoms): the LMI layer then uses an orthonormaliser T with T F T' = I of lower rank
     # (lmi/closed_loop.f_orthonormaliser), which is still a valid functional (C.1).
@@ -663,6 +726,9 @@ def _segment(problem: Problem, segment: str, a: float, b: float) -> Segment:
         F=0.5 * (F + F.T),
         f_a=ends[kappa - nf :, 0].copy(),
         f_b=ends[kappa - nf :, 1].copy(),
+        breaks=fit.edges,
+        gram_error=basis.quad.error,
+        reconstruction_error=fit.worst,
     )
 
 

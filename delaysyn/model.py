@@ -119,6 +119,12 @@ class Segment:
     G : (kappa, kappa) Gram matrix of fhat on [a, b]  (8)-(9)
     F : (d, d) Gram matrix of f on [a, b]  (Theorem 1)
     f_a, f_b : f(a) and f(b), the values at the segment ends
+    breaks : the panel edges on which every kernel entry and basis function is proven bounded
+        and resolved (delaysyn.resolution); every quadrature on the segment uses them
+    gram_error : the estimated error of G and F (the last change of the unit-diagonal Gram
+        matrix when every panel was halved)
+    reconstruction_error : a rigorous bound of the worst relative error of (3)-(7), i.e.
+        sup |kernel - coeff @ (fhat kron I)| over the kernel entry's size (0 when exact)
     """
 
     name: str
@@ -132,6 +138,9 @@ class Segment:
     F: np.ndarray
     f_a: np.ndarray
     f_b: np.ndarray
+    breaks: np.ndarray | None = None
+    gram_error: float = 0.0
+    reconstruction_error: float = 0.0
 
     @property
     def d(self) -> int:

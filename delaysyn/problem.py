@@ -31,9 +31,11 @@ from typing import Any
 import numpy as np
 import yaml
 
+from delaysyn.enclosure import Unbounded
 from delaysyn.errors import DelaysynError
-from delaysyn.expr import Const, Expr, const, evaluate, parse
+from delaysyn.expr import Const, Expr, const, parse
 from delaysyn.model import KERNEL_NAMES, BasisOptions, Kernel, Problem, Supply
+from delaysyn.resolution import partition_of
 
 __all__ = ["load_problem", "load_problem_text", "MAX_FILE_BYTES", "MAX_YAML_DEPTH"]
 
@@ -623,7 +625,6 @@ def _matrix_of(item: Matrix | Kernel) -> Matrix | tuple:
 
 
 #: Points per segment at which kernel entries are checked to be finite.
-_FINITE_CHECK_POINTS = 257
 
 
 def _kernel_segments(kernel: Kernel, r1: float, r2: float) -> list[tuple[str, str, float, float]]:
@@ -639,27 +640,26 @@ def _kernel_segments(kernel: Kernel, r1: float, r2: float) -> list[tuple[str, st
 
 
 def check_kernels_finite(kernels: Mapping[str, Kernel], r1: float, r2: float) -> None:
-    """Raise if a kernel entry is not finite somewhere on its segment (e.g. ``ln(tau + 0.5)``).
+    """Raise unless every kernel entry is provably bounded on its segment (e.g. not ``ln(tau + 0.5)``).
 
-    The entries are evaluated at equally spaced points of the segment,
-    end points included.
+    The proof is by the entry's interval enclosures (:mod:`delaysyn.enclosure`), so
+    a pole between any two sample points is found too.
     """
     for kernel in kernels.values():
         for segment, interval, a, b in _kernel_segments(kernel, r1, r2):
-            grid = np.linspace(a, b, _FINITE_CHECK_POINTS)
             matrix = kernel.near if segment == "near" else kernel.far
             for i, row in enumerate(matrix):
                 for j, entry in enumerate(row):
                     if isinstance(entry, Const):
                         continue
-                    values = np.broadcast_to(evaluate(entry, grid), grid.shape)
-                    bad = ~np.isfinite(values)
-                    if bad.any():
-                        where = float(grid[np.argmax(bad)])
+                    try:
+                        partition_of((entry,), a, b, tight=False)
+                    except Unbounded as exc:
                         raise DelaysynError(
-                            f"is not finite at tau = {where:.6g} (a kernel must be finite on {interval})",
+                            f"unbounded near tau = {exc.where:.12g} (a pole, log of 0, sqrt of a negative "
+                            f"number or an overflow; a kernel must be bounded on {interval})",
                             field=kernel.field(segment, i, j),
-                        )
+                        ) from None
 
 
 # ---------------------------------------------------------------------------

@@ -171,6 +171,9 @@ def decomposition_dict(dec: Any) -> dict[str, Any]:
                 "F": seg.F,
                 "cond_G": float(np.linalg.cond(seg.G)) if seg.G.size else None,
                 "cond_F": float(np.linalg.cond(seg.F)) if seg.F.size else None,
+                "breakpoints": seg.breaks if seg.breaks is not None else [seg.a, seg.b],
+                "gram_error": seg.gram_error,
+                "reconstruction_error": seg.reconstruction_error,
             }
         )
     return jsonable(

@@ -527,15 +527,21 @@ def test_kernel_not_finite() -> None:
     P = _problem({"C2": _kernel("C2", [["1", "1/tau"]])}, n=2, p=0, m=1, r1=0.5, r2=1.0)
     with pytest.raises(DelaysynError) as info:
         decompose(P)
-    assert info.value.message == "not finite at tau = 0 (a kernel must be square-integrable on [-r2, 0])"
+    assert info.value.message == (
+        "unbounded near tau = 0 (a pole, log of 0, sqrt of a negative number or an overflow; "
+        "a kernel must be bounded on [-r2, 0])"
+    )
     assert info.value.field == "system.C2[0][1]"
     # split kernel: the far part is refused at its own end point
     P = _problem({"A2": _kernel("A2", [["tau"]], [["log(tau + 1)"]])}, n=1, p=0, m=0, r1=0.5, r2=1.0)
     with pytest.raises(DelaysynError) as info:
         decompose(P)
-    assert info.value.message == "not finite at tau = -1 (a kernel must be square-integrable on [-r2, 0])"
+    assert info.value.message == (
+        "unbounded near tau = -1 (a pole, log of 0, sqrt of a negative number or an overflow; "
+        "a kernel must be bounded on [-r2, 0])"
+    )
     assert info.value.field == "system.A2.far[0][0]"
-    assert str(info.value).startswith("system.A2.far[0][0]: not finite at tau = -1")
+    assert str(info.value).startswith("system.A2.far[0][0]: unbounded near tau = -1")
     decompose(P, 0.5, 0.9)  # fine on a shorter interval
 
 
@@ -617,18 +623,18 @@ def test_user_basis_spanning_but_different() -> None:
 @pytest.mark.parametrize(
     ("f", "phi", "message", "field"),
     [
-        (["1", "log(-tau)"], [], "f function 'log(-tau)' is not finite at tau = 0", "basis.near.f[1]"),
+        (["1", "log(-tau)"], [], "f function 'log(-tau)' is unbounded near tau = 0", "basis.near.f[1]"),
         (
             ["1", "abs(tau)"],
             [],
             "f function 'abs(tau)' is not differentiable (abs or a comparison)",
             "basis.near.f[1]",
         ),
-        (["1"], ["1/tau"], "phi function 'tau^-1' is not finite at tau = 0", "basis.near.phi[0]"),
+        (["1"], ["1/tau"], "phi function 'tau^-1' is unbounded near tau = 0", "basis.near.phi[0]"),
         (
             ["1", "sqrt(-tau)"],
             [],
-            "the derivative of f function 'sqrt(-tau)' is not finite at tau = 0 "
+            "the derivative of f function 'sqrt(-tau)' is unbounded near tau = 0 "
             "(f must be continuously differentiable on the segment)",
             "basis.near.f[1]",
         ),
@@ -670,7 +676,7 @@ def test_extra_f_errors() -> None:
     with pytest.raises(DelaysynError) as info:
         decompose(P)
     assert info.value.field == "basis.extra_f[0]"
-    assert "derivative of f function 'sqrt(-tau)' is not finite at tau = 0" in info.value.message
+    assert "derivative of f function 'sqrt(-tau)' is unbounded near tau = 0" in info.value.message
     P = _problem({}, n=1, p=0, m=0, basis=BasisOptions(extra_f=(parse("abs(tau)"),)))
     with pytest.raises(DelaysynError, match="not differentiable"):
         decompose(P)

@@ -63,7 +63,8 @@ CASES = [
     ("unknown_function_far", D + S + '  A2:\n    near: [[1, 0], [0, 1]]\n    far: [[1, 0], [0, "lg(tau)"]]\n',
      "system.A2.far[1][1]: unknown function 'lg' at column 1"),
     ("kernel_not_finite", D + S + '  A2: [[0, 0], ["ln(tau + 0.7)", 0]]\n',
-     "system.A2[1][0]: is not finite at tau = -1 (a kernel must be finite on [-r2, 0])"),
+     "system.A2[1][0]: unbounded near tau = -0.7 (a pole, log of 0, sqrt of a negative number or an "
+     "overflow; a kernel must be bounded on [-r2, 0])"),
     ("basis_unknown_function", D + S + 'basis: {far: {f: ["1", "lg(tau)"]}}\n',
      "basis.far.f[1]: unknown function 'lg' at column 1"),
     # delay

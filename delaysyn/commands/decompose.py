@@ -44,6 +44,10 @@ def decompose(problem: str, output: str | None, r1: float | None, r2: float | No
             t.add_row(f"f[{i}]", fn)
         con.print(t)
         con.print(f"  cond(G) = {seg['cond_G']:.2e}, cond(F) = {seg['cond_F']:.2e}")
+        con.print(
+            f"  {len(seg['breakpoints']) - 1} panels; Gram error {seg['gram_error']:.1e}; "
+            f"reconstruction error <= {seg['reconstruction_error']:.1e}"
+        )
     if output:
         write_json(output, data)
         con.print(f"written: {output}")

@@ -11,7 +11,9 @@ with ``A0 = A1 + B1 K``, ``Ak = tilde-A2 + tilde-B2 K``, ``C0 = C1 + B4 K`` and
 on ``[-r1, 0]`` and ``far`` on ``[-r, -r1]`` (Proposition 1, (3)-(6)); it may
 jump at ``-r1``, so every integral here is split there and done by composite
 Gauss-Legendre quadrature on each side (the nodes are interior, so the jump is
-never sampled).  A delay below ``r1`` uses ``near`` only; one above ``r2``
+never sampled), on panels that start from the breakpoints of
+:func:`delaysyn.resolution.kernel_partition`, so that a feature narrower than
+any uniform grid (a pulse) has panels of its own.  A delay below ``r1`` uses ``near`` only; one above ``r2``
 uses the ``far`` formula's continuation (it must be finite there).
 
 This module only samples; :mod:`delaysyn.verify.spectrum` and
@@ -20,61 +22,26 @@ This module only samples; :mod:`delaysyn.verify.spectrum` and
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from delaysyn.enclosure import Unbounded
 from delaysyn.errors import DelaysynError
 from delaysyn.expr import evaluate
 from delaysyn.model import ExprMatrix, Problem
+from delaysyn.resolution import ORDER, composite_rule, kernel_partition, split_panels
 
 #: Gauss-Legendre nodes per panel.  A panel of length h integrates exp(s tau) p(tau)
 #: to ~1e-16 when |s| h <= 6 (the error of the 16-point rule is ~(|s| h / 2)^32 / 32!).
-GL_ORDER = 16
+GL_ORDER = ORDER
 #: Largest |s| h per panel (see GL_ORDER).
 MAX_PHASE_PER_PANEL = 6.0
 #: Relative change of the kernel integrals below which a panel count is accepted.
 KERNEL_RTOL = 1e-14
 #: Cap on the kernel's own panel count (a kink or jump inside a segment converges only algebraically).
 MAX_BASE_PANELS = 512
-
-
-@functools.lru_cache(maxsize=16)
-def _legendre(order: int) -> tuple[np.ndarray, np.ndarray]:
-    x, w = np.polynomial.legendre.leggauss(order)
-    x.setflags(write=False)
-    w.setflags(write=False)
-    return x, w
-
-
-def gauss_legendre_panels(
-    a: float, b: float, panels: int, order: int = GL_ORDER
-) -> tuple[np.ndarray, np.ndarray]:
-    """Composite Gauss-Legendre rule on ``[a, b]``: ``panels`` equal panels of ``order`` nodes.
-
-    Parameters
-    ----------
-    a, b
-        The interval, ``a <= b`` (an empty interval gives an empty rule).
-    panels
-        Number of equal panels (>= 1).
-    order
-        Nodes per panel.
-
-    Returns
-    -------
-    nodes, weights : numpy.ndarray
-        Increasing nodes and their weights, ``panels * order`` each.
-    """
-    if b <= a:
-        return np.zeros(0), np.zeros(0)
-    x, w = _legendre(order)
-    edges = np.linspace(a, b, panels + 1)
-    half = np.diff(edges)[:, None] / 2
-    mid = (edges[:-1] + edges[1:])[:, None] / 2
-    return (mid + half * x).ravel(), (half * w).ravel()
 
 
 def kernel_samples(exprs: ExprMatrix, shape: tuple[int, int], tau: np.ndarray) -> np.ndarray:
@@ -182,6 +149,7 @@ class ConstantDelayLoop:
     D2: np.ndarray = field(init=False)
     _rules: dict[int, Rule] = field(default_factory=dict, init=False, repr=False)
     _base: tuple[int, ...] | None = field(default=None, init=False, repr=False)
+    _breaks: list[np.ndarray] | None = field(default=None, init=False, repr=False)
 
     def __post_init__(self) -> None:
         pb = self.problem
@@ -206,23 +174,40 @@ class ConstantDelayLoop:
             out.append((-self.split, 0.0))
         return out
 
+    def _edges(self) -> list[np.ndarray]:
+        """The breakpoints that resolve every kernel entry on each smooth piece of [-r, 0]."""
+        if self._breaks is None:
+            out = []
+            for a, b in self.segments:
+                side = "near" if a >= -self.split else "far"
+                entries = [e for k in self.problem.kernels.values() for row in getattr(k, side) for e in row]
+                try:
+                    out.append(kernel_partition(entries, a, b))
+                except Unbounded as exc:
+                    raise DelaysynError(
+                        f"is unbounded near tau = {exc.where:.12g} (needed for a delay of {self.r:.6g})",
+                        field="system",
+                    ) from None
+            self._breaks = out
+        return self._breaks
+
     def _build(self, panels: tuple[int, ...]) -> Rule:
-        parts = [gauss_legendre_panels(a, b, k) for (a, b), k in zip(self.segments, panels, strict=True)]
+        parts = [composite_rule(split_panels(e, k)) for e, k in zip(self._edges(), panels, strict=True)]
         tau = np.concatenate([p[0] for p in parts]) if parts else np.zeros(0)
         w = np.concatenate([p[1] for p in parts]) if parts else np.zeros(0)
         Ak, Ck = closed_loop_kernels(self.problem, self.K, tau, self.split)
         return Rule(tau, w, Ak, Ck)
 
     def base_panels(self) -> tuple[int, ...]:
-        """Panels per segment that resolve the kernels themselves (doubled until the integrals settle)."""
+        """Splits of every breakpoint panel that resolve the kernels (doubled until the integrals settle)."""
         if self._base is None:
             counts = []
-            for a, b in self.segments:
+            for edges in self._edges():
                 k = 1
                 prev = None
                 converged = False
                 while True:
-                    t, w = gauss_legendre_panels(a, b, k)
+                    t, w = composite_rule(split_panels(edges, k))
                     Ak, Ck = closed_loop_kernels(self.problem, self.K, t, self.split)
                     val = np.concatenate(
                         [np.tensordot(w, Ak, 1).ravel(), np.tensordot(w * t, Ak, 1).ravel()]
@@ -232,7 +217,7 @@ class ConstantDelayLoop:
                     if prev is not None and np.abs(val - prev).max() <= KERNEL_RTOL * scale:
                         converged = True
                         break
-                    if k >= MAX_BASE_PANELS:
+                    if k * (edges.size - 1) >= MAX_BASE_PANELS:
                         break
                     prev = val
                     k *= 2
@@ -243,14 +228,15 @@ class ConstantDelayLoop:
     def scales(self, s_max: np.ndarray | float) -> np.ndarray:
         """The panel scale (a power of two) of the rule that resolves ``exp(s tau)`` for ``|s| <= s_max``.
 
-        A segment needs its kernel's own panel count ``k`` plus ``|s| L / MAX_PHASE_PER_PANEL``
-        panels; the scale is the smallest power of two ``>= 1 + that excess / k``, so that
-        nearby frequencies share one rule.
+        A piece whose widest panel is ``h`` after the kernel's own ``k`` splits needs
+        ``|s| h / MAX_PHASE_PER_PANEL`` times more; the scale is the smallest power of two
+        ``>= 1 +`` that, so that nearby frequencies share one rule.
         """
         s_max = np.abs(np.atleast_1d(np.asarray(s_max, dtype=float)))
         need = np.zeros(s_max.shape)
-        for (a, b), k in zip(self.segments, self.base_panels(), strict=True):
-            need = np.maximum(need, np.ceil(s_max * (b - a) / MAX_PHASE_PER_PANEL / k))
+        for edges, k in zip(self._edges(), self.base_panels(), strict=True):
+            h = float(np.max(np.diff(edges))) / k
+            need = np.maximum(need, np.ceil(s_max * h / MAX_PHASE_PER_PANEL))
         return (2 ** np.ceil(np.log2(need + 1))).astype(np.int64)
 
     def rule_at_scale(self, scale: int) -> Rule:

@@ -1,0 +1,650 @@
+"""Rigorous interval enclosures of delaysyn's expression trees.
+
+``enclose(e, lo, hi)`` returns, for every interval ``[lo_i, hi_i]`` of the
+variable, an interval that contains ``e(tau)`` for every ``tau`` in it: the
+natural interval extension of the tree, vectorised over the intervals, with
+outward rounding.
+
+* ``+`` and ``*`` are rounded outward only where they are inexact: the exact
+  error of each operation is found by the error-free transformations TwoSum
+  (Knuth) and TwoProduct (Dekker's splitting), so that ``1 - tau^2`` at
+  ``tau = -1`` stays exactly 0 and ``sqrt`` of it stays defined.
+* ``/`` and the integer powers beyond 8 are rounded outward by one ulp; the
+  functions of the standard library (``exp``, ``log``, ``sin``, ...) by
+  :data:`LIBM_ULPS` ulps (numpy's and glibc's double-precision functions
+  are accurate to a few ulps) and then clipped to their true ranges.
+* A value that is not provably finite and defined on the whole interval
+  (a pole, ``log`` of a non-positive number, ``sqrt`` of a negative one,
+  overflow) is the unbounded interval ``[-inf, inf]``.
+
+The result is checked against mpmath's interval context in the tests.
+:func:`resolve` uses the enclosures to prove that functions are bounded on
+a segment and to find the breakpoints where they vary faster than a
+quadrature rule or a sampling grid can see; :func:`residual_bound` bounds
+the sup-norm of an expression that should vanish (a reconstruction error)
+by the mean-value form.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from delaysyn.errors import DelaysynError
+from delaysyn.expr import Add, Cmp, Const, Expr, Func, Mul, Pow, Var
+
+__all__ = [
+    "LIBM_ULPS",
+    "NEGLIGIBLE",
+    "Partition",
+    "enclose",
+    "resolve",
+    "residual_bound",
+    "slope",
+]
+
+#: Ulps by which the results of exp, log, sin, ... are widened (their error is below 4 ulps).
+LIBM_ULPS = 4
+_EPS = float(np.finfo(float).eps)
+_TINY = float(np.finfo(float).tiny)
+_INF = math.inf
+_SPLIT = 134217729.0  # 2^27 + 1, Dekker's splitter for doubles
+_SPLIT_LIMIT = 1e290  # beyond this the splitting overflows: round outward instead
+_TWO_PI = 2.0 * math.pi
+#: Enclosures narrower than this are tight whatever the function's size (its square underflows).
+NEGLIGIBLE = 1e-280
+
+Interval = tuple[np.ndarray, np.ndarray]
+
+
+# ---------------------------------------------------------------------------
+# Rounding
+# ---------------------------------------------------------------------------
+
+
+def _down(x: np.ndarray) -> np.ndarray:
+    return np.nextafter(x, -_INF)
+
+
+def _up(x: np.ndarray) -> np.ndarray:
+    return np.nextafter(x, _INF)
+
+
+def _widen(lo: np.ndarray, hi: np.ndarray, ulps: int) -> Interval:
+    """[lo, hi] widened by ``ulps`` ulps of each end (relative) plus the smallest normal number."""
+    return lo - (np.abs(lo) * (ulps * _EPS) + _TINY), hi + (np.abs(hi) * (ulps * _EPS) + _TINY)
+
+
+def _sum(a: np.ndarray, b: np.ndarray) -> Interval:
+    """Bounds of the exact a + b: the rounded sum, nudged one ulp where TwoSum shows an error."""
+    s = a + b
+    bb = s - a
+    err = (a - (s - bb)) + (b - bb)
+    bad = ~np.isfinite(s)
+    lo = np.where(err < 0, _down(s), s)
+    hi = np.where(err > 0, _up(s), s)
+    return np.where(bad, -_INF, lo), np.where(bad, _INF, hi)
+
+
+def _prod(a: np.ndarray, b: np.ndarray) -> Interval:
+    """Bounds of the exact a * b (TwoProduct's error sign, or one ulp where splitting overflows)."""
+    p = a * b
+    finite = np.isfinite(p)
+    safe = finite & (np.abs(a) < _SPLIT_LIMIT) & (np.abs(b) < _SPLIT_LIMIT) & (np.abs(p) > 1e-290)
+    ca = _SPLIT * np.where(safe, a, 0.0)
+    ah = ca - (ca - np.where(safe, a, 0.0))
+    al = np.where(safe, a, 0.0) - ah
+    cb = _SPLIT * np.where(safe, b, 0.0)
+    bh = cb - (cb - np.where(safe, b, 0.0))
+    bl = np.where(safe, b, 0.0) - bh
+    err = ((ah * bh - np.where(safe, p, 0.0)) + ah * bl + al * bh) + al * bl
+    exact_zero = (p == 0) & ((a == 0) | (b == 0))
+    lo = np.where(safe, np.where(err < 0, _down(p), p), np.where(exact_zero, 0.0, _down(p)))
+    hi = np.where(safe, np.where(err > 0, _up(p), p), np.where(exact_zero, 0.0, _up(p)))
+    nan = np.isnan(p)  # 0 * inf: an unbounded factor
+    return np.where(nan, -_INF, lo), np.where(nan, _INF, hi)
+
+
+# ---------------------------------------------------------------------------
+# Interval operations
+# ---------------------------------------------------------------------------
+
+
+def _add(x: Interval, y: Interval) -> Interval:
+    return _sum(x[0], y[0])[0], _sum(x[1], y[1])[1]
+
+
+def _mul(x: Interval, y: Interval) -> Interval:
+    cands = [_prod(a, b) for a in x for b in y]
+    lo = np.minimum.reduce([c[0] for c in cands])
+    hi = np.maximum.reduce([c[1] for c in cands])
+    return lo, hi
+
+
+def _scale(k: float, x: Interval) -> Interval:
+    """k * x for a number k (two products instead of four)."""
+    a, b = _prod(np.full_like(x[0], k), x[0]), _prod(np.full_like(x[1], k), x[1])
+    if k >= 0:
+        return a[0], b[1]
+    return b[0], a[1]
+
+
+def _recip(x: Interval) -> Interval:
+    lo, hi = x
+    with np.errstate(divide="ignore"):
+        rlo, rhi = _down(1.0 / hi), _up(1.0 / lo)
+    pole = (lo <= 0) & (hi >= 0)
+    return np.where(pole, -_INF, rlo), np.where(pole, _INF, rhi)
+
+
+def _mag(x: Interval) -> np.ndarray:
+    return np.maximum(np.abs(x[0]), np.abs(x[1]))
+
+
+def _mig(x: Interval) -> np.ndarray:
+    lo, hi = x
+    return np.where((lo <= 0) & (hi >= 0), 0.0, np.minimum(np.abs(lo), np.abs(hi)))
+
+
+def _abs(x: Interval) -> Interval:
+    return _mig(x), _mag(x)
+
+
+def _abs_pow(v: np.ndarray, n: int) -> Interval:
+    """Bounds of |v|^n for 1 <= n <= 8 by repeated products rounded outward (exact where they are)."""
+    base = np.abs(v)
+    lo, hi = base.copy(), base.copy()
+    for _ in range(n - 1):
+        lo, hi = _prod(lo, base)[0], _prod(hi, base)[1]
+    return np.maximum(lo, 0.0), hi
+
+
+def _pow_small(x: Interval, n: int) -> Interval:
+    """x^n for 1 <= n <= 8: even powers from the magnitude range, odd ones monotone."""
+    lo, hi = x
+    if n % 2 == 0:
+        return _abs_pow(_mig(x), n)[0], _abs_pow(_mag(x), n)[1]
+    pl, ph = _abs_pow(lo, n), _abs_pow(hi, n)
+    return np.where(lo >= 0, pl[0], -pl[1]), np.where(hi >= 0, ph[1], -ph[0])
+
+
+def _exact_square(r: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Whether r * r == v exactly (TwoProduct: no rounding error)."""
+    p_lo, p_hi = _prod(r, r)
+    return (p_lo == v) & (p_hi == v)
+
+
+def _pow_const(x: Interval, k: float) -> Interval:
+    lo, hi = x
+    if k == 0.0:
+        return np.ones_like(lo), np.ones_like(hi)
+    if float(k).is_integer() and abs(k) <= 2**53:
+        n = int(k)
+        if 1 <= abs(n) <= 8:
+            out = _pow_small(x, abs(n))
+        else:
+            with np.errstate(over="ignore"):
+                if n % 2 == 0:
+                    b = _abs(x)
+                    out = _down(np.power(b[0], abs(n))), _up(np.power(b[1], abs(n)))
+                    out = np.maximum(out[0], 0.0), out[1]
+                else:
+                    out = _down(np.power(lo, abs(n))), _up(np.power(hi, abs(n)))
+            out = _widen(*out, LIBM_ULPS)
+            out = (np.where(np.isfinite(out[0]), out[0], -_INF), np.where(np.isfinite(out[1]), out[1], _INF))
+        return _recip(out) if n < 0 else out
+    # a real exponent: the base must be >= 0 (> 0 for a negative exponent)
+    if k == 0.5:
+        vlo, vhi = np.maximum(lo, 0.0), np.maximum(hi, 0.0)
+        rlo, rhi = np.sqrt(vlo), np.sqrt(vhi)
+        rlo = np.where(_exact_square(rlo, vlo), rlo, _down(rlo))  # exact squares stay exact
+        rhi = np.where(_exact_square(rhi, vhi), rhi, _up(rhi))
+        out = np.maximum(rlo, 0.0), rhi
+    else:
+        with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+            a, b = np.power(np.maximum(lo, 0.0), k), np.power(np.maximum(hi, 0.0), k)
+        out = _widen(np.minimum(a, b), np.maximum(a, b), LIBM_ULPS)
+        out = np.maximum(out[0], 0.0), out[1]
+    undefined = (lo < 0) if k > 0 else (lo <= 0)
+    bad = undefined | ~np.isfinite(out[1])
+    return np.where(bad, -_INF, out[0]), np.where(bad, _INF, out[1])
+
+
+def _monotone(fn, x: Interval, low: float = -_INF, high: float = _INF) -> Interval:
+    with np.errstate(all="ignore"):
+        a, b = fn(x[0]), fn(x[1])
+    lo, hi = _widen(a, b, LIBM_ULPS)
+    return np.clip(lo, low, high), np.clip(hi, low, high)
+
+
+def _contains_point(x: Interval, offset: float, period: float) -> np.ndarray:
+    """Whether [lo, hi] (widened a little) contains offset + k*period for an integer k."""
+    lo, hi = x
+    slack = 1e-12 * (1.0 + np.maximum(np.abs(lo), np.abs(hi)))
+    k_lo = np.ceil((lo - slack - offset) / period)
+    k_hi = np.floor((hi + slack - offset) / period)
+    return k_lo <= k_hi
+
+
+def _sin(x: Interval, shift: float = 0.0) -> Interval:
+    """sin(x + shift) (cos is sin shifted by pi/2)."""
+    lo, hi = x
+    with np.errstate(all="ignore"):
+        a, b = np.sin(lo + shift), np.sin(hi + shift)
+    out_lo, out_hi = _widen(np.minimum(a, b), np.maximum(a, b), LIBM_ULPS)
+    peak = _contains_point(x, math.pi / 2 - shift, _TWO_PI)
+    trough = _contains_point(x, -math.pi / 2 - shift, _TWO_PI)
+    wide = (hi - lo >= _TWO_PI) | (np.maximum(np.abs(lo), np.abs(hi)) > 1e8) | ~np.isfinite(hi - lo)
+    out_hi = np.where(peak | wide, 1.0, np.minimum(out_hi, 1.0))
+    out_lo = np.where(trough | wide, -1.0, np.maximum(out_lo, -1.0))
+    return out_lo, out_hi
+
+
+def _tan(x: Interval) -> Interval:
+    lo, hi = x
+    out = _monotone(np.tan, x)
+    pole = _contains_point(x, math.pi / 2, math.pi) | (hi - lo >= math.pi) | ~np.isfinite(hi - lo)
+    return np.where(pole, -_INF, out[0]), np.where(pole, _INF, out[1])
+
+
+def _log(x: Interval) -> Interval:
+    lo, _ = x
+    out = _monotone(np.log, x)
+    bad = lo <= 0
+    return np.where(bad, -_INF, out[0]), np.where(bad, _INF, out[1])
+
+
+def _cosh(x: Interval) -> Interval:
+    m = _abs(x)
+    return _monotone(np.cosh, m, low=1.0)
+
+
+_FUNCS = {
+    "exp": lambda x: _monotone(np.exp, x, low=0.0),
+    "log": _log,
+    "sqrt": lambda x: _pow_const(x, 0.5),
+    "sin": _sin,
+    "cos": lambda x: _sin(x, math.pi / 2),
+    "tan": _tan,
+    "sinh": lambda x: _monotone(np.sinh, x),
+    "cosh": _cosh,
+    "tanh": lambda x: _monotone(np.tanh, x, -1.0, 1.0),
+    "atan": lambda x: _monotone(np.arctan, x, -math.pi / 2, math.pi / 2),
+    "abs": _abs,
+}
+
+
+def _compare(op: str, d: Interval) -> Interval:
+    """The enclosure of the indicator ``left op right`` from d = left - right."""
+    lo, hi = d
+    if op in (">", ">="):
+        true = (lo > 0) if op == ">" else (lo >= 0)
+        false = (hi <= 0) if op == ">" else (hi < 0)
+    else:
+        true = (hi < 0) if op == "<" else (hi <= 0)
+        false = (lo >= 0) if op == "<" else (lo > 0)
+    return np.where(true, 1.0, 0.0), np.where(false, 0.0, 1.0)
+
+
+def _clean(x: Interval) -> Interval:
+    """Anything not provably finite is unbounded."""
+    lo, hi = x
+    bad = ~(np.isfinite(lo) & np.isfinite(hi)) | (lo > hi)
+    return np.where(bad, -_INF, lo), np.where(bad, _INF, hi)
+
+
+def _enclose(e: Expr, x: Interval, var: str, memo: dict[Expr, Interval]) -> Interval:
+    if e in memo:
+        return memo[e]
+    if isinstance(e, Const):
+        out = (np.full_like(x[0], e.value), np.full_like(x[0], e.value))
+    elif isinstance(e, Var):
+        if e.name != var:
+            raise DelaysynError(f"no interval given for the variable '{e.name}'")
+        out = x
+    elif isinstance(e, Add):
+        out = _enclose(e.terms[0], x, var, memo)
+        for t in e.terms[1:]:
+            out = _add(out, _enclose(t, x, var, memo))
+    elif isinstance(e, Mul):
+        rest = e.factors[1:] if isinstance(e.factors[0], Const) else e.factors
+        out = _enclose(rest[0], x, var, memo)
+        for f in rest[1:]:
+            out = _mul(out, _enclose(f, x, var, memo))
+        if rest is not e.factors:
+            out = _scale(e.factors[0].value, out)
+    elif isinstance(e, Pow):
+        base = _enclose(e.base, x, var, memo)
+        if isinstance(e.exponent, Const):
+            out = _pow_const(base, e.exponent.value)
+        else:  # b^g = exp(g log b)
+            out = _FUNCS["exp"](_mul(_enclose(e.exponent, x, var, memo), _log(base)))
+    elif isinstance(e, Func):
+        out = _FUNCS[e.name](_enclose(e.arg, x, var, memo))
+    elif isinstance(e, Cmp):
+        left, right = _enclose(e.left, x, var, memo), _enclose(e.right, x, var, memo)
+        out = _compare(e.op, _add(left, (-right[1], -right[0])))
+    else:
+        raise TypeError(f"not an expression: {e!r}")
+    out = _clean(out)
+    memo[e] = out
+    return out
+
+
+def enclose(e: Expr, lo: np.ndarray | float, hi: np.ndarray | float, var: str = "tau") -> Interval:
+    """An interval containing ``e(tau)`` for every ``tau`` in ``[lo_i, hi_i]``, for each i.
+
+    Parameters
+    ----------
+    e
+        The expression (one variable, ``var``).
+    lo, hi
+        The ends of the intervals (arrays of one shape, ``lo <= hi``).
+    var
+        The variable's name.
+
+    Returns
+    -------
+    (numpy.ndarray, numpy.ndarray)
+        The lower and upper bounds; ``(-inf, inf)`` where ``e`` is not provably
+        finite and defined on the whole interval.
+    """
+    lo = np.asarray(lo, dtype=float)
+    hi = np.asarray(hi, dtype=float)
+    lo, hi = np.broadcast_arrays(lo, hi)
+    with np.errstate(all="ignore"):
+        return _enclose(e, (lo.astype(float), hi.astype(float)), var, {})
+
+
+# ---------------------------------------------------------------------------
+# Slopes: interval forward differentiation
+# ---------------------------------------------------------------------------
+
+
+def _neg(x: Interval) -> Interval:
+    return -x[1], -x[0]
+
+
+def _sign(x: Interval) -> Interval:
+    lo, hi = x
+    return np.where(lo > 0, 1.0, -1.0), np.where(hi < 0, -1.0, 1.0)
+
+
+def _dfunc(name: str, u: Interval) -> Interval:
+    """An enclosure of the derivative of ``name`` on ``u`` (abs: its a.e. derivative, a sign)."""
+    f = _FUNCS
+    one = (np.ones_like(u[0]), np.ones_like(u[0]))
+    if name in ("exp", "sinh", "cosh"):
+        return f[{"exp": "exp", "sinh": "cosh", "cosh": "sinh"}[name]](u)
+    if name == "log":
+        return _recip(u)
+    if name == "sqrt":
+        return _scale(0.5, _recip(f["sqrt"](u)))
+    if name == "sin":
+        return f["cos"](u)
+    if name == "cos":
+        return _neg(f["sin"](u))
+    if name == "tan":
+        return _recip(_pow_small(f["cos"](u), 2))
+    if name == "tanh":
+        return _recip(_pow_small(f["cosh"](u), 2))
+    if name == "atan":
+        return _recip(_add(one, _pow_small(u, 2)))
+    return _sign(u)  # abs is Lipschitz: its a.e. derivative bounds its slopes
+
+
+def _slope(e: Expr, x: Interval, memo: dict[Expr, Interval]) -> Interval:
+    """An enclosure of e'(tau) on x (unbounded across a jump), by the chain rule on intervals."""
+    if e in memo:
+        return memo[e]
+    zero = np.zeros_like(x[0])
+    if isinstance(e, Const):
+        out = (zero, zero)
+    elif isinstance(e, Var):
+        out = (zero + 1.0, zero + 1.0)
+    elif isinstance(e, Add):
+        out = (zero, zero)
+        for t in e.terms:
+            out = _add(out, _slope(t, x, memo))
+    elif isinstance(e, Mul):
+        out = (zero, zero)
+        for i, f in enumerate(e.factors):
+            term = _slope(f, x, memo)
+            for j, g in enumerate(e.factors):
+                if j != i:
+                    term = _mul(term, _enclose(g, x, "tau", {}))
+            out = _add(out, term)
+    elif isinstance(e, Pow) and isinstance(e.exponent, Const):
+        k = e.exponent.value
+        du = _slope(e.base, x, memo)
+        out = _mul(_scale(k, _pow_const(_enclose(e.base, x, "tau", {}), k - 1.0)), du)
+    elif isinstance(e, Pow):  # b^g = exp(g log b): (g' log b + g b'/b) b^g
+        b, g = _enclose(e.base, x, "tau", {}), _enclose(e.exponent, x, "tau", {})
+        inner = _add(
+            _mul(_slope(e.exponent, x, memo), _log(b)), _mul(_mul(g, _slope(e.base, x, memo)), _recip(b))
+        )
+        out = _mul(inner, _enclose(e, x, "tau", {}))
+    elif isinstance(e, Func):
+        out = _mul(_dfunc(e.name, _enclose(e.arg, x, "tau", {})), _slope(e.arg, x, memo))
+    elif isinstance(e, Cmp):
+        d = _enclose(e, x, "tau", {})
+        jump = d[0] != d[1]
+        out = (np.where(jump, -_INF, 0.0), np.where(jump, _INF, 0.0))
+    else:
+        raise TypeError(f"not an expression: {e!r}")
+    out = _clean(out)
+    memo[e] = out
+    return out
+
+
+def slope(e: Expr, lo: np.ndarray, hi: np.ndarray) -> Interval:
+    """An enclosure of ``e'(tau)`` on each ``[lo_i, hi_i]``: every slope ``(e(s) - e(t)) / (s - t)``
+    with s, t in the interval lies in it (``(-inf, inf)`` where e may jump or its derivative is
+    unbounded)."""
+    lo, hi = np.broadcast_arrays(np.asarray(lo, dtype=float), np.asarray(hi, dtype=float))
+    with np.errstate(all="ignore"):
+        return _slope(e, (lo.astype(float), hi.astype(float)), {})
+
+
+# ---------------------------------------------------------------------------
+# Resolving functions on a segment
+# ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Partition:
+    """A partition of [a, b] on which every function's enclosure is tight.
+
+    Attributes
+    ----------
+    edges : the panel edges, ``a = edges[0] < ... < edges[-1] = b``
+    lower, upper : the enclosures, one row per function and one column per panel
+    sup : a rigorous upper bound of ``sup |g|`` on [a, b] for each function
+    """
+
+    edges: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+
+    @property
+    def sup(self) -> np.ndarray:
+        return np.max(np.maximum(np.abs(self.lower), np.abs(self.upper)), axis=1, initial=0.0)
+
+
+class Unbounded(DelaysynError):
+    """A function that is not provably bounded (or defined) near a point."""
+
+    def __init__(self, index: int, where: float) -> None:
+        self.index = index
+        self.where = where
+        super().__init__(f"function {index} is unbounded near tau = {where:.12g}")
+
+
+def _shortest(lo: float, hi: float) -> float:
+    """The number with the fewest significant digits in [lo, hi] (where to say a pole is)."""
+    if lo <= 0.0 <= hi:
+        return 0.0
+    mid = 0.5 * (lo + hi)
+    for digits in range(1, 18):
+        v = float(f"{mid:.{digits}g}")
+        if lo <= v <= hi:
+            return v
+    return mid
+
+
+def _point_bad(g: Expr, t: np.ndarray) -> np.ndarray:
+    lo, hi = enclose(g, t, t)
+    return ~(np.isfinite(lo) & np.isfinite(hi))
+
+
+def _boundary(g: Expr, bad: float, good: float, width: float) -> float:
+    """The edge of the region where g is not finite, between a bad and a good point (bisection)."""
+    while abs(good - bad) > width:
+        mid = 0.5 * (bad + good)
+        if _point_bad(g, np.array([mid]))[0]:
+            bad = mid
+        else:
+            good = mid
+    return _shortest(min(bad, good), max(bad, good))
+
+
+def _check_points_defined(
+    funcs: Sequence[Expr], edges: np.ndarray, finite: np.ndarray, a: float, b: float
+) -> None:
+    """Raise Unbounded at once where a function is not finite at a panel's midpoint (a region, not
+    a point, where it is undefined or overflows), at the edge of that region."""
+    mids = 0.5 * (edges[:-1] + edges[1:])
+    for k, g in enumerate(funcs):
+        suspect = ~finite[k]
+        if not suspect.any():
+            continue
+        bad = np.zeros(mids.size, dtype=bool)
+        bad[suspect] = _point_bad(g, mids[suspect])
+        if not bad.any():
+            continue
+        good = np.flatnonzero(~bad)
+        i = int(np.flatnonzero(bad)[0])
+        if good.size == 0:  # no finite point seen yet: look closer, unless it is bad everywhere
+            if mids.size >= 16:
+                raise Unbounded(k, _shortest(edges[i], edges[i + 1]))
+            continue
+        j = int(good[np.argmin(np.abs(good - i))])
+        width = 1e-12 * max(1.0, abs(a), abs(b))
+        raise Unbounded(k, _boundary(g, float(mids[i]), float(mids[j]), width))
+
+
+def _enclose_all(functions: Sequence[Expr], lo: np.ndarray, hi: np.ndarray) -> Interval:
+    if not functions:
+        return np.zeros((0, lo.size)), np.zeros((0, lo.size))
+    memo: dict[Expr, Interval] = {}
+    with np.errstate(all="ignore"):
+        rows = [_enclose(g, (lo, hi), "tau", memo) for g in functions]
+    return np.vstack([r[0] for r in rows]), np.vstack([r[1] for r in rows])
+
+
+def resolve(
+    functions: Sequence[Expr],
+    a: float,
+    b: float,
+    *,
+    theta: float = 0.25,
+    initial: int = 1,
+    min_width: float | None = None,
+    max_panels: int = 20000,
+) -> Partition:
+    """Bisect [a, b] until every function is provably bounded and its enclosure is tight.
+
+    A panel is tight for ``g`` when the width of ``g``'s enclosure on it is at
+    most ``theta`` times the bound of ``sup |g|`` over the whole partition, or below
+    1e-280 where a value's square underflows (so a feature of any width, a narrow pulse
+    included, gets panels of its own width,
+    and the quadrature rule on the panels sees it). Panels narrower than
+    ``min_width`` are not split again (a jump or a kink stays as it is, with a
+    breakpoint beside it), unless an enclosure on them is still unbounded.
+
+    Raises
+    ------
+    Unbounded
+        Where an enclosure stays unbounded on a panel of ``min_width``: a pole,
+        ``log`` of 0, ``sqrt`` of a negative number, an overflow. ``index`` is the
+        function's position in ``functions``.
+    DelaysynError
+        Where more than ``max_panels`` panels would be needed.
+    """
+    a, b = float(a), float(b)
+    if min_width is None:
+        min_width = 2.0**-40 * max(b - a, 1e-300) + 64 * _EPS * max(abs(a), abs(b))
+    edges = np.linspace(a, b, initial + 1)
+    funcs = list(functions)
+    while True:
+        lower, upper = _enclose_all(funcs, edges[:-1], edges[1:])
+        finite = np.isfinite(lower) & np.isfinite(upper)
+        mag = np.where(finite, np.maximum(np.abs(lower), np.abs(upper)), 0.0)
+        scale = np.max(mag, axis=1, initial=0.0)
+        loose = ~finite
+        if math.isfinite(theta):
+            loose |= (upper - lower) > theta * scale[:, None] + NEGLIGIBLE
+        split = loose.any(axis=0) if funcs else np.zeros(edges.size - 1, dtype=bool)
+        _check_points_defined(funcs, edges, finite, a, b)
+        widths = np.diff(edges)
+        narrow = widths <= min_width
+        stuck = ~finite.all(axis=0) & narrow if funcs else narrow & False
+        if stuck.any():
+            k = int(np.argmax(stuck))
+            g = int(np.argmax(~finite[:, k]))
+            raise Unbounded(g, _shortest(edges[k], edges[k + 1]))
+        split &= ~narrow
+        if not split.any():
+            return Partition(edges, lower, upper)
+        mids = 0.5 * (edges[:-1][split] + edges[1:][split])
+        edges = np.sort(np.concatenate([edges, mids]))
+        if edges.size - 1 > max_panels:
+            k = int(np.argmax(split))
+            raise DelaysynError(
+                f"varies too fast to be resolved near tau = {0.5 * (edges[k] + edges[k + 1]):.6g} "
+                f"(more than {max_panels} panels on [{a:.6g}, {b:.6g}])"
+            )
+
+
+def residual_bound(
+    r: Expr,
+    edges: np.ndarray,
+    target: float,
+    *,
+    max_panels: int = 50000,
+) -> tuple[float, np.ndarray]:
+    """A rigorous bound of ``sup |r|`` on [edges[0], edges[-1]], refined until below ``target``.
+
+    The mean-value form ``r(I) in r(m) + r'(I) [-h, h]`` (``m`` the midpoint and
+    ``h`` the half-width of a panel, ``r(m)`` enclosed on the point ``m``) is
+    intersected with the natural enclosure ``r(I)``; panels whose bound exceeds
+    ``target`` are bisected until it holds everywhere or ``max_panels`` is
+    reached.
+
+    Returns
+    -------
+    (float, numpy.ndarray)
+        The bound (may exceed ``target`` when the panel budget ran out) and the
+        final edges.
+    """
+    if isinstance(r, Const):
+        return abs(r.value), edges
+    while True:
+        lo, hi = edges[:-1], edges[1:]
+        m = 0.5 * (lo + hi)
+        h = np.maximum(m - lo, hi - m)
+        c_lo, c_hi = enclose(r, m, m)
+        d_lo, d_hi = slope(r, lo, hi)
+        steep = np.maximum(np.abs(d_lo), np.abs(d_hi))
+        mv = np.maximum(np.abs(c_lo), np.abs(c_hi)) + _prod(steep, h)[1]
+        n_lo, n_hi = enclose(r, lo, hi)
+        natural = np.maximum(np.abs(n_lo), np.abs(n_hi))
+        bound = np.minimum(np.where(np.isfinite(mv), _up(mv), _INF), natural)
+        over = bound > target
+        if not over.any() or edges.size - 1 >= max_panels:
+            return float(np.max(bound)), edges
+        mids = 0.5 * (lo[over] + hi[over])
+        edges = np.sort(np.concatenate([edges, mids]))
