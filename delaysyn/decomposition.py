@@ -66,7 +66,8 @@ TAU = "tau"
 ONE = Const(1.0)
 #: Relative residual (weighted L2) under which a function counts as dependent on the previous ones.
 DEPENDENCE_TOL = 1e-10
-#: Relative max-norm error allowed when a function is rebuilt from fhat on the grid.
+#: Relative error allowed when a function is rebuilt from fhat: max-norm on the grid (the
+#: screening test), rigorous L2 norm over sup * sqrt(length) on the segment (the final word).
 RECONSTRUCTION_TOL = 1e-8
 #: Smallest eigenvalue allowed for a unit-diagonal Gram matrix, in units of its size times eps.
 #: (Example 4.1's own basis (74) on the far segment [-1.25, -0.98] has a smallest eigenvalue 1.2e-14.)
@@ -598,10 +599,11 @@ class _Fit:
     fhat: tuple[Expr, ...]
     sups: np.ndarray  # sup |fhat_k| (rigorous)
     edges: np.ndarray  # the breakpoints that resolve every function of the basis
-    worst: float = 0.0  # the largest relative reconstruction error bound so far
+    worst: float = 0.0  # the largest relative reconstruction error bound so far (L2 over sup * sqrt(length))
 
     def certify(self, g: Expr, coef: np.ndarray, what: str, field: str | None) -> None:
-        """Bound ``sup |g - coef @ fhat|`` rigorously; refuse unless below RECONSTRUCTION_TOL of g's size."""
+        """Bound the L2 norm of ``g - coef @ fhat`` rigorously; refuse unless it is below
+        RECONSTRUCTION_TOL of ``sup |g| sqrt(b - a)`` (the L2 norm is what enters the closed loop)."""
         # expanded, so that like atoms cancel symbolically (polynomials down to their monomials)
         c0, atoms = expand(
             add(g, *(mul(Const(-float(c)), f) for c, f in zip(coef, self.fhat, strict=True) if c != 0.0)),
@@ -613,16 +615,17 @@ class _Fit:
         lo, hi = enclose(g, self.edges[:-1], self.edges[1:])
         scale = max(float(np.max(np.maximum(np.abs(lo), np.abs(hi)))), float(np.abs(coef) @ self.sups))
         tol = max(RECONSTRUCTION_TOL * scale, NEGLIGIBLE)
-        bound, _ = residual_bound(r, self.edges, tol)
-        if bound > tol:
+        root = math.sqrt(self.grid.b - self.grid.a)
+        bound = residual_bound(r, self.edges, tol)
+        if bound.l2 > tol * root:
             raise DelaysynError(
-                f"{what} is not represented by the basis: |{what} - coefficients @ fhat| may reach "
-                f"{bound:.3g} on [{_fmt(self.grid.a)}, {_fmt(self.grid.b)}], more than "
-                f"{RECONSTRUCTION_TOL:g} of its size {scale:.3g} (give basis functions that span it)",
+                f"{what} is not represented by the basis: the L2 norm of |{what} - coefficients @ fhat| "
+                f"on [{_fmt(self.grid.a)}, {_fmt(self.grid.b)}] may reach {bound.l2:.3g}, more than "
+                f"{RECONSTRUCTION_TOL:g} of its size {scale * root:.3g} (give basis functions that span it)",
                 field=field,
             )
-        if bound > NEGLIGIBLE:
-            self.worst = max(self.worst, bound / scale)
+        if bound.l2 > NEGLIGIBLE:
+            self.worst = max(self.worst, bound.l2 / (scale * root))
 
 
 def _fit(basis: _Basis, a: float, b: float) -> _Fit:

@@ -27,6 +27,7 @@ by the mean-value form.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -42,6 +43,7 @@ __all__ = [
     "Partition",
     "enclose",
     "resolve",
+    "ResidualBound",
     "residual_bound",
     "slope",
 ]
@@ -90,22 +92,28 @@ def _sum(a: np.ndarray, b: np.ndarray) -> Interval:
 
 
 def _prod(a: np.ndarray, b: np.ndarray) -> Interval:
-    """Bounds of the exact a * b (TwoProduct's error sign, or one ulp where splitting overflows)."""
+    """Bounds of the exact a * b (TwoProduct's error sign, or one ulp where splitting may overflow)."""
     p = a * b
-    finite = np.isfinite(p)
-    safe = finite & (np.abs(a) < _SPLIT_LIMIT) & (np.abs(b) < _SPLIT_LIMIT) & (np.abs(p) > 1e-290)
-    ca = _SPLIT * np.where(safe, a, 0.0)
-    ah = ca - (ca - np.where(safe, a, 0.0))
-    al = np.where(safe, a, 0.0) - ah
-    cb = _SPLIT * np.where(safe, b, 0.0)
-    bh = cb - (cb - np.where(safe, b, 0.0))
-    bl = np.where(safe, b, 0.0) - bh
-    err = ((ah * bh - np.where(safe, p, 0.0)) + ah * bl + al * bh) + al * bl
-    exact_zero = (p == 0) & ((a == 0) | (b == 0))
-    lo = np.where(safe, np.where(err < 0, _down(p), p), np.where(exact_zero, 0.0, _down(p)))
-    hi = np.where(safe, np.where(err > 0, _up(p), p), np.where(exact_zero, 0.0, _up(p)))
-    nan = np.isnan(p)  # 0 * inf: an unbounded factor
-    return np.where(nan, -_INF, lo), np.where(nan, _INF, hi)
+    ca, cb = _SPLIT * a, _SPLIT * b
+    ah, bh = ca - (ca - a), cb - (cb - b)
+    al, bl = a - ah, b - bh
+    err = ((ah * bh - p) + ah * bl + al * bh) + al * bl
+    lo = np.where(err < 0, _down(p), p)
+    hi = np.where(err > 0, _up(p), p)
+    mp = np.abs(p)
+    unsafe = ~(
+        (mp < _SPLIT_LIMIT)
+        & ((mp > 1e-290) | (p == 0))
+        & (np.abs(a) < _SPLIT_LIMIT)
+        & (np.abs(b) < _SPLIT_LIMIT)
+    )
+    if unsafe.any():  # overflow, underflow or a huge factor: one ulp outward (0 * x stays 0)
+        exact_zero = (p == 0) & ((a == 0) | (b == 0))
+        lo = np.where(unsafe, np.where(exact_zero, 0.0, _down(p)), lo)
+        hi = np.where(unsafe, np.where(exact_zero, 0.0, _up(p)), hi)
+        nan = np.isnan(p)  # 0 * inf: an unbounded factor
+        lo, hi = np.where(nan, -_INF, lo), np.where(nan, _INF, hi)
+    return lo, hi
 
 
 # ---------------------------------------------------------------------------
@@ -373,8 +381,9 @@ def _sign(x: Interval) -> Interval:
     return np.where(lo > 0, 1.0, -1.0), np.where(hi < 0, -1.0, 1.0)
 
 
-def _dfunc(name: str, u: Interval) -> Interval:
-    """An enclosure of the derivative of ``name`` on ``u`` (abs: its a.e. derivative, a sign)."""
+def _dfunc(name: str, u: Interval, strict: bool) -> Interval:
+    """An enclosure of the derivative of ``name`` on ``u`` (abs: its a.e. derivative, a sign, or
+    with ``strict`` unbounded where ``u`` may change sign: a kink)."""
     f = _FUNCS
     one = (np.ones_like(u[0]), np.ones_like(u[0]))
     if name in ("exp", "sinh", "cosh"):
@@ -393,13 +402,28 @@ def _dfunc(name: str, u: Interval) -> Interval:
         return _recip(_pow_small(f["cosh"](u), 2))
     if name == "atan":
         return _recip(_add(one, _pow_small(u, 2)))
-    return _sign(u)  # abs is Lipschitz: its a.e. derivative bounds its slopes
+    sign = _sign(u)  # abs is Lipschitz: its a.e. derivative bounds its slopes
+    if strict:
+        kink = sign[0] != sign[1]
+        return np.where(kink, -_INF, sign[0]), np.where(kink, _INF, sign[1])
+    return sign
 
 
-def _slope(e: Expr, x: Interval, memo: dict[Expr, Interval]) -> Interval:
-    """An enclosure of e'(tau) on x (unbounded across a jump), by the chain rule on intervals."""
+def _slope(e: Expr, x: Interval, memo: dict, strict: bool = False, values: dict | None = None) -> Interval:
+    """An enclosure of e'(tau) on x (unbounded across a jump), by the chain rule on intervals.
+
+    ``memo`` caches the slopes and ``values`` the enclosures of the subexpressions.
+    """
     if e in memo:
         return memo[e]
+    values = {} if values is None else values
+
+    def val(u: Expr) -> Interval:
+        return _enclose(u, x, "tau", values)
+
+    def d(u: Expr) -> Interval:
+        return _slope(u, x, memo, strict, values)
+
     zero = np.zeros_like(x[0])
     if isinstance(e, Const):
         out = (zero, zero)
@@ -408,30 +432,27 @@ def _slope(e: Expr, x: Interval, memo: dict[Expr, Interval]) -> Interval:
     elif isinstance(e, Add):
         out = (zero, zero)
         for t in e.terms:
-            out = _add(out, _slope(t, x, memo))
+            out = _add(out, d(t))
     elif isinstance(e, Mul):
         out = (zero, zero)
         for i, f in enumerate(e.factors):
-            term = _slope(f, x, memo)
+            term = d(f)
             for j, g in enumerate(e.factors):
                 if j != i:
-                    term = _mul(term, _enclose(g, x, "tau", {}))
+                    term = _mul(term, val(g))
             out = _add(out, term)
     elif isinstance(e, Pow) and isinstance(e.exponent, Const):
         k = e.exponent.value
-        du = _slope(e.base, x, memo)
-        out = _mul(_scale(k, _pow_const(_enclose(e.base, x, "tau", {}), k - 1.0)), du)
+        out = _mul(_scale(k, _pow_const(val(e.base), k - 1.0)), d(e.base))
     elif isinstance(e, Pow):  # b^g = exp(g log b): (g' log b + g b'/b) b^g
-        b, g = _enclose(e.base, x, "tau", {}), _enclose(e.exponent, x, "tau", {})
-        inner = _add(
-            _mul(_slope(e.exponent, x, memo), _log(b)), _mul(_mul(g, _slope(e.base, x, memo)), _recip(b))
-        )
-        out = _mul(inner, _enclose(e, x, "tau", {}))
+        b = val(e.base)
+        inner = _add(_mul(d(e.exponent), _log(b)), _mul(_mul(val(e.exponent), d(e.base)), _recip(b)))
+        out = _mul(inner, val(e))
     elif isinstance(e, Func):
-        out = _mul(_dfunc(e.name, _enclose(e.arg, x, "tau", {})), _slope(e.arg, x, memo))
+        out = _mul(_dfunc(e.name, val(e.arg), strict), d(e.arg))
     elif isinstance(e, Cmp):
-        d = _enclose(e, x, "tau", {})
-        jump = d[0] != d[1]
+        v = val(e)
+        jump = v[0] != v[1]
         out = (np.where(jump, -_INF, 0.0), np.where(jump, _INF, 0.0))
     else:
         raise TypeError(f"not an expression: {e!r}")
@@ -440,13 +461,33 @@ def _slope(e: Expr, x: Interval, memo: dict[Expr, Interval]) -> Interval:
     return out
 
 
-def slope(e: Expr, lo: np.ndarray, hi: np.ndarray) -> Interval:
+_SMOOTH_FUNCS = frozenset({"exp", "sin", "cos", "sinh", "cosh", "tanh", "atan"})
+
+
+@functools.lru_cache(maxsize=4096)
+def _may_be_singular(e: Expr) -> bool:
+    """Whether e may have a kink, a jump or an unbounded derivative where it is bounded."""
+    if isinstance(e, Const | Var):
+        return False
+    if isinstance(e, Cmp):
+        return True
+    if isinstance(e, Func):
+        return e.name not in _SMOOTH_FUNCS or _may_be_singular(e.arg)
+    if isinstance(e, Pow):
+        x = e.exponent
+        integral = isinstance(x, Const) and float(x.value).is_integer() and x.value >= 0
+        return not integral or _may_be_singular(e.base)
+    parts = e.terms if isinstance(e, Add) else e.factors  # type: ignore[attr-defined]
+    return any(_may_be_singular(p) for p in parts)
+
+
+def slope(e: Expr, lo: np.ndarray, hi: np.ndarray, *, strict: bool = False) -> Interval:
     """An enclosure of ``e'(tau)`` on each ``[lo_i, hi_i]``: every slope ``(e(s) - e(t)) / (s - t)``
     with s, t in the interval lies in it (``(-inf, inf)`` where e may jump or its derivative is
-    unbounded)."""
+    unbounded; with ``strict``, also where an ``abs`` may have its kink)."""
     lo, hi = np.broadcast_arrays(np.asarray(lo, dtype=float), np.asarray(hi, dtype=float))
     with np.errstate(all="ignore"):
-        return _slope(e, (lo.astype(float), hi.astype(float)), {})
+        return _slope(e, (lo.astype(float), hi.astype(float)), {}, strict)
 
 
 # ---------------------------------------------------------------------------
@@ -536,6 +577,21 @@ def _check_points_defined(
         raise Unbounded(k, _boundary(g, float(mids[i]), float(mids[j]), width))
 
 
+def _singular(funcs: Sequence[Expr], edges: np.ndarray) -> np.ndarray:
+    """Panels on which some function may have a kink, a jump or an unbounded derivative."""
+    memo: dict[Expr, Interval] = {}
+    values: dict[Expr, Interval] = {}
+    x = (edges[:-1], edges[1:])
+    out = np.zeros(edges.size - 1, dtype=bool)
+    with np.errstate(all="ignore"):
+        for g in funcs:
+            if not _may_be_singular(g):
+                continue
+            lo, hi = _slope(g, x, memo, True, values)
+            out |= ~(np.isfinite(lo) & np.isfinite(hi))
+    return out
+
+
 def _enclose_all(functions: Sequence[Expr], lo: np.ndarray, hi: np.ndarray) -> Interval:
     if not functions:
         return np.zeros((0, lo.size)), np.zeros((0, lo.size))
@@ -560,8 +616,10 @@ def resolve(
     A panel is tight for ``g`` when the width of ``g``'s enclosure on it is at
     most ``theta`` times the bound of ``sup |g|`` over the whole partition, or below
     1e-280 where a value's square underflows (so a feature of any width, a narrow pulse
-    included, gets panels of its own width,
-    and the quadrature rule on the panels sees it). Panels narrower than
+    included, gets panels of its own width, and the quadrature rule on the panels sees
+    it). Panels on which a function may have a kink, a jump or an unbounded derivative
+    are split too, so that the panels are graded geometrically toward such points and
+    Gauss-Legendre converges on each. Panels narrower than
     ``min_width`` are not split again (a jump or a kink stays as it is, with a
     breakpoint beside it), unless an enclosure on them is still unbounded.
 
@@ -588,6 +646,8 @@ def resolve(
         if math.isfinite(theta):
             loose |= (upper - lower) > theta * scale[:, None] + NEGLIGIBLE
         split = loose.any(axis=0) if funcs else np.zeros(edges.size - 1, dtype=bool)
+        if math.isfinite(theta) and funcs:  # grade the panels toward kinks, jumps and singular slopes
+            split |= _singular(funcs, edges)
         _check_points_defined(funcs, edges, finite, a, b)
         widths = np.diff(edges)
         narrow = widths <= min_width
@@ -609,42 +669,65 @@ def resolve(
             )
 
 
+@dataclass(frozen=True)
+class ResidualBound:
+    """Rigorous bounds of a residual ``r`` on [a, b].
+
+    Attributes
+    ----------
+    l2 : a bound of ``(int_a^b r^2)^(1/2)``
+    sup : a bound of ``sup |r|`` (may stay large on a panel of ``min_width`` around a jump)
+    edges : the panels the bounds were taken on
+    """
+
+    l2: float
+    sup: float
+    edges: np.ndarray
+
+
+def _panel_bounds(r: Expr, edges: np.ndarray) -> np.ndarray:
+    """sup |r| on each panel: the mean-value form r(m) + r'(I)[-h, h] or the natural enclosure."""
+    lo, hi = edges[:-1], edges[1:]
+    m = 0.5 * (lo + hi)
+    h = np.maximum(m - lo, hi - m)
+    c_lo, c_hi = enclose(r, m, m)
+    d_lo, d_hi = slope(r, lo, hi)
+    steep = np.maximum(np.abs(d_lo), np.abs(d_hi))
+    mv = _sum(np.maximum(np.abs(c_lo), np.abs(c_hi)), _prod(steep, h)[1])[1]
+    n_lo, n_hi = enclose(r, lo, hi)
+    natural = np.maximum(np.abs(n_lo), np.abs(n_hi))
+    return np.minimum(np.where(np.isfinite(mv), mv, _INF), natural)
+
+
 def residual_bound(
     r: Expr,
     edges: np.ndarray,
     target: float,
     *,
+    min_width: float | None = None,
     max_panels: int = 50000,
-) -> tuple[float, np.ndarray]:
-    """A rigorous bound of ``sup |r|`` on [edges[0], edges[-1]], refined until below ``target``.
+) -> ResidualBound:
+    """Rigorous bounds of ``r`` on [edges[0], edges[-1]], its panels refined toward ``target``.
 
-    The mean-value form ``r(I) in r(m) + r'(I) [-h, h]`` (``m`` the midpoint and
-    ``h`` the half-width of a panel, ``r(m)`` enclosed on the point ``m``) is
-    intersected with the natural enclosure ``r(I)``; panels whose bound exceeds
-    ``target`` are bisected until it holds everywhere or ``max_panels`` is
-    reached.
-
-    Returns
-    -------
-    (float, numpy.ndarray)
-        The bound (may exceed ``target`` when the panel budget ran out) and the
-        final edges.
+    On each panel the mean-value form ``r(I) in r(m) + r'(I) [-h, h]`` (``m`` the
+    midpoint, ``h`` the half-width, ``r(m)`` enclosed on the point ``m``, ``r'(I)`` from
+    :func:`slope`) is intersected with the natural enclosure ``r(I)``. Panels whose
+    bound exceeds ``target`` are bisected until it holds, they are narrower than
+    ``min_width`` (a jump of an indicator stays there, and weighs only its width in
+    the L2 bound), or ``max_panels`` is reached.
     """
+    a, b = float(edges[0]), float(edges[-1])
     if isinstance(r, Const):
-        return abs(r.value), edges
+        v = abs(r.value)
+        return ResidualBound(v * math.sqrt(b - a) * (1 + 4 * _EPS), v, edges)
+    if min_width is None:
+        min_width = 2.0**-40 * max(b - a, 1e-300) + 64 * _EPS * max(abs(a), abs(b))
     while True:
-        lo, hi = edges[:-1], edges[1:]
-        m = 0.5 * (lo + hi)
-        h = np.maximum(m - lo, hi - m)
-        c_lo, c_hi = enclose(r, m, m)
-        d_lo, d_hi = slope(r, lo, hi)
-        steep = np.maximum(np.abs(d_lo), np.abs(d_hi))
-        mv = np.maximum(np.abs(c_lo), np.abs(c_hi)) + _prod(steep, h)[1]
-        n_lo, n_hi = enclose(r, lo, hi)
-        natural = np.maximum(np.abs(n_lo), np.abs(n_hi))
-        bound = np.minimum(np.where(np.isfinite(mv), _up(mv), _INF), natural)
-        over = bound > target
+        bound = _panel_bounds(r, edges)
+        over = (bound > target) & (np.diff(edges) > min_width)
         if not over.any() or edges.size - 1 >= max_panels:
-            return float(np.max(bound)), edges
-        mids = 0.5 * (lo[over] + hi[over])
+            with np.errstate(over="ignore"):
+                l2 = math.sqrt(math.fsum(_prod(_prod(bound, bound)[1], np.diff(edges))[1])) * (1 + 8 * _EPS)
+            return ResidualBound(l2, float(np.max(bound)), edges)
+        mids = 0.5 * (edges[:-1][over] + edges[1:][over])
         edges = np.sort(np.concatenate([edges, mids]))

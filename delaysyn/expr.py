@@ -466,15 +466,37 @@ def func(name: str, arg: Expr) -> Expr:
     return Func(name, arg)
 
 
+def _leading(e: Expr) -> float:
+    """The coefficient of the first non-constant term of ``e`` (its sign orients comparisons)."""
+    terms = e.terms if isinstance(e, Add) else (e,)
+    for t in terms:
+        if not isinstance(t, Const):
+            return _split_coeff(t)[0]
+    return 1.0
+
+
 def compare(op: str, left: Expr, right: Expr) -> Expr:
-    """Canonical comparison (1.0 if true, 0.0 if false); folded when both sides are constant."""
+    """Canonical comparison (1.0 if true, 0.0 if false); folded when both sides are constant.
+
+    Every comparison is written as ``d > 0`` or ``d >= 0``, or one minus such an indicator,
+    with ``d = left - right`` oriented so that its first non-constant term has a positive
+    coefficient: ``tau < -0.5``, ``-0.5 > tau`` and ``1 - (tau + 0.5 >= 0)`` are one atom, so
+    that a kernel's indicators combine and cancel like any other atom of (3)-(6).
+    """
     if op not in _COMPARISONS:
         raise ParseError(f"unknown comparison '{op}'")
     if isinstance(left, Const) and isinstance(right, Const):
         a, b = left.value, right.value
         truth = {"<": a < b, "<=": a <= b, ">": a > b, ">=": a >= b}[op]
         return ONE if truth else ZERO
-    return Cmp(op, left, right)
+    d = add(left, neg(right))
+    if isinstance(d, Const):
+        return compare(op, d, ZERO)
+    if op in ("<", "<="):  # d < 0 is -d > 0, d <= 0 is -d >= 0
+        d, op = neg(d), {"<": ">", "<=": ">="}[op]
+    if _leading(d) < 0:  # -d op 0 is 1 - (d op' 0), op' the complement
+        return add(ONE, neg(Cmp({">": ">=", ">=": ">"}[op], neg(d), ZERO)))
+    return Cmp(op, d, ZERO)
 
 
 def neg(e: Expr) -> Expr:

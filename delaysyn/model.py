@@ -123,8 +123,8 @@ class Segment:
         and resolved (delaysyn.resolution); every quadrature on the segment uses them
     gram_error : the estimated error of G and F (the last change of the unit-diagonal Gram
         matrix when every panel was halved)
-    reconstruction_error : a rigorous bound of the worst relative error of (3)-(7), i.e.
-        sup |kernel - coeff @ (fhat kron I)| over the kernel entry's size (0 when exact)
+    reconstruction_error : a rigorous bound of the worst relative error of (3)-(7): the L2 norm
+        of kernel - coeff @ (fhat kron I) over sup |kernel| sqrt(b - a) (0 when exact)
     """
 
     name: str

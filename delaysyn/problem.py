@@ -461,7 +461,7 @@ def _kernel_entry(entry: Any, field: str) -> Expr:
     """A kernel entry: a number (-> constant expression) or a formula in tau."""
     if isinstance(entry, str):
         try:
-            return parse(entry, variables=("tau",))
+            return parse(entry, variables=("tau",), allow_comparisons=True)
         except DelaysynError as err:
             raise err.with_context(field=field) from None
     if isinstance(entry, bool) or not isinstance(entry, int | float):

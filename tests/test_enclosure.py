@@ -9,6 +9,7 @@ rounding.  Point samples and slopes are checked on random intervals too.
 from __future__ import annotations
 
 import math
+import zlib
 
 import mpmath
 import numpy as np
@@ -124,7 +125,7 @@ def _mp_point(e, t):
 def test_enclosure_holds_the_range_and_is_as_tight_as_mpmath(formula: str) -> None:
     """Inner check: 200-bit values at 33 points lie inside; outer: no wider than mpmath's intervals."""
     e = parse(formula)
-    rng = np.random.default_rng(abs(hash(formula)) % 2**32)
+    rng = np.random.default_rng(zlib.crc32(formula.encode()))
     a = rng.uniform(-1.5, 0.2, 60)
     b = a + 10.0 ** rng.uniform(-9, 0, 60)
     lo, hi = enclose(e, a, b)
@@ -138,7 +139,7 @@ def test_enclosure_holds_the_range_and_is_as_tight_as_mpmath(formula: str) -> No
             for t in np.linspace(a[i], b[i], 33):
                 v = _mp_point(e, mpmath.mpf(t))
                 assert v is None or lo[i] <= v <= hi[i], (formula, t, lo[i], hi[i], v)
-        slack = 1e-12 * max(abs(float(ref.a)), abs(float(ref.b))) + 1e-300
+        slack = 1e-12 * max(1.0, abs(float(ref.a)), abs(float(ref.b)))  # cancellation: absolute
         assert lo[i] >= float(ref.a) - slack and hi[i] <= float(ref.b) + slack, (formula, a[i], b[i])
 
 
@@ -228,7 +229,14 @@ def test_resolve_reports_where_a_pole_is() -> None:
 
 def test_residual_bound_of_an_identity_is_tiny() -> None:
     r = parse("sin(tau)^2 + cos(tau)^2 - 1")
-    bound, _ = residual_bound(r, np.linspace(-1.0, 0.0, 5), 1e-9)
-    assert bound <= 1e-9
-    bound, _ = residual_bound(parse("1e-3*sin(40*tau)"), np.linspace(-1.0, 0.0, 5), 1e-12, max_panels=64)
-    assert bound >= 9e-4  # a real residual is never bounded below its size
+    bound = residual_bound(r, np.linspace(-1.0, 0.0, 5), 1e-9)
+    assert bound.sup <= 1e-9 and bound.l2 <= 1e-9
+    bound = residual_bound(parse("1e-3*sin(40*tau)"), np.linspace(-1.0, 0.0, 5), 1e-12, max_panels=64)
+    assert bound.sup >= 9e-4  # a real residual is never bounded below its size
+    assert bound.l2 >= 1e-3 * math.sqrt(0.5) * 0.99  # its L2 norm on [-1, 0] is about 1e-3 / sqrt(2)
+
+
+def test_residual_bound_of_a_jump_weighs_only_its_width() -> None:
+    r = parse("(tau > -0.5) - (tau >= -0.5)", allow_comparisons=True)  # 0 but at tau = -0.5
+    bound = residual_bound(r, np.array([-1.0, 0.0]), 1e-9)
+    assert bound.l2 <= 1e-5 and bound.edges.size < 200
