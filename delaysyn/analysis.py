@@ -129,14 +129,18 @@ def analyse(
         Jn = supply_matrices(problem.supply, m_eff, lay.dim("w"), mu_v)
         return th1.conditions(cl, K, th1.variables_from(vals), Jn)
 
+    def affine_conditions() -> tuple[dict[str, tuple[Any, int]], Any]:
+        """The conditions (33)-(35) on Affine unknowns (the direct path's build), and the unknowns."""
+        shapes = {k: ((r, c), sym) for k, (r, c, sym) in th1.variable_shapes(cl).items()}
+        if minimise:
+            shapes["mu"] = ((), False)
+        V, U = affine.variables(shapes)
+        J = supply_matrices(problem.supply, m_eff, lay.dim("w"), V["mu"] if minimise else fixed_mu)
+        return th1.conditions(cl, K, th1.variables_from(V), J), U
+
     def solve_with(name: str, used_margin: float, t_build: float, limit: float | None) -> sdp.SolveOutcome:
         if name == sdp.IPM:  # the direct path: builders on Affine unknowns -> delaysyn.ipm
-            shapes = {k: ((r, c), sym) for k, (r, c, sym) in th1.variable_shapes(cl).items()}
-            if minimise:
-                shapes["mu"] = ((), False)
-            V, U = affine.variables(shapes)
-            J = supply_matrices(problem.supply, m_eff, lay.dim("w"), V["mu"] if minimise else fixed_mu)
-            conds = th1.conditions(cl, K, th1.variables_from(V), J)
+            conds, U = affine_conditions()
             return sdp.solve_affine(
                 conds,
                 U,
@@ -152,20 +156,23 @@ def analyse(
         J = supply_matrices(problem.supply, m_eff, lay.dim("w"), mu)
         conds = th1.conditions(cl, K, th1.variables_from(V), J)
         variables = {**V, "mu": mu} if minimise else V
-        return sdp.solve(
+        out = sdp.solve(
             variables, conds, mu if minimise else None, margin=used_margin, solver=name,
             build_start=t_build, time_limit=limit,
         )
+        sdp.check_infeasibility(out, affine_conditions()[0], used_margin)  # its Farkas certificate
+        return out
 
     # The solver chain (sdp.solver_chain): with AUTO, delaysyn's own IPM first; its result is
     # accepted only when certified and (for a minimised gamma) its duality gap is at most
     # sdp.ACCEPT_GAP, otherwise the robust path solves it again.  For each solver, a point that
     # violates a constraint by more than the margin (certificate fails) is solved again with a
     # margin 100 times larger (gamma can then move by up to ~1e-3: the result says which was used).
+    # "infeasible" always comes with a verified Farkas certificate (sdp.prove_infeasible,
+    # sdp.check_infeasibility) and is final: no other solver is asked.
     chain = sdp.solver_chain(solver)
     tried: list[dict[str, Any]] = []
     kept = None  # a certified but possibly inaccurate fast-path result, used if nothing better comes
-    kept_infeasible = None  # the fast path's infeasibility verdict, used if the robust path fails
     t_start = time.perf_counter()
     for i_solver, name in enumerate(chain):
         last = i_solver == len(chain) - 1
@@ -179,9 +186,8 @@ def analyse(
             timing["build"] = timing.get("build", 0.0) + outcome.build_time
             timing["solve"] = timing.get("solve", 0.0) + outcome.solve_time
             t = time.perf_counter()
-            status = {
+            status = {  # (an unverified infeasibility claim is a solver_error: docs/solvers.md)
                 "infeasible": "infeasible",
-                "infeasible_inaccurate": "infeasible",
                 "user_limit": "timeout" if time_limit is not None else "solver_error",
             }.get(outcome.status, "solver_error")
             cert = None
@@ -201,14 +207,10 @@ def analyse(
                 break
         if status == "certified" and not accurate and kept is None:
             kept = (status, outcome, cert, used_margin)
-        if status == "infeasible" and not last and kept_infeasible is None:
-            kept_infeasible = (status, outcome, cert, used_margin)  # a Farkas direction (delaysyn.ipm)
-        if (status == "certified" and accurate) or status == "timeout" or last:
+        if (status == "certified" and accurate) or status in ("infeasible", "timeout") or last:
             break  # this solver's (status, outcome, cert, used_margin) is the answer
     if status != "certified" and kept is not None:
         status, outcome, cert, used_margin = kept  # a valid certificate beats a failed robust solve
-    elif status in ("solver_error", "unverified") and kept_infeasible is not None:
-        status, outcome, cert, used_margin = kept_infeasible  # the robust path could not confirm or refute
     fallback_used = outcome.solver != chain[0]
 
     hint = _hint(problem, r1, r2) if status in ("solver_error", "unverified") else ""
@@ -273,6 +275,7 @@ def analyse(
         timing=timing,
         values=outcome.values,
         conservatism=report,
+        farkas=outcome.farkas,
     )
 
 

@@ -59,6 +59,8 @@ class IPMResult:
     message: str = ""
     feasible: bool = False  # x is primal feasible (F(x) >= 0 was met exactly at some iterate)
     history: list[tuple[float, float, float, float]] | None = None  # (c'x, gap, pres, dres) per iteration
+    Z: list[np.ndarray] | None = None  # the last dual iterate, one block per block (a Farkas direction
+    # when the status is "infeasible"; re-checked by delaysyn.certificate.farkas)
 
 
 @dataclass(frozen=True)
@@ -401,6 +403,7 @@ def _solve(c: np.ndarray, F0: list[np.ndarray], F: list[np.ndarray], opt: Option
         message=message,
         feasible=best_x is not None,
         history=history,
+        Z=Z,
     )
 
 
@@ -549,3 +552,42 @@ def _schur(Bt: np.ndarray, use_qr: bool):
         return Vt.T @ ((U.T @ r) / sv - (Vt @ rd) / sv**2)
 
     return solve_svd
+
+
+@dataclass
+class Phase1Result:
+    """Outcome of :func:`phase1`: the largest margin ``t`` of the LMIs and its dual."""
+
+    t: float  # max_x min_b lambda_min(F_b(x)) (capped at 1); -inf when the IPM found no point
+    x: np.ndarray  # the point with that margin (strictly feasible for the LMIs when t > 0)
+    Z: list[np.ndarray] | None  # the dual blocks of the LMIs (without the cap's): a Farkas direction if t < 0
+    result: IPMResult
+
+
+def phase1(F0: list[np.ndarray], F: list[np.ndarray], options: Options | None = None) -> Phase1Result:
+    """The phase-1 problem of ``F0[b] + sum_k x_k F[b][k] >= 0``: maximise t s.t. ``F_b(x) >= t I``, t <= 1.
+
+    It has a strictly feasible point (any x, t small enough) and a bounded optimum
+    (t <= 1), so the interior-point method converges whether the LMIs are feasible or not.
+    Its dual is ``min sum_b <F_b0, Z_b> + s`` s.t. ``sum_b <F_bk, Z_b> = 0``,
+    ``sum_b tr Z_b + s = 1``, ``Z, s >= 0``: at an optimum with ``t* < 0`` the blocks ``Z_b``
+    are a Farkas certificate of the LMIs' infeasibility (``<F0, Z> <= t* - s < 0``); with
+    ``t* > 0`` the point ``x`` is strictly feasible.
+
+    Parameters
+    ----------
+    F0, F
+        The LMIs, as for :func:`solve_lmi`.
+    options
+        Settings of :func:`solve_lmi`.
+    """
+    N = F[0].shape[0] if F else 0
+    Fp = [np.concatenate([f, -np.eye(f.shape[1])[None]]) for f in F]  # F_b(x) - t I
+    cap = np.zeros((N + 1, 1, 1))
+    cap[N, 0, 0] = -1.0  # 1 - t >= 0
+    c = np.zeros(N + 1)
+    c[N] = -1.0  # maximise t
+    res = solve_lmi(c, [*F0, np.ones((1, 1))], [*Fp, cap], options)
+    t = float(res.x[N]) if res.feasible else -np.inf
+    Z = res.Z[: len(F0)] if res.Z is not None else None
+    return Phase1Result(t=t, x=res.x[:N], Z=Z, result=res)

@@ -61,6 +61,7 @@ class AnalysisResult:
     conservatism: dict[str, Any] | None = None  # gamma_lower (constant-delay H-inf) and the ratio
     refinement: list[dict[str, Any]] | None = None  # one row per degree tried (delaysyn.refine)
     refinement_stop: str = ""
+    farkas: dict[str, Any] | None = None  # the re-checked infeasibility certificate (certificate.Farkas)
 
     @property
     def certified(self) -> bool:
@@ -73,6 +74,8 @@ class AnalysisResult:
             extra["conservatism"] = self.conservatism
         if self.refinement is not None:
             extra["refinement"] = {"steps": self.refinement, "stop": self.refinement_stop}
+        if self.farkas is not None:
+            extra["farkas"] = self.farkas
         return jsonable(
             {
                 "problem": self.problem,

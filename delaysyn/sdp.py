@@ -83,6 +83,9 @@ class SolveOutcome:
     attempts: int = 1
     solver_time: float | None = None  # the solver's own time (without cvxpy's compilation)
     gap: float | None = None  # estimated relative duality gap (our IPM only)
+    farkas: dict[str, Any] | None = None  # the re-checked infeasibility certificate (check_infeasibility)
+    duals: list[np.ndarray] = field(default_factory=list, repr=False)  # the cvxpy path's claimed
+    # Farkas certificate: the dual value of each non-empty condition, in order (infeasible statuses)
 
 
 def solver_attempts(name: str) -> list[dict[str, Any]]:
@@ -150,6 +153,7 @@ def solve(
         if k == 0:
             continue
         cons.append(sign * M >> margin * np.eye(k))
+    n_lmi = len(cons)
     cons += list(extra_constraints or [])
     goal = cp.Minimize(objective) if objective is not None else cp.Minimize(0)
     prob = cp.Problem(goal, cons)
@@ -188,6 +192,10 @@ def solve(
         if status in ("optimal", "infeasible", "unbounded", "user_limit"):
             break
     solve_time = time.perf_counter() - t1
+    duals = []
+    if status in ("infeasible", "infeasible_inaccurate") and not extra_constraints:
+        duals = [np.asarray(c.dual_value, dtype=float) for c in prob.constraints[:n_lmi]]
+        duals = duals if all(d.ndim == 2 for d in duals) else []
     return SolveOutcome(
         solver=name,
         status=status,
@@ -201,6 +209,7 @@ def solve(
         lmi_sizes=sizes,
         attempts=attempts,
         solver_time=own,
+        duals=duals,
     )
 
 
@@ -225,15 +234,7 @@ def solve_affine(
     from delaysyn import ipm
 
     t0 = build_start if build_start is not None else time.perf_counter()
-    F0, F, sizes = [], [], {}
-    for name, (M, sign) in conditions.items():
-        k = M.shape[0]
-        sizes[name] = k
-        if k == 0:
-            continue
-        C = sign * M.coeffs
-        F0.append(C[0] - margin * np.eye(k))
-        F.append(C[1:])
+    F0, F, sizes = affine_blocks(conditions, margin)
     c = np.zeros(unknowns.count)
     if isinstance(objective, str):
         c[unknowns.offsets[objective]] = 1.0
@@ -253,21 +254,114 @@ def solve_affine(
             n_vars=unknowns.count, lmi_sizes=sizes,
         )
     values = unknowns.values(res.x) if res.feasible else {}  # no point to check otherwise
+    status, message, farkas = res.status, res.message, None
+    if not res.feasible and res.status != "user_limit":  # no point: prove infeasibility, or say why not
+        left = None if time_limit is None else time_limit - (time.perf_counter() - t1)
+        status, message, farkas = prove_infeasible(F0, F, res, opts, left)
     return SolveOutcome(
         solver=IPM,
-        status=res.status,
+        status=status,
         values=values,
         objective=res.primal if objective is not None and res.feasible else None,
         iterations=res.iterations,
         solve_time=time.perf_counter() - t1,
         build_time=build_time,
-        message=res.message,
+        message=message,
         n_vars=unknowns.count,
         lmi_sizes=sizes,
         attempts=1,
         solver_time=res.time,
         gap=res.gap,
+        farkas=farkas,
     )
+
+
+def affine_blocks(
+    conditions: dict[str, tuple[Any, int]], margin: float
+) -> tuple[list[np.ndarray], list[np.ndarray], dict[str, int]]:
+    """The blocks ``F0_b = sign C_0 - margin I``, ``F_bk = sign C_k`` of the non-empty conditions.
+
+    ``sign * M(x) >= margin I`` for every condition is ``F0_b + sum_k x_k F_bk >= 0`` for every
+    block; also returns the size of every condition (0 for an empty one).
+    """
+    F0, F, sizes = [], [], {}
+    for name, (M, sign) in conditions.items():
+        k = M.shape[0]
+        sizes[name] = k
+        if k == 0:
+            continue
+        C = sign * M.coeffs
+        F0.append(C[0] - margin * np.eye(k))
+        F.append(C[1:])
+    return F0, F, sizes
+
+
+def prove_infeasible(
+    F0: list[np.ndarray], F: list[np.ndarray], res: Any, opts: Any, time_limit: float | None
+) -> tuple[str, str, dict[str, Any] | None]:
+    """(status, message, farkas) after an IPM run that found no feasible point.
+
+    The IPM's last dual iterate is re-checked first as a Farkas certificate (it is one
+    when the IPM stopped on a Farkas direction, and often when it stalled); if it does not
+    verify, the phase-1 problem (:func:`delaysyn.ipm.phase1`) is solved and its dual
+    re-checked.  The status is ``infeasible`` only with a verified certificate
+    (:func:`delaysyn.certificate.farkas`); ``infeasible_unverified`` when the certificate
+    is too weak; ``solver_error`` when phase 1 finds the LMIs strictly feasible or fails.
+    """
+    from delaysyn import certificate, ipm
+
+    t0 = time.perf_counter()
+    fk = certificate.farkas(F0, F, res.Z, source="IPM") if res.Z is not None else None
+    if fk is not None and fk.verified:
+        msg = f"Farkas certificate (IPM dual, X_bound = {fk.x_bound_normalised:.1e})"
+        return "infeasible", msg, {**fk.to_dict(), "phase1": None, "time": time.perf_counter() - t0}
+    if time_limit is not None and time_limit <= 0:
+        return "user_limit", "time limit", None
+    p1 = ipm.phase1(F0, F, ipm.Options(**{**vars(opts), "time_limit": time_limit}))
+    info = {"t": p1.t, "status": p1.result.status, "iterations": p1.result.iterations, "time": p1.result.time}
+    if p1.t > 0:
+        msg = f"{res.message}; phase 1 finds the LMIs strictly feasible (t = {p1.t:.2e})"
+        return "solver_error", msg, None
+    fk1 = certificate.farkas(F0, F, p1.Z, source="phase 1") if p1.Z is not None else None
+    if fk1 is not None and (fk is None or fk1.x_bound_normalised >= fk.x_bound_normalised):
+        fk = fk1
+    if fk is None:
+        return "solver_error", f"{res.message}; phase 1 failed ({p1.result.message})", None
+    farkas = {**fk.to_dict(), "phase1": info, "time": time.perf_counter() - t0}
+    if fk.verified:
+        msg = f"Farkas certificate ({fk.source}: t = {p1.t:.2e}, X_bound = {fk.x_bound_normalised:.1e})"
+        return "infeasible", msg, farkas
+    msg = f"{res.message}; the Farkas certificate does not verify (X_bound = {fk.x_bound_normalised:.1e})"
+    return "infeasible_unverified", msg, farkas
+
+
+def check_infeasibility(outcome: SolveOutcome, conditions: dict[str, tuple[Any, int]], margin: float) -> None:
+    """Re-check a cvxpy solver's infeasibility answer with its dual values (in place).
+
+    ``conditions`` are the same conditions built on :class:`delaysyn.lmi.affine.Affine`
+    unknowns; the solver's dual values of the LMIs are the claimed Farkas certificate
+    (:func:`delaysyn.certificate.farkas`).  The status becomes ``infeasible`` when it
+    verifies and ``infeasible_unverified`` when it does not (the solver's own word stays
+    in the message).
+    """
+    from delaysyn import certificate
+
+    if outcome.status not in ("infeasible", "infeasible_inaccurate"):
+        return
+    said = f"{outcome.solver}: {outcome.status}"
+    F0, F, _ = affine_blocks(conditions, margin)
+    shapes = [d.shape for d in outcome.duals]
+    if shapes != [f.shape for f in F0]:
+        outcome.status, outcome.message = "infeasible_unverified", f"{said}; no dual values to check"
+        return
+    fk = certificate.farkas(F0, F, outcome.duals, source=outcome.solver)
+    outcome.farkas = {**fk.to_dict(), "phase1": None}
+    if fk.verified:
+        outcome.status, outcome.message = "infeasible", f"{said}; Farkas certificate verified"
+    else:
+        outcome.status = "infeasible_unverified"
+        bound = fk.x_bound_normalised
+        outcome.message = f"{said}; its Farkas certificate does not verify (X_bound = {bound:.1e})"
 
 
 def solve_chain(
@@ -325,11 +419,15 @@ def solve_chain(
             out = solve(
                 V, conds, objective, margin=margin, solver=name, build_start=t0, extra_constraints=extra
             )
+            if not extra:  # (with extra cvxpy constraints the duals are not all LMI blocks: unverified)
+                check_infeasibility(out, make(affine.variables(shapes)[0])[0], margin)
+            elif out.status in ("infeasible", "infeasible_inaccurate"):
+                out.status, out.message = "infeasible_unverified", f"{name}: {out.status}; not re-checked"
         ok = bool(out.values) and bool(check(out.values))
         if ok and name == IPM and objective is not None:
             ok = out.gap is not None and out.gap <= accept_gap
         tried.append({"name": name, "status": out.status, "accepted": ok, "solve_time": out.solve_time})
-        if ok or out.status == "infeasible" and name != IPM:
+        if ok or out.status == "infeasible":  # (infeasible: a verified Farkas certificate, final)
             break
     return out, tried
 

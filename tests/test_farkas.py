@@ -8,10 +8,43 @@ by another solver; just inside, ``certified`` (with the basis degree it needs).
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
+import jsonschema
 import numpy as np
 import pytest
 
-from delaysyn import certificate
+import delaysyn
+from delaysyn import certificate, ipm, sdp
+from delaysyn.commands.schema import schema_text
+from delaysyn.decomposition import decompose
+from delaysyn.lmi import affine
+from delaysyn.lmi import theorem1 as th1
+from delaysyn.lmi.closed_loop import closed_loop
+from delaysyn.lmi.supply import supply_matrices
+from delaysyn.refine import refine, with_degree
+
+ROOT = Path(__file__).resolve().parents[1]
+GU = ROOT / "problems" / "gu_constant_kernel.yaml"
+SCHEMA = json.loads(schema_text())
+
+
+@pytest.fixture(scope="module")
+def gu():
+    return delaysyn.load_problem(GU)
+
+
+def blocks(pb, r1: float, r2: float, margin: float = sdp.DEFAULT_MARGIN):
+    """The direct path's blocks (F0 with the margin, F) of Theorem 1 for the problem's gain (no supply)."""
+    cl = closed_loop(pb, decompose(pb, r1, r2))
+    shapes = {k: ((r, c), s) for k, (r, c, s) in th1.variable_shapes(cl).items()}
+    V, _ = affine.variables(shapes)
+    J = supply_matrices(pb.supply, 0, cl.layout.dim("w"), None)
+    conds = th1.conditions(cl, np.asarray(pb.K, dtype=float), th1.variables_from(V), J)
+    F0, F, _ = sdp.affine_blocks(conds, margin)
+    return F0, F
+
 
 # -- the checker on a problem with a known certificate ----------------------------------------
 
@@ -85,3 +118,90 @@ def test_the_margin_enters_the_objective() -> None:
     tr = sum(np.trace(z) for z in Z0)
     fk = certificate.farkas(F0, F, Z0, margin=0.5)
     assert fk.objective == pytest.approx((-1 - 0.5 * tr) / tr, rel=1e-9)
+
+
+# -- phase 1 ------------------------------------------------------------------------------------
+
+
+def test_phase1_gives_a_farkas_certificate_where_the_ipm_stalls(gu) -> None:
+    F0, F = blocks(with_degree(gu, 2), 0.1999, 0.1999)
+    main = ipm.solve_lmi(np.zeros(F[0].shape[0]), F0, F)
+    assert not main.feasible  # the main run stalls without a point
+    p1 = ipm.phase1(F0, F)
+    assert p1.result.status == "optimal" and p1.result.iterations <= 40
+    assert p1.t < 0
+    fk = certificate.farkas(F0, F, p1.Z, source="phase 1")
+    assert fk.verified and fk.x_bound_normalised >= 1e10
+
+
+def test_phase1_finds_a_strictly_feasible_point(gu) -> None:
+    F0, F = blocks(with_degree(gu, 1), 1.0, 1.0)
+    p1 = ipm.phase1(F0, F)
+    assert p1.t > 0
+    for f0, f in zip(F0, F, strict=True):
+        assert np.linalg.eigvalsh(f0 + np.tensordot(p1.x, f, 1))[0] > 0
+
+
+def test_prove_infeasible_falls_back_to_phase1(gu) -> None:
+    F0, F = blocks(with_degree(gu, 2), 0.1999, 0.1999)
+    x = np.zeros(F[0].shape[0])
+    stalled = ipm.IPMResult("solver_error", x, 0.0, 0.0, 80, 1.0, 1.0, 1.0, 0.0, "stalled")  # no Z
+    status, message, fk = sdp.prove_infeasible(F0, F, stalled, ipm.Options(), None)
+    assert status == "infeasible" and fk["verified"] and fk["source"] == "phase 1"
+    assert fk["phase1"]["t"] < 0 and "phase 1" in message
+
+
+# -- Gu's example: infeasible just outside (0.2, 2.0412847), certified just inside --------------
+
+
+@pytest.mark.parametrize(
+    "r1, r2, degree, refined",
+    [(0.1999, 0.1999, 2, False), (2.05, 2.05, 0, False), (1.0, 2.1, 0, True)],
+    ids=["r=0.1999 degree 2", "r=2.05", "[1, 2.1] refine"],
+)
+def test_outside_the_stability_interval_is_a_verified_infeasibility(gu, r1, r2, degree, refined) -> None:
+    pb = with_degree(gu, degree)
+    run = refine if refined else delaysyn.analyse
+    res = run(pb, r1, r2, conservatism=False)
+    assert res.status == "infeasible" and res.gamma is None
+    assert res.farkas["verified"] and res.farkas["x_bound_normalised"] >= certificate.X_BOUND_MIN
+    assert res.farkas["objective"] < 0
+    assert [t["name"] for t in res.solver["tried"]] == ["IPM"]  # final: no Clarabel re-solve
+    assert res.solver["name"] == "IPM" and res.solver["fallback_used"] is False
+    if refined:
+        assert {s["status"] for s in res.refinement} == {"infeasible"}
+    jsonschema.validate(res.to_dict(), SCHEMA)
+
+
+@pytest.mark.parametrize("r, degree", [(1.0, 1), (0.2001, 1), (2.041, 3)])
+def test_inside_the_stability_interval_is_certified(gu, r, degree) -> None:
+    res = delaysyn.analyse(with_degree(gu, degree), r, r, conservatism=False)
+    assert res.status == "certified" and res.solver["name"] == "IPM"
+    assert res.farkas is None
+
+
+def test_example_4_1_infeasible_interval_has_a_verified_certificate() -> None:
+    pb = delaysyn.load_problem(ROOT / "problems" / "example_4_1.yaml")
+    res = delaysyn.analyse(pb, 1.32, 1.70, conservatism=False)
+    assert res.status == "infeasible" and res.farkas["verified"]
+    assert [t["name"] for t in res.solver["tried"]] == ["IPM"]
+
+
+# -- the cvxpy path's infeasibility answer is checked the same way --------------------------------
+
+
+def test_clarabel_infeasibility_is_verified_from_its_dual_values(gu) -> None:
+    res = delaysyn.analyse(gu, 2.05, 2.05, solver="CLARABEL", conservatism=False)
+    assert res.status == "infeasible"
+    assert res.farkas["source"] == "CLARABEL" and res.farkas["verified"]
+
+
+def test_an_unverified_infeasibility_claim_is_not_infeasible(gu, monkeypatch) -> None:
+    monkeypatch.setattr(certificate, "X_BOUND_MIN", np.inf)  # no certificate can pass
+    res = delaysyn.analyse(gu, 2.05, 2.05, conservatism=False)
+    assert res.status == "solver_error"
+    tried = [(t["name"], t["status"]) for t in res.solver["tried"]]
+    assert tried == [("IPM", "infeasible_unverified"), ("CLARABEL", "infeasible_unverified")]
+    assert res.farkas is not None and res.farkas["verified"] is False
+    assert "does not verify" in res.solver["message"]
+    jsonschema.validate(res.to_dict(), SCHEMA)

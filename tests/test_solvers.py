@@ -152,18 +152,16 @@ def test_clarabel_agrees_with_the_default_path_where_it_is_accurate(ex41) -> Non
 
 
 @pytest.mark.parametrize("r1, r2", [(0.5, 0.7), (1.5, 1.7)])
-def test_infeasibility_is_detected_and_confirmed_by_the_robust_path(ex41, r1, r2) -> None:
-    # the IPM stops on a Farkas direction; AUTO does not take "infeasible" from the fast path alone
+def test_infeasibility_is_a_verified_farkas_certificate_and_final(ex41, r1, r2) -> None:
+    # the IPM stops on a Farkas direction; the certificate module re-checks it, and AUTO asks no one else
     res = delaysyn.analyse(ex41, r1, r2, solver="IPM", conservatism=False)
     assert res.status == "infeasible" and "Farkas" in res.solver["message"]
     assert res.solver["iterations"] < 40
+    assert res.farkas["verified"] and res.farkas["source"] == "IPM" and res.farkas["phase1"] is None
     res = delaysyn.analyse(ex41, r1, r2, conservatism=False)
-    assert res.status == "infeasible" and res.gamma is None
-    assert [t["name"] for t in res.solver["tried"]] == ["IPM", "CLARABEL"]
-    assert res.solver["tried"][0]["verdict"] == "infeasible"
-    # Clarabel raises on these (solver_error): the verdict is then the IPM's Farkas direction
-    assert res.solver["tried"][1]["verdict"] in ("infeasible", "solver_error")
-    assert res.solver["name"] == ("CLARABEL" if res.solver["tried"][1]["verdict"] == "infeasible" else "IPM")
+    assert res.status == "infeasible" and res.gamma is None and res.farkas["verified"]
+    assert [(t["name"], t["verdict"]) for t in res.solver["tried"]] == [("IPM", "infeasible")]
+    assert res.solver["name"] == "IPM"
 
 
 # -- fallback: a fast path that fails or lies is re-solved by the robust path ------------------
