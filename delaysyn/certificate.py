@@ -19,6 +19,8 @@ from typing import Any
 
 import numpy as np
 
+from delaysyn.blas import single_thread
+
 #: Eigenvalues must clear this multiple of eps * size * ||M||_2 (the size of the
 #: rounding errors in forming M and in its eigenvalues) to count as definite.
 EIG_SAFETY = 64.0
@@ -156,6 +158,7 @@ def _inner_bound(A: np.ndarray, L: np.ndarray, LL: np.ndarray, Labs: np.ndarray)
     return value, err * (1 + 8 * u)
 
 
+@single_thread
 def farkas(
     F0: list[np.ndarray], F: list[np.ndarray], Z: list[np.ndarray], margin: float = 0.0, source: str = ""
 ) -> Farkas:
@@ -179,6 +182,8 @@ def farkas(
         The claimed certificate, one ``(k_b, k_b)`` block per block of ``F0``.
     margin
         The margin ``eps`` of the strict LMIs ``F(x) >= eps I``.
+
+    The BLAS runs on one thread (:mod:`delaysyn.blas`: many small eigenvalue problems).
     """
     bad = Farkas(np.inf, np.inf, 0.0, 0.0, -np.inf, source)
     if not all(np.all(np.isfinite(f)) for f in [*F0, *F, *Z]):
