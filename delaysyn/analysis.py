@@ -160,7 +160,8 @@ def analyse(
             variables, conds, mu if minimise else None, margin=used_margin, solver=name,
             build_start=t_build, time_limit=limit,
         )
-        sdp.check_infeasibility(out, affine_conditions()[0], used_margin)  # its Farkas certificate
+        if out.status in ("infeasible", "infeasible_inaccurate"):  # re-check its Farkas certificate
+            sdp.check_infeasibility(out, affine_conditions()[0], used_margin)
         return out
 
     # The solver chain (sdp.solver_chain): with AUTO, delaysyn's own IPM first; its result is

@@ -419,10 +419,11 @@ def solve_chain(
             out = solve(
                 V, conds, objective, margin=margin, solver=name, build_start=t0, extra_constraints=extra
             )
-            if not extra:  # (with extra cvxpy constraints the duals are not all LMI blocks: unverified)
-                check_infeasibility(out, make(affine.variables(shapes)[0])[0], margin)
-            elif out.status in ("infeasible", "infeasible_inaccurate"):
-                out.status, out.message = "infeasible_unverified", f"{name}: {out.status}; not re-checked"
+            if out.status in ("infeasible", "infeasible_inaccurate"):
+                if extra:  # (the duals of extra cvxpy constraints are not LMI blocks: not re-checked)
+                    out.status, out.message = "infeasible_unverified", f"{name}: {out.status}; not re-checked"
+                else:
+                    check_infeasibility(out, make(affine.variables(shapes)[0])[0], margin)
         ok = bool(out.values) and bool(check(out.values))
         if ok and name == IPM and objective is not None:
             ok = out.gap is not None and out.gap <= accept_gap
