@@ -192,10 +192,7 @@ def solve(
         if status in ("optimal", "infeasible", "unbounded", "user_limit"):
             break
     solve_time = time.perf_counter() - t1
-    duals = []
-    if status in ("infeasible", "infeasible_inaccurate") and not extra_constraints:
-        duals = [np.asarray(c.dual_value, dtype=float) for c in prob.constraints[:n_lmi]]
-        duals = duals if all(d.ndim == 2 for d in duals) else []
+    claimed = status in ("infeasible", "infeasible_inaccurate") and not extra_constraints
     return SolveOutcome(
         solver=name,
         status=status,
@@ -209,8 +206,14 @@ def solve(
         lmi_sizes=sizes,
         attempts=attempts,
         solver_time=own,
-        duals=duals,
+        duals=_lmi_duals(prob.constraints[:n_lmi]) if claimed else [],
     )
+
+
+def _lmi_duals(constraints: list[Any]) -> list[np.ndarray]:
+    """The dual values of cvxpy PSD constraints (a claimed Farkas certificate), or [] if any is missing."""
+    duals = [np.asarray(c.dual_value, dtype=float) for c in constraints]
+    return duals if all(d.ndim == 2 for d in duals) else []
 
 
 def solve_affine(
@@ -322,6 +325,8 @@ def prove_infeasible(
     if p1.t > 0:
         msg = f"{res.message}; phase 1 finds the LMIs strictly feasible (t = {p1.t:.2e})"
         return "solver_error", msg, None
+    if p1.result.status == "user_limit":
+        return "user_limit", f"{res.message}; phase 1: time limit", None
     fk1 = certificate.farkas(F0, F, p1.Z, source="phase 1") if p1.Z is not None else None
     if fk1 is not None and (fk is None or fk1.x_bound_normalised >= fk.x_bound_normalised):
         fk = fk1
