@@ -568,7 +568,8 @@ def phase1(F0: list[np.ndarray], F: list[np.ndarray], options: Options | None = 
     """The phase-1 problem of ``F0[b] + sum_k x_k F[b][k] >= 0``: maximise t s.t. ``F_b(x) >= t I``, t <= 1.
 
     It has a strictly feasible point (any x, t small enough) and a bounded optimum
-    (t <= 1), so the interior-point method converges whether the LMIs are feasible or not.
+    (t <= 1), whether the LMIs are feasible or not.  (Measured: it converges in 10-25
+    iterations on Gu's example; on Example 4.1 it stalls at a gap of 2e-5, docs/solvers.md.)
     Its dual is ``min sum_b <F_b0, Z_b> + s`` s.t. ``sum_b <F_bk, Z_b> = 0``,
     ``sum_b tr Z_b + s = 1``, ``Z, s >= 0``: at an optimum with ``t* < 0`` the blocks ``Z_b``
     are a Farkas certificate of the LMIs' infeasibility (``<F0, Z> <= t* - s < 0``); with
