@@ -723,7 +723,8 @@ def residual_bound(
     if min_width is None:
         min_width = 2.0**-40 * max(b - a, 1e-300) + 64 * _EPS * max(abs(a), abs(b))
     while True:
-        bound = _panel_bounds(r, edges)
+        with np.errstate(all="ignore"):
+            bound = _panel_bounds(r, edges)
         over = (bound > target) & (np.diff(edges) > min_width)
         if not over.any() or edges.size - 1 >= max_panels:
             with np.errstate(over="ignore"):
