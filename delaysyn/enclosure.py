@@ -461,6 +461,27 @@ def _slope(e: Expr, x: Interval, memo: dict, strict: bool = False, values: dict 
     return out
 
 
+@functools.lru_cache(maxsize=4096)
+def polynomial_degree(e: Expr) -> int | None:
+    """The degree of ``e`` as a polynomial in its variable, or None if it is not one."""
+    if isinstance(e, Const):
+        return 0
+    if isinstance(e, Var):
+        return 1
+    if isinstance(e, Pow):
+        x = e.exponent
+        base = polynomial_degree(e.base)
+        if base is None or not (isinstance(x, Const) and float(x.value).is_integer() and 0 <= x.value <= 64):
+            return None
+        return base * int(x.value)
+    if isinstance(e, Add | Mul):
+        parts = [polynomial_degree(p) for p in (e.terms if isinstance(e, Add) else e.factors)]
+        if any(d is None for d in parts):
+            return None
+        return max(parts) if isinstance(e, Add) else sum(parts)  # type: ignore[arg-type]
+    return None
+
+
 _SMOOTH_FUNCS = frozenset({"exp", "sin", "cos", "sinh", "cosh", "tanh", "atan"})
 
 
@@ -577,12 +598,12 @@ def _check_points_defined(
         raise Unbounded(k, _boundary(g, float(mids[i]), float(mids[j]), width))
 
 
-def _singular(funcs: Sequence[Expr], edges: np.ndarray) -> np.ndarray:
+def _singular(funcs: Sequence[Expr], lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """Panels on which some function may have a kink, a jump or an unbounded derivative."""
     memo: dict[Expr, Interval] = {}
     values: dict[Expr, Interval] = {}
-    x = (edges[:-1], edges[1:])
-    out = np.zeros(edges.size - 1, dtype=bool)
+    x = (lo, hi)
+    out = np.zeros(lo.size, dtype=bool)
     with np.errstate(all="ignore"):
         for g in funcs:
             if not _may_be_singular(g):
@@ -617,9 +638,11 @@ def resolve(
     most ``theta`` times the bound of ``sup |g|`` over the whole partition, or below
     1e-280 where a value's square underflows (so a feature of any width, a narrow pulse
     included, gets panels of its own width, and the quadrature rule on the panels sees
-    it). Panels on which a function may have a kink, a jump or an unbounded derivative
-    are split too, so that the panels are graded geometrically toward such points and
-    Gauss-Legendre converges on each. Panels narrower than
+    it); polynomials of degree up to 15 are exempt (the 16-point rule integrates the
+    product of two of them exactly). Panels on which a function may have a kink, a
+    jump or an unbounded derivative are split too, so that the panels are graded
+    geometrically toward such points and Gauss-Legendre converges on each. Panels
+    narrower than
     ``min_width`` are not split again (a jump or a kink stays as it is, with a
     breakpoint beside it), unless an enclosure on them is still unbounded.
 
@@ -636,37 +659,79 @@ def resolve(
     if min_width is None:
         min_width = 2.0**-40 * max(b - a, 1e-300) + 64 * _EPS * max(abs(a), abs(b))
     edges = np.linspace(a, b, initial + 1)
-    funcs = list(functions)
+    everything = list(functions)
+    # polynomials of degree <= 15 need no panels of their own: the 16-point rule integrates the
+    # products of two of them exactly (and their expanded enclosures overestimate badly); they
+    # are enclosed once, on the final panels
+    degrees = [polynomial_degree(g) for g in everything]
+    active = [k for k, d in enumerate(degrees) if d is None or d > 15]
+    funcs = [everything[k] for k in active]
+    grade = math.isfinite(theta) and bool(funcs)  # grade the panels toward kinks, jumps, singular slopes
+    lower, upper = _enclose_all(funcs, edges[:-1], edges[1:])
+    singular = _singular(funcs, edges[:-1], edges[1:]) if grade else np.zeros(edges.size - 1, dtype=bool)
     while True:
-        lower, upper = _enclose_all(funcs, edges[:-1], edges[1:])
         finite = np.isfinite(lower) & np.isfinite(upper)
         mag = np.where(finite, np.maximum(np.abs(lower), np.abs(upper)), 0.0)
         scale = np.max(mag, axis=1, initial=0.0)
         loose = ~finite
         if math.isfinite(theta):
             loose |= (upper - lower) > theta * scale[:, None] + NEGLIGIBLE
-        split = loose.any(axis=0) if funcs else np.zeros(edges.size - 1, dtype=bool)
-        if math.isfinite(theta) and funcs:  # grade the panels toward kinks, jumps and singular slopes
-            split |= _singular(funcs, edges)
-        _check_points_defined(funcs, edges, finite, a, b)
-        widths = np.diff(edges)
-        narrow = widths <= min_width
+        split = (loose.any(axis=0) if funcs else np.zeros(edges.size - 1, dtype=bool)) | singular
+        try:
+            _check_points_defined(funcs, edges, finite, a, b)
+        except Unbounded as exc:
+            raise Unbounded(active[exc.index], exc.where) from None
+        narrow = np.diff(edges) <= min_width
         stuck = ~finite.all(axis=0) & narrow if funcs else narrow & False
         if stuck.any():
             k = int(np.argmax(stuck))
             g = int(np.argmax(~finite[:, k]))
-            raise Unbounded(g, _shortest(edges[k], edges[k + 1]))
+            raise Unbounded(active[g], _shortest(edges[k], edges[k + 1]))
         split &= ~narrow
         if not split.any():
-            return Partition(edges, lower, upper)
-        mids = 0.5 * (edges[:-1][split] + edges[1:][split])
-        edges = np.sort(np.concatenate([edges, mids]))
-        if edges.size - 1 > max_panels:
+            return _final(everything, edges)
+        if edges.size - 1 + int(split.sum()) > max_panels:
             k = int(np.argmax(split))
             raise DelaysynError(
                 f"varies too fast to be resolved near tau = {0.5 * (edges[k] + edges[k + 1]):.6g} "
                 f"(more than {max_panels} panels on [{a:.6g}, {b:.6g}])"
             )
+        edges, lower, upper, singular = _bisect(funcs, edges, lower, upper, singular, split, grade)
+
+
+def _final(functions: Sequence[Expr], edges: np.ndarray) -> Partition:
+    """The partition with every function enclosed on every panel (an overflow is unbounded)."""
+    lower, upper = _enclose_all(functions, edges[:-1], edges[1:])
+    finite = np.isfinite(lower) & np.isfinite(upper)
+    if not finite.all():
+        g, k = (int(v[0]) for v in np.nonzero(~finite))
+        raise Unbounded(g, _shortest(edges[k], edges[k + 1]))
+    return Partition(edges, lower, upper)
+
+
+def _bisect(
+    funcs: Sequence[Expr],
+    edges: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    singular: np.ndarray,
+    split: np.ndarray,
+    grade: bool,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Halve the ``split`` panels, enclosing the functions on the new panels only."""
+    left, right = edges[:-1][split], edges[1:][split]
+    mid = 0.5 * (left + right)
+    c_lo, c_hi = np.concatenate([left, mid]), np.concatenate([mid, right])
+    n_lower, n_upper = _enclose_all(funcs, c_lo, c_hi)
+    n_sing = _singular(funcs, c_lo, c_hi) if grade else np.zeros(c_lo.size, dtype=bool)
+    keep = ~split
+    starts = np.concatenate([edges[:-1][keep], c_lo])
+    order = np.argsort(starts, kind="stable")
+    edges = np.append(starts[order], edges[-1])
+    lower = np.concatenate([lower[:, keep], n_lower], axis=1)[:, order]
+    upper = np.concatenate([upper[:, keep], n_upper], axis=1)[:, order]
+    singular = np.concatenate([singular[keep], n_sing])[order]
+    return edges, lower, upper, singular
 
 
 @dataclass(frozen=True)
