@@ -187,9 +187,15 @@ class _Span:
         self.tol = tol
         self.Q = np.zeros((sqrt_w.size, 0))
 
+    def _weighted(self, values: np.ndarray) -> np.ndarray:
+        """The weighted samples, scaled to a largest entry of 1 (no underflow in the norms)."""
+        v = values * self.sqrt_w
+        peak = float(np.max(np.abs(v))) if v.size else 0.0
+        return v / peak if peak > 0.0 else v
+
     def residual(self, values: np.ndarray) -> float:
         """Relative weighted-L2 distance of ``values`` to the span (0 for a zero function)."""
-        v = values * self.sqrt_w
+        v = self._weighted(values)
         norm = float(np.linalg.norm(v))
         if norm == 0.0:
             return 0.0
@@ -198,8 +204,13 @@ class _Span:
         return float(np.linalg.norm(r)) / norm
 
     def try_add(self, values: np.ndarray) -> bool:
-        """Add ``values`` if independent of the span (relative residual > tol); report whether added."""
-        v = values * self.sqrt_w
+        """Add ``values`` if independent of the span (relative residual > tol); report whether added.
+
+        A function below :data:`~delaysyn.enclosure.NEGLIGIBLE` on the whole segment is zero here.
+        """
+        if not values.size or float(np.max(np.abs(values))) <= NEGLIGIBLE:
+            return False
+        v = self._weighted(values)
         norm = float(np.linalg.norm(v))
         if norm == 0.0:
             return False
@@ -246,7 +257,7 @@ class _Grid:
 
     def ok(self, values: np.ndarray, coef: np.ndarray) -> bool:
         err, scale = self.error(values, coef)
-        return err <= RECONSTRUCTION_TOL * scale or err == 0.0
+        return err <= max(RECONSTRUCTION_TOL * scale, NEGLIGIBLE)
 
     def proportional(self, atom: Expr) -> tuple[int, float] | None:
         """(k, c) when ``atom = c * fhat_k`` on the grid (e.g. ``(tau - 2)^-1 = -(2 - tau)^-1``)."""

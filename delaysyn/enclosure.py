@@ -56,8 +56,9 @@ _INF = math.inf
 _SPLIT = 134217729.0  # 2^27 + 1, Dekker's splitter for doubles
 _SPLIT_LIMIT = 1e290  # beyond this the splitting overflows: round outward instead
 _TWO_PI = 2.0 * math.pi
-#: Enclosures narrower than this are tight whatever the function's size (its square underflows).
-NEGLIGIBLE = 1e-280
+#: Values below this are zero for the decomposition: their squares (Gram entries) are at the
+#: edge of double precision, and no kernel of a real system is that small.
+NEGLIGIBLE = 1e-150
 
 Interval = tuple[np.ndarray, np.ndarray]
 
@@ -627,16 +628,16 @@ def resolve(
     a: float,
     b: float,
     *,
-    theta: float = 0.25,
+    theta: float = 0.5,
     initial: int = 1,
     min_width: float | None = None,
-    max_panels: int = 20000,
+    max_panels: int = 50000,
 ) -> Partition:
     """Bisect [a, b] until every function is provably bounded and its enclosure is tight.
 
     A panel is tight for ``g`` when the width of ``g``'s enclosure on it is at
     most ``theta`` times the bound of ``sup |g|`` over the whole partition, or below
-    1e-280 where a value's square underflows (so a feature of any width, a narrow pulse
+    :data:`NEGLIGIBLE` (so a feature of any width, a narrow pulse
     included, gets panels of its own width, and the quadrature rule on the panels sees
     it); polynomials of degree up to 15 are exempt (the 16-point rule integrates the
     product of two of them exactly). Panels on which a function may have a kink, a

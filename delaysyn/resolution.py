@@ -70,7 +70,7 @@ def partition_of(functions: tuple[Expr, ...], a: float, b: float, tight: bool = 
     ``tight=False`` only proves them bounded (panels are split only where an
     enclosure is unbounded).
     """
-    return resolve(functions, a, b, theta=0.25 if tight else math.inf)
+    return resolve(functions, a, b, theta=0.5 if tight else math.inf)
 
 
 def kernel_atoms(entries: Sequence[Expr]) -> tuple[Expr, ...]:
