@@ -1,0 +1,106 @@
+"""The output normalisation of Theorem 1: a strictness margin relative to gamma's scale."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import jsonschema
+import numpy as np
+import pytest
+
+import delaysyn
+from delaysyn.commands.schema import schema_text
+from delaysyn.problem import load_problem_text
+
+ROOT = Path(__file__).resolve().parents[1]
+PROBLEMS = ROOT / "problems"
+SCHEMA = json.loads(schema_text())
+PAPER_K = [[0.6505, -2.6021]]
+
+
+@pytest.fixture(scope="module")
+def no_feedthrough():
+    return delaysyn.load_problem(PROBLEMS / "example_4_2_no_feedthrough.yaml")
+
+
+def test_small_gamma_is_not_inflated_by_the_margin(no_feedthrough) -> None:
+    # gamma ~ 4e-3 (mu ~ 1.5e-5): an absolute margin of 1e-7 on mu would inflate gamma by 0.3 %
+    res = delaysyn.analyse(no_feedthrough, K=PAPER_K, conservatism=False)
+    assert res.status == "certified", res.solver
+    assert res.gamma == pytest.approx(0.0039174, rel=1e-4)
+    assert 1e-3 < res.sdp["gamma_scale"] < 1e-2
+    jsonschema.validate(res.to_dict(), SCHEMA)
+
+
+def test_values_are_those_of_the_unscaled_problem(no_feedthrough) -> None:
+    # the reported decision matrices satisfy the conditions of the original (unscaled) problem
+    from delaysyn.decomposition import decompose
+    from delaysyn.lmi import theorem1 as th1
+    from delaysyn.lmi.closed_loop import closed_loop
+    from delaysyn.lmi.supply import supply_matrices
+
+    res = delaysyn.analyse(no_feedthrough, K=PAPER_K, conservatism=False)
+    assert res.gamma**2 == pytest.approx(float(res.values["mu"]), rel=1e-12)
+    cl = closed_loop(no_feedthrough, decompose(no_feedthrough, no_feedthrough.r1, no_feedthrough.r2))
+    J = supply_matrices(no_feedthrough.supply, 2, 1, float(res.values["mu"]))
+    for name, (M, sign) in th1.conditions(cl, np.array(PAPER_K), th1.variables_from(res.values), J).items():
+        assert np.linalg.eigvalsh(sign * (M + M.T) / 2)[0] > 0, name
+
+
+def test_a_checked_level_is_its_own_scale(no_feedthrough) -> None:
+    res = delaysyn.analyse(no_feedthrough, K=PAPER_K, gamma=0.004, conservatism=False)
+    assert res.status == "certified"
+    assert res.gamma == 0.004
+    assert res.sdp["gamma_scale"] == 0.004
+    assert delaysyn.analyse(no_feedthrough, K=PAPER_K, gamma=0.0039, conservatism=False).status != "certified"
+
+
+BASE = """delay: {r1: 0.5, r2: 1}
+system:
+  A1: [[-1, 0.5], [0, -2]]
+  A2: [["0.1*exp(tau)", 0], [0, "-0.2*cos(tau)"]]
+"""
+
+
+@pytest.mark.parametrize(
+    "extra, why",
+    [
+        ("", "no output and no disturbance: gamma = 0"),
+        ("  D1: [[1], [0]]\n", "no output"),
+        ("  C1: [[1, 0]]\n", "no disturbance"),
+        ("  D1: [[1], [0]]\n  C1: [[1, 0]]\n  D2: [[0]]\nsupply: {type: passivity}\n", "passivity"),
+    ],
+)
+def test_no_scale_where_there_is_no_gain_to_normalise(extra: str, why: str) -> None:
+    res = delaysyn.analyse(load_problem_text(BASE + extra, file="edge.yaml"), conservatism=False)
+    assert res.status == "certified", why
+    assert res.sdp["gamma_scale"] == 1.0, why
+    jsonschema.validate(res.to_dict(), SCHEMA)
+
+
+def test_the_scale_is_a_positive_finite_number_for_an_unstable_loop() -> None:
+    from delaysyn.normalise import gamma_scale
+
+    pb = load_problem_text(
+        "delay: {r1: 0.5, r2: 1}\nsystem:\n  A1: [[1, 0], [0, 1]]\n  A2: [[0, 0], [0, 0]]\n"
+        "  D1: [[1], [0]]\n  C1: [[1, 0]]\n",
+        file="unstable.yaml",
+    )
+    s = gamma_scale(pb, pb.K, pb.r1, pb.r2)
+    assert np.isfinite(s.value) and s.value > 0
+    assert delaysyn.analyse(pb, conservatism=False).status != "certified"
+
+
+def test_scaling_the_output_scales_sigma() -> None:
+    from delaysyn.decomposition import decompose
+    from delaysyn.lmi.closed_loop import closed_loop
+    from delaysyn.normalise import scale_output
+
+    pb = delaysyn.load_problem(PROBLEMS / "example_4_2.yaml")
+    dec = decompose(pb, pb.r1, pb.r2)
+    K = np.array(PAPER_K)
+    z = closed_loop(pb, dec).z(K)
+    z_s = closed_loop(*scale_output(pb, dec, 4.0)).z(K)
+    np.testing.assert_allclose(z_s, z / 4.0, rtol=1e-15, atol=0)
+    assert scale_output(pb, dec, 1.0) == (pb, dec)
