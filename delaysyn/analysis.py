@@ -98,6 +98,7 @@ def analyse(
     from delaysyn.lmi import theorem1 as th1
     from delaysyn.lmi.closed_loop import closed_loop
     from delaysyn.lmi.supply import supply_matrices
+    from delaysyn.normalise import gamma_scale, scale_output, unscale_values
 
     timing: dict[str, float] = {}
     r1 = problem.r1 if r1 is None else float(r1)
@@ -107,6 +108,13 @@ def analyse(
     margin = sdp.DEFAULT_MARGIN if margin is None else float(margin)
     if gamma is None and problem.supply.kind == "l2_gain":
         gamma = problem.supply.gamma
+    if gamma is not None and not (np.isfinite(gamma) and gamma > 0):
+        raise DelaysynError(f"must be a positive finite number (got {gamma})", field="gamma")
+    # the output z is divided by s (gamma's scale), so the margin is relative to it (delaysyn.normalise)
+    t = time.perf_counter()
+    scale = gamma_scale(problem, K, r1, r2, gamma)
+    s = scale.value
+    timing["scale"] = time.perf_counter() - t
 
     t = time.perf_counter()
     dec = decomposition if decomposition is not None else decompose(problem, r1, r2)
@@ -114,14 +122,14 @@ def analyse(
 
     t = time.perf_counter()
     try:
-        cl = closed_loop(problem, dec)
+        cl = closed_loop(*scale_output(problem, dec, s))
     except DelaysynError as err:
         raise err.with_context(file=problem.file) from None
     lay = cl.layout
     m_eff = problem.m if lay.dim("w") else 0
 
     minimise = problem.supply.kind == "l2_gain" and gamma is None and m_eff > 0
-    fixed_mu = None if gamma is None else float(gamma) ** 2
+    fixed_mu = None if gamma is None else (float(gamma) / s) ** 2  # of the normalised problem
 
     def build(vals: dict[str, Any]) -> dict[str, tuple[Any, int]]:
         """The conditions (33)-(35) from numbers: the certificate's rebuild."""
@@ -218,7 +226,7 @@ def analyse(
         if m_eff == 0:
             gamma_out = 0.0  # no output or no disturbance: the L2 gain is 0
         else:
-            gamma_out = float(np.sqrt(outcome.values["mu"])) if minimise else float(gamma)
+            gamma_out = s * float(np.sqrt(outcome.values["mu"])) if minimise else float(gamma)
 
     report = None
     from delaysyn.model import KERNEL_NAMES
@@ -246,7 +254,9 @@ def analyse(
         sdp={
             "n_vars": outcome.n_vars,
             "lmi_sizes": outcome.lmi_sizes,
-            "margin": used_margin,
+            "margin": used_margin,  # of the normalised problem, as are ``margins``
+            "gamma_scale": s,  # z / s was solved; gamma and ``values`` are unscaled
+            "gamma_scale_source": scale.source,
             # numerical ranks actually used: eta (C.2) has r_i n rows per segment, xi (24) s_i n
             "ranks": {
                 "r1": cl.d1,
@@ -271,7 +281,7 @@ def analyse(
             "tried": tried,
         },
         timing=timing,
-        values=outcome.values,
+        values=unscale_values(outcome.values, s),
         conservatism=report,
     )
 

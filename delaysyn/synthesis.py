@@ -250,6 +250,7 @@ def synthesise(
     from delaysyn.lmi import theorem2 as th2
     from delaysyn.lmi.closed_loop import closed_loop
     from delaysyn.lmi.supply import supply_matrices
+    from delaysyn.normalise import scale_output, scale_values
 
     t_all = time.perf_counter()
     timing: dict[str, float] = {}
@@ -283,8 +284,8 @@ def synthesise(
     minimise = problem.supply.kind == "l2_gain" and fixed_gamma is None and m_eff > 0
     fixed_mu = None if fixed_gamma is None else float(fixed_gamma) ** 2
 
-    def J_of(mu: Any) -> Any:
-        return supply_matrices(problem.supply, m_eff, lay.dim("w"), mu if minimise else fixed_mu)
+    def J_of(mu: Any, fixed: float | None = fixed_mu) -> Any:
+        return supply_matrices(problem.supply, m_eff, lay.dim("w"), mu if minimise else fixed)
 
     def final_analysis(K: np.ndarray, conservatism: bool = False) -> AnalysisResult:
         # the constant-delay lower bound (seconds) only for the reported result, not for start points
@@ -384,7 +385,11 @@ def synthesise(
 
     # -- Algorithm 1 ----------------------------------------------------------------------------------
     t = time.perf_counter()
-    start = alg.Point(K=np.asarray(start_an.K, float), values=dict(start_an.values), gamma=start_an.gamma)
+    # on the start analysis's normalised problem (output z / g_s, delaysyn.normalise)
+    g_s = float(start_an.sdp.get("gamma_scale", 1.0))
+    cl_s = closed_loop(*scale_output(problem, dec, g_s))
+    values = scale_values(start_an.values, g_s)
+    start = alg.Point(K=np.asarray(start_an.K, float), values=values, gamma=start_an.gamma)
     s = alg.Settings(
         iterations=cfg["iterations"],
         rho1=cfg["rho1"],
@@ -394,9 +399,11 @@ def synthesise(
         w_gamma=cfg["w_gamma"],
         margin=margin,
         solver=solver,
+        gamma_scale=g_s,
     )
     if cfg["iterations"] > 0:
-        run = alg.run(cl, J_of, start, s, minimise=minimise, callback=callback)
+        J_s = J_of if minimise or fixed_mu is None else lambda mu: J_of(None, fixed_mu / g_s**2)
+        run = alg.run(cl_s, J_s, start, s, minimise=minimise, callback=callback)
     else:
         run = alg.Run(best=start, stop="no iterations requested")
     timing["algorithm1"] = time.perf_counter() - t

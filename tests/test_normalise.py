@@ -29,7 +29,8 @@ def test_small_gamma_is_not_inflated_by_the_margin(no_feedthrough) -> None:
     res = delaysyn.analyse(no_feedthrough, K=PAPER_K, conservatism=False)
     assert res.status == "certified", res.solver
     assert res.gamma == pytest.approx(0.0039174, rel=1e-4)
-    assert 1e-3 < res.sdp["gamma_scale"] < 1e-2
+    assert 1e-2 < res.sdp["gamma_scale"] < 1e-1  # gamma_hat / 0.1
+    assert res.sdp["gamma_scale_source"] == "estimate"
     jsonschema.validate(res.to_dict(), SCHEMA)
 
 
@@ -52,7 +53,7 @@ def test_a_checked_level_is_its_own_scale(no_feedthrough) -> None:
     res = delaysyn.analyse(no_feedthrough, K=PAPER_K, gamma=0.004, conservatism=False)
     assert res.status == "certified"
     assert res.gamma == 0.004
-    assert res.sdp["gamma_scale"] == 0.004
+    assert res.sdp["gamma_scale"] == pytest.approx(0.04, rel=1e-15)
     assert delaysyn.analyse(no_feedthrough, K=PAPER_K, gamma=0.0039, conservatism=False).status != "certified"
 
 
@@ -69,7 +70,7 @@ system:
         ("", "no output and no disturbance: gamma = 0"),
         ("  D1: [[1], [0]]\n", "no output"),
         ("  C1: [[1, 0]]\n", "no disturbance"),
-        ("  D1: [[1], [0]]\n  C1: [[1, 0]]\n  D2: [[0]]\nsupply: {type: passivity}\n", "passivity"),
+        ("  D1: [[1], [0]]\n  C1: [[1, 0]]\n  D2: [[1]]\nsupply: {type: passivity}\n", "passivity"),
     ],
 )
 def test_no_scale_where_there_is_no_gain_to_normalise(extra: str, why: str) -> None:
@@ -104,3 +105,16 @@ def test_scaling_the_output_scales_sigma() -> None:
     z_s = closed_loop(*scale_output(pb, dec, 4.0)).z(K)
     np.testing.assert_allclose(z_s, z / 4.0, rtol=1e-15, atol=0)
     assert scale_output(pb, dec, 1.0) == (pb, dec)
+
+
+def test_no_scale_above_one() -> None:
+    # gamma ~ 26 (Table 2, [1.32, 1.59]): scaling up would tighten the margins, so s = 1;
+    # Table 1's gamma ~ 0.55 is above 0.1: it is solved as it is
+    pb = delaysyn.load_problem(PROBLEMS / "example_4_1.yaml")
+    from delaysyn.normalise import gamma_scale
+
+    s = gamma_scale(pb, pb.K, 1.32, 1.59)
+    assert (s.value, s.source) == (1.0, "estimate")
+    assert gamma_scale(pb, pb.K, 1.32, 1.59, gamma=30.0).value == 1.0
+    assert gamma_scale(pb, pb.K, 0.98, 1.25).value == 1.0
+    assert gamma_scale(pb, pb.K, 0.98, 1.25, gamma=0.02).value == pytest.approx(0.2)

@@ -106,6 +106,9 @@ class Settings:
     w_gamma: float = 1.0
     margin: float = 1e-7
     solver: str = "AUTO"
+    #: The output scale s of ``cl`` (delaysyn.normalise): the points hold the normalised
+    #: P, ..., mu (the unscaled ones over s^2); gamma, the step and ||H - H~|| are unscaled.
+    gamma_scale: float = 1.0
 
 
 @dataclass
@@ -166,7 +169,8 @@ def _one_step(
         # ||D||_F^2 <= t as the cone ||[t - 1; 2 vec D]|| <= t + 1: better conditioned for Clarabel
         # than a quadratic objective (measured: 25 instead of 83 interior-point iterations).
         extra = []
-        for name, t, D in (("tH", V["tH"], V["P"][:n, :] - H_prev), ("tK", V["tK"], V["K"] - prev.K)):
+        dH = s.gamma_scale**2 * (V["P"][:n, :] - H_prev)  # of the unscaled H (delaysyn.normalise)
+        for name, t, D in (("tH", V["tH"], dH), ("tK", V["tK"], V["K"] - prev.K)):
             kind, c = _regulariser(t, D)
             if kind == "cone":
                 conds[f"||{name[1:]} - {name[1:]}~||^2 <= {name}"] = (c, +1)
@@ -254,8 +258,9 @@ def run(
             return th1.conditions(cl, K, th1.variables_from(values), J_of(mu_v))
 
         cert = certificate.check(build, th1_vals)
-        gamma = float(np.sqrt(max(float(vals["mu"]), 0.0))) if minimise else prev.gamma
-        step = relative_step(vals["P"], K, prev.values["P"], prev.K, cl.n)
+        g2 = settings.gamma_scale**2  # the unscaled P is g2 times the normalised one
+        gamma = settings.gamma_scale * float(np.sqrt(max(float(vals["mu"]), 0.0))) if minimise else prev.gamma
+        step = relative_step(g2 * vals["P"], K, g2 * prev.values["P"], prev.K, cl.n)
         improvement = None
         if minimise and prev.gamma:
             improvement = (prev.gamma - gamma) / prev.gamma
