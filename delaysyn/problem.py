@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from delaysyn.checks import check_synthesis
 from delaysyn.errors import DelaysynError
 from delaysyn.expr import Const, Expr, const, evaluate, parse
 from delaysyn.model import KERNEL_NAMES, BasisOptions, Kernel, Problem, Supply
@@ -156,7 +157,7 @@ def build_problem(data: Any, file: str = "<string>") -> Problem:
     supply = parse_supply(data.get("supply"), m, q)
     K, K_given = parse_controller(data.get("controller"), n, p, system["p_source"])
     basis = parse_basis(data.get("basis"))
-    synthesis = _plain_mapping(data.get("synthesis"), "synthesis")
+    synthesis = check_synthesis(_plain_mapping(data.get("synthesis"), "synthesis"))  # its numbers
     sweep = _plain_mapping(data.get("sweep"), "sweep")
     return Problem(
         name=name,

@@ -12,9 +12,58 @@ from typing import Any
 
 import click
 
+from delaysyn.checks import AT_LEAST_ONE, COUNT, FINITE, NON_NEGATIVE, POSITIVE, Bound, check_number
 from delaysyn.errors import DelaysynError
 
 EXIT_OK, EXIT_NOT_CERTIFIED, EXIT_BAD_INPUT = 0, 1, 2
+
+
+class OptionError(click.UsageError):
+    """A bad option value, shown as the one line ``error: --gamma: ...`` (exit 2, no usage text)."""
+
+    def __init__(self, err: DelaysynError, ctx: click.Context | None = None) -> None:
+        super().__init__(str(err), ctx)
+
+    def show(self, file: Any = None) -> None:
+        click.echo(f"error: {self.message}", err=True)
+
+
+class Number(click.ParamType):
+    """A click type for a number within a :class:`~delaysyn.checks.Bound`.
+
+    NaN, infinities, values out of bounds and non-integers (for an integer bound)
+    are :class:`OptionError`: ``error: --gamma: must be a positive finite number (got -1)``.
+
+    Examples
+    --------
+    >>> Number(POSITIVE).convert("0.5", None, None)
+    0.5
+    """
+
+    def __init__(self, bound: Bound) -> None:
+        self.bound = bound
+        self.name = "integer" if bound.integer else "number"
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
+        name = max(param.opts, key=len) if param is not None and param.opts else "value"
+        try:
+            return check_number(value, self.bound, name)
+        except DelaysynError as err:
+            raise OptionError(err, ctx) from None
+
+
+#: The click types of the numeric options (delaysyn.checks for the bounds).
+FINITE_NUMBER = Number(FINITE)
+POSITIVE_NUMBER = Number(POSITIVE)
+NON_NEGATIVE_NUMBER = Number(NON_NEGATIVE)
+COUNT_NUMBER = Number(COUNT)
+AT_LEAST_ONE_NUMBER = Number(AT_LEAST_ONE)
+
+
+def integer_range(low: int, high: int) -> Number:
+    """An integer from ``low`` to ``high`` (inclusive)."""
+    return Number(Bound(low, high, integer=True))
+
 
 #: ``--solver``, the same for analyse, synthesise and sweep (delaysyn.sdp.solver_chain).
 solver_option = click.option(

@@ -12,10 +12,13 @@ import click
 from delaysyn.commands._common import (
     EXIT_NOT_CERTIFIED,
     EXIT_OK,
+    NON_NEGATIVE_NUMBER,
+    POSITIVE_NUMBER,
     _fail,
     _fmt,
     _load,
     _parse_gain,
+    integer_range,
     solver_option,
 )
 from delaysyn.commands.verify import verify_json, verify_ok, verify_result
@@ -25,19 +28,27 @@ from delaysyn.errors import DelaysynError
 @click.command()
 @click.argument("problems", nargs=-1, required=True, type=click.Path(dir_okay=False))
 @click.option("-o", "--output", type=click.Path(), help="JSON file (one problem) or folder (several).")
-@click.option("--r1", type=float, help="Override the lower delay bound.")
-@click.option("--r2", type=float, help="Override the upper delay bound.")
+@click.option("--r1", type=NON_NEGATIVE_NUMBER, help="Override the lower delay bound.")
+@click.option("--r2", type=POSITIVE_NUMBER, help="Override the upper delay bound.")
 @click.option("--gain", help="State-feedback gain K as a matrix, e.g. '[[0.65, -2.6]]'.")
-@click.option("--gamma", type=float, help="Check this L2-gain level instead of minimising gamma.")
+@click.option("--gamma", type=POSITIVE_NUMBER, help="Check this L2-gain level instead of minimising gamma.")
 @solver_option
-@click.option("--margin", type=float, default=None, help="Margin of the strict LMIs (default 1e-7).")
+@click.option(
+    "--margin", type=POSITIVE_NUMBER, default=None, help="Margin of the strict LMIs (default 1e-7)."
+)
 @click.option("--certificate", type=click.Path(dir_okay=False), help="Save the decision matrices (.npz).")
-@click.option("--max-gamma", type=float, help="Exit 1 when a certified gamma exceeds this level (CI gate).")
-@click.option("--time-limit", type=float, help="Seconds for each SDP solve; then the status is 'timeout'.")
-@click.option("--degree", type=click.IntRange(0, 20), help="Add Legendre polynomials of degree 1..N to f.")
+@click.option(
+    "--max-gamma",
+    type=NON_NEGATIVE_NUMBER,
+    help="Exit 1 when a certified gamma exceeds this level (CI gate).",
+)
+@click.option(
+    "--time-limit", type=POSITIVE_NUMBER, help="Seconds for each SDP solve; then the status is 'timeout'."
+)
+@click.option("--degree", type=integer_range(0, 20), help="Add Legendre polynomials of degree 1..N to f.")
 @click.option("--refine", is_flag=True, help="Raise the degree until certified and gamma stops improving.")
 @click.option(
-    "--max-degree", type=click.IntRange(0, 20), default=4, show_default=True, help="Limit of --refine."
+    "--max-degree", type=integer_range(0, 20), default=4, show_default=True, help="Limit of --refine."
 )
 @click.option(
     "--verify", "run_verify", is_flag=True, help="Check the result with `delaysyn verify` (exit 1 if not ok)."

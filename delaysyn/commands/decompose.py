@@ -4,15 +4,15 @@ from __future__ import annotations
 
 import click
 
-from delaysyn.commands._common import _fail, _load
+from delaysyn.commands._common import NON_NEGATIVE_NUMBER, POSITIVE_NUMBER, _fail, _load
 from delaysyn.errors import DelaysynError
 
 
 @click.command()
 @click.argument("problem", type=click.Path(dir_okay=False))
 @click.option("-o", "--output", type=click.Path(dir_okay=False), help="Write the decomposition as JSON.")
-@click.option("--r1", type=float, help="Override the lower delay bound.")
-@click.option("--r2", type=float, help="Override the upper delay bound.")
+@click.option("--r1", type=NON_NEGATIVE_NUMBER, help="Override the lower delay bound.")
+@click.option("--r2", type=POSITIVE_NUMBER, help="Override the upper delay bound.")
 def decompose(problem: str, output: str | None, r1: float | None, r2: float | None) -> None:
     """Proposition 1: print the basis f, phi, M, coefficient and Gram matrices."""
     try:

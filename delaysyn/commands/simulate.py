@@ -12,7 +12,16 @@ from typing import Any
 
 import click
 
-from delaysyn.commands._common import EXIT_NOT_CERTIFIED, EXIT_OK, _fail, _fmt, _load, _parse_gain
+from delaysyn.commands._common import (
+    AT_LEAST_ONE_NUMBER,
+    EXIT_NOT_CERTIFIED,
+    EXIT_OK,
+    POSITIVE_NUMBER,
+    _fail,
+    _fmt,
+    _load,
+    _parse_gain,
+)
 from delaysyn.errors import DelaysynError
 
 
@@ -38,11 +47,15 @@ def _parse_list(text: str | None, what: str) -> Any:
 @click.option("--delay", help="r(t) as a formula in t, e.g. '0.75 + 0.25*cos(100*t)' (default: r2).")
 @click.option("--disturbance", help="w(t), e.g. '50*sin(10*t)*(t < 5)'; a list '[...]' when q > 1.")
 @click.option("--x0", help="The constant initial function phi, e.g. '[50, 30]' (default zero).")
-@click.option("--t-end", type=float, default=10.0, show_default=True, help="Final time.")
-@click.option("--h", "h", type=float, default=1e-3, show_default=True, help="Fixed step (Heun, order 2).")
+@click.option("--t-end", type=POSITIVE_NUMBER, default=10.0, show_default=True, help="Final time.")
+@click.option(
+    "--h", "h", type=POSITIVE_NUMBER, default=1e-3, show_default=True, help="Fixed step (Heun, order 2)."
+)
 @click.option("--gain", help="State-feedback gain K (default: the problem's controller.K).")
 @click.option("-o", "--output", type=click.Path(dir_okay=False), help="Trajectory CSV: t, x, u, z, r, w.")
-@click.option("--every", type=click.IntRange(1), default=1, show_default=True, help="Write every N-th step.")
+@click.option(
+    "--every", type=AT_LEAST_ONE_NUMBER, default=1, show_default=True, help="Write every N-th step."
+)
 @click.option("--summary", type=click.Path(dir_okay=False), help="JSON summary (default: next to -o, .json).")
 @click.option(
     "--plot", type=click.Path(dir_okay=False), help="Trajectories like the paper's Figures 1-3 (PNG)."

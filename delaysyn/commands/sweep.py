@@ -15,7 +15,17 @@ from typing import Any
 
 import click
 
-from delaysyn.commands._common import EXIT_NOT_CERTIFIED, EXIT_OK, _fail, _fmt, solver_option
+from delaysyn.commands._common import (
+    AT_LEAST_ONE_NUMBER,
+    COUNT_NUMBER,
+    EXIT_NOT_CERTIFIED,
+    EXIT_OK,
+    NON_NEGATIVE_NUMBER,
+    POSITIVE_NUMBER,
+    _fail,
+    _fmt,
+    solver_option,
+)
 from delaysyn.errors import DelaysynError
 
 EXIT_INTERRUPTED = 130
@@ -30,7 +40,7 @@ CLI_NAMES = {"intervals": "--intervals", "r1": "--r1", "r2": "--r2", "width": "-
 @click.option("--intervals", help="Explicit intervals 'r1,r2;r1,r2' (e.g. Table 1: '0.98,1.25;1,1.23').")
 @click.option("--r1", help="r1 values: START:STOP:STEP or a list 'a,b,c' (with --width or --r2).")
 @click.option("--r2", help="r2 values: START:STOP:STEP or a list (full grid, r2 >= r1 only).")
-@click.option("--width", type=float, help="r2 = r1 + WIDTH for every r1 (as in Table 2).")
+@click.option("--width", type=NON_NEGATIVE_NUMBER, help="r2 = r1 + WIDTH for every r1 (as in Table 2).")
 @click.option(
     "--mode", type=click.Choice(["analyse", "synthesise"]), help="Theorem 1 (default) or synthesis."
 )
@@ -42,30 +52,50 @@ CLI_NAMES = {"intervals": "--intervals", "r1": "--r1", "r2": "--r2", "width": "-
     "--centre", "--center", "centre", help="Centre(s) of --max-width (default: the file's midpoint)."
 )
 @click.option(
-    "--tol", type=float, default=1e-3, show_default=True, help="Width of the final bracket of a search."
+    "--tol",
+    type=POSITIVE_NUMBER,
+    default=1e-3,
+    show_default=True,
+    help="Width of the final bracket of a search.",
 )
-@click.option("--step", type=float, default=0.1, show_default=True, help="First bracketing step of a search.")
-@click.option("--start", type=float, help="First point of a search (default: the file's r2, or r1 + step).")
-@click.option("--limit", type=float, help="Largest r2 (or width) a search tries (default max(100, 2 start)).")
-@click.option("--gamma-max", type=float, help="A search counts a point only if certified with gamma <= this.")
+@click.option(
+    "--step", type=POSITIVE_NUMBER, default=0.1, show_default=True, help="First bracketing step of a search."
+)
+@click.option(
+    "--start",
+    type=NON_NEGATIVE_NUMBER,
+    help="First point of a search (default: the file's r2, or r1 + step).",
+)
+@click.option(
+    "--limit", type=POSITIVE_NUMBER, help="Largest r2 (or width) a search tries (default max(100, 2 start))."
+)
+@click.option(
+    "--gamma-max",
+    type=NON_NEGATIVE_NUMBER,
+    help="A search counts a point only if certified with gamma <= this.",
+)
 @click.option(
     "--batch",
-    type=click.IntRange(min=1),
+    type=AT_LEAST_ONE_NUMBER,
     default=1,
     show_default=True,
     help="Points per search round: 1 is bisection, k > 1 k-section (fewer rounds with k workers).",
 )
 @click.option("--resume", is_flag=True, help="Keep the rows already in the CSV and compute only the others.")
 @click.option("--overwrite", is_flag=True, help="Start again even if the CSV exists.")
-@click.option("--workers", type=click.IntRange(min=0), help="Worker processes (default: the cores; 0: here).")
+@click.option("--workers", type=COUNT_NUMBER, help="Worker processes (default: the cores; 0: here).")
 @click.option("--scheduler", help="A Dask distributed scheduler, tcp://HOST:PORT, instead of local workers.")
 @click.option(
     "--no-reuse", is_flag=True, help="A fresh process and problem parse per row (for measurements)."
 )
 @solver_option
-@click.option("--margin", type=float, default=None, help="Margin of the strict LMIs (default 1e-7).")
-@click.option("--gamma", type=float, help="Check this L2-gain level instead of minimising gamma.")
-@click.option("--time-limit", type=float, help="Seconds per SDP solve (analyse); then the row is 'timeout'.")
+@click.option(
+    "--margin", type=POSITIVE_NUMBER, default=None, help="Margin of the strict LMIs (default 1e-7)."
+)
+@click.option("--gamma", type=POSITIVE_NUMBER, help="Check this L2-gain level instead of minimising gamma.")
+@click.option(
+    "--time-limit", type=POSITIVE_NUMBER, help="Seconds per SDP solve (analyse); then the row is 'timeout'."
+)
 @click.option(
     "--no-conservatism",
     is_flag=True,

@@ -8,7 +8,18 @@ from typing import Any
 
 import click
 
-from delaysyn.commands._common import EXIT_NOT_CERTIFIED, EXIT_OK, _fail, _fmt, _load, solver_option
+from delaysyn.commands._common import (
+    COUNT_NUMBER,
+    EXIT_NOT_CERTIFIED,
+    EXIT_OK,
+    FINITE_NUMBER,
+    NON_NEGATIVE_NUMBER,
+    POSITIVE_NUMBER,
+    _fail,
+    _fmt,
+    _load,
+    solver_option,
+)
 from delaysyn.commands.verify import verify_json, verify_ok, verify_result
 from delaysyn.errors import DelaysynError
 
@@ -17,16 +28,18 @@ from delaysyn.errors import DelaysynError
 @click.argument("problem", type=click.Path(dir_okay=False))
 @click.option("-o", "--output", type=click.Path(dir_okay=False), help="Write the result as JSON.")
 @click.option("--log", "log", type=click.Path(dir_okay=False), help="Write the iterations as CSV.")
-@click.option("--r1", type=float, help="Override the lower delay bound.")
-@click.option("--r2", type=float, help="Override the upper delay bound.")
-@click.option("--iterations", type=int, help="Maximum number of Algorithm 1 steps (0: Theorem 2 only).")
-@click.option("--alpha3", type=float, help="alpha_{3hat} of Theorem 2 (Remark 7; default 0.5).")
+@click.option("--r1", type=NON_NEGATIVE_NUMBER, help="Override the lower delay bound.")
+@click.option("--r2", type=POSITIVE_NUMBER, help="Override the upper delay bound.")
+@click.option(
+    "--iterations", type=COUNT_NUMBER, help="Maximum number of Algorithm 1 steps (0: Theorem 2 only)."
+)
+@click.option("--alpha3", type=FINITE_NUMBER, help="alpha_{3hat} of Theorem 2 (Remark 7; default 0.5).")
 @click.option("--alpha-search", is_flag=True, help="Scan a grid of alpha_{3hat} if Theorem 2 is infeasible.")
-@click.option("--rho1", type=float, help="Weight of ||H - H~||_F^2 in Algorithm 1.")
-@click.option("--rho2", type=float, help="Weight of ||K - K~||_F^2 in Algorithm 1.")
-@click.option("--epsilon", type=float, help="Relative-step tolerance of Algorithm 1.")
+@click.option("--rho1", type=NON_NEGATIVE_NUMBER, help="Weight of ||H - H~||_F^2 in Algorithm 1.")
+@click.option("--rho2", type=NON_NEGATIVE_NUMBER, help="Weight of ||K - K~||_F^2 in Algorithm 1.")
+@click.option("--epsilon", type=POSITIVE_NUMBER, help="Relative-step tolerance of Algorithm 1.")
 @solver_option
-@click.option("--margin", type=float, default=None, help="Margin of the strict LMIs.")
+@click.option("--margin", type=POSITIVE_NUMBER, default=None, help="Margin of the strict LMIs.")
 @click.option(
     "--verify", "run_verify", is_flag=True, help="Check the result with `delaysyn verify` (exit 1 if not ok)."
 )

@@ -12,7 +12,17 @@ from typing import Any
 
 import click
 
-from delaysyn.commands._common import EXIT_NOT_CERTIFIED, EXIT_OK, _fail, _fmt, _load, _parse_gain
+from delaysyn.commands._common import (
+    EXIT_NOT_CERTIFIED,
+    EXIT_OK,
+    NON_NEGATIVE_NUMBER,
+    POSITIVE_NUMBER,
+    _fail,
+    _fmt,
+    _load,
+    _parse_gain,
+    integer_range,
+)
 from delaysyn.errors import DelaysynError
 
 
@@ -25,19 +35,19 @@ from delaysyn.errors import DelaysynError
     type=click.Path(dir_okay=False),
     help="An analyse/synthesise JSON result: check its K, [r1, r2] and certified gamma.",
 )
-@click.option("--gamma", type=float, help="A certified L2 gain to check (instead of --from's).")
-@click.option("--r1", type=float, help="Override the lower delay bound.")
-@click.option("--r2", type=float, help="Override the upper delay bound.")
+@click.option("--gamma", type=NON_NEGATIVE_NUMBER, help="A certified L2 gain to check (instead of --from's).")
+@click.option("--r1", type=NON_NEGATIVE_NUMBER, help="Override the lower delay bound.")
+@click.option("--r2", type=POSITIVE_NUMBER, help="Override the upper delay bound.")
 @click.option(
     "--points",
-    type=click.IntRange(1, 100_000),
+    type=integer_range(1, 100_000),
     default=21,
     show_default=True,
     help="Constant delays in [r1, r2].",
 )
 @click.option(
     "--degree",
-    type=click.IntRange(2, 1000),
+    type=integer_range(2, 1000),
     default=32,
     show_default=True,
     help="Chebyshev collocation degree.",
