@@ -118,3 +118,31 @@ def test_no_scale_above_one() -> None:
     assert gamma_scale(pb, pb.K, 1.32, 1.59, gamma=30.0).value == 1.0
     assert gamma_scale(pb, pb.K, 0.98, 1.25).value == 1.0
     assert gamma_scale(pb, pb.K, 0.98, 1.25, gamma=0.02).value == pytest.approx(0.2)
+
+
+def test_the_normalised_step_71_is_a_congruence_of_the_unscaled_one(no_feedthrough) -> None:
+    # Algorithm 1 on the normalised problem over-estimates the bilinear term exactly as on the original
+    from delaysyn.decomposition import decompose
+    from delaysyn.lmi import theorem1 as th1
+    from delaysyn.lmi.algorithm1 import lmi_71
+    from delaysyn.lmi.closed_loop import closed_loop
+    from delaysyn.lmi.supply import supply_matrices
+    from delaysyn.normalise import scale_output, scale_values
+
+    pb, s, n, m = no_feedthrough, 0.04, 2, 2
+    dec = decompose(pb, pb.r1, pb.r2)
+    res = delaysyn.analyse(pb, K=PAPER_K, decomposition=dec, conservatism=False)
+    K_prev, K = np.array(PAPER_K), np.array([[0.7, -2.5]])
+    Z = np.diag([0.3, 0.6])
+    vals, vals_n = res.values, scale_values(res.values, s)
+    L = lmi_71(
+        closed_loop(pb, dec), th1.variables_from(vals), K, Z,
+        supply_matrices(pb.supply, m, 1, float(vals["mu"])), vals["P"], K_prev,
+    )  # fmt: skip
+    L_n = lmi_71(
+        closed_loop(*scale_output(pb, dec, s)), th1.variables_from(vals_n), K, Z,
+        supply_matrices(pb.supply, m, 1, float(vals_n["mu"])), vals_n["P"], K_prev, s,
+    )  # fmt: skip
+    N = L.shape[0]
+    t = np.concatenate([np.full(N - 2 * n - m, 1 / s), np.ones(m), np.full(n, 1 / s), np.full(n, s)])
+    np.testing.assert_allclose(L_n, t[:, None] * L * t[None, :], rtol=1e-9, atol=1e-12 * np.abs(L_n).max())

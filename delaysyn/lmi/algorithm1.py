@@ -58,11 +58,15 @@ def lmi_71(
     J: SupplyMatrices,
     P_prev: np.ndarray,
     K_prev: np.ndarray,
+    scale: float = 1.0,
 ) -> Any:
     """(71) around (H~, K~) = (the first n rows of ``P_prev``, ``K_prev``) (must be < 0).
 
     ``[[Phi_hat + Sy(G~' Gamma + G' Gamma~ - G~' Gamma~), G' - G~', Gamma' - Gamma~'],
-    [*, -Z, O], [*, *, Z - I]]`` with ``G = bold-P`` and ``Gamma`` of (68).
+    [*, -Z / s^2, O], [*, *, s^2 (Z - I)]]`` with ``G = bold-P`` and ``Gamma`` of (68).
+    ``s`` is the output scale of ``cl`` (delaysyn.normalise; P is the unscaled one over s^2):
+    the congruence ``diag(I / s, I / s, s I)`` of the unscaled (71), whose ``[*, -Z, O],
+    [*, *, Z - I]`` is the case s = 1, so the over-estimate of ``Sy(G' Gamma)`` is the same.
     """
     n, m = cl.n, J.m
     G = bold_P(cl, v.P, m)
@@ -72,7 +76,8 @@ def lmi_71(
     M11 = phi_hat(cl, K, v, J) + sy(Gt.T @ Gam + G.T @ Gamt - Gt.T @ Gamt)
     dG, dGam = G - Gt, Gam - Gamt
     I = np.eye(n)
-    return sym(bmat([[M11, dG.T, dGam.T], [dG, -Z, np.zeros((n, n))], [dGam, np.zeros((n, n)), Z - I]]))
+    Z11, Z22 = (-Z, Z - I) if scale == 1.0 else (-Z / scale**2, scale**2 * (Z - I))
+    return sym(bmat([[M11, dG.T, dGam.T], [dG, Z11, np.zeros((n, n))], [dGam, np.zeros((n, n)), Z22]]))
 
 
 def relative_step(P: np.ndarray, K: np.ndarray, P_prev: np.ndarray, K_prev: np.ndarray, n: int) -> float:
@@ -165,7 +170,8 @@ def _one_step(
     def make(V: dict[str, Any]) -> tuple[dict[str, tuple[Any, int]], Any, list[Any]]:
         v = th1.variables_from(V)
         conds = positivity_conditions(cl, v)
-        conds["(71)"] = (lmi_71(cl, v, V["K"], V["Z"], J_of(V.get("mu")), prev.values["P"], prev.K), -1)
+        J = J_of(V.get("mu"))
+        conds["(71)"] = (lmi_71(cl, v, V["K"], V["Z"], J, prev.values["P"], prev.K, s.gamma_scale), -1)
         # ||D||_F^2 <= t as the cone ||[t - 1; 2 vec D]|| <= t + 1: better conditioned for Clarabel
         # than a quadratic objective (measured: 25 instead of 83 interior-point iterations).
         extra = []
