@@ -93,6 +93,7 @@ def analyse(
     ('certified', 0.5511)
     """
     from delaysyn import certificate, ipm, sdp  # noqa: F401  (ipm: imported before the timing starts)
+    from delaysyn.checks import POSITIVE, check_number
     from delaysyn.decomposition import decompose
     from delaysyn.lmi import affine
     from delaysyn.lmi import theorem1 as th1
@@ -108,8 +109,8 @@ def analyse(
     margin = sdp.DEFAULT_MARGIN if margin is None else float(margin)
     if gamma is None and problem.supply.kind == "l2_gain":
         gamma = problem.supply.gamma
-    if gamma is not None and not (np.isfinite(gamma) and gamma > 0):
-        raise DelaysynError(f"must be a positive finite number (got {gamma})", field="gamma")
+    if gamma is not None:
+        gamma = check_number(gamma, POSITIVE, "gamma")
     # the output z is divided by s (gamma's scale), so the margin is relative to it (delaysyn.normalise)
     t = time.perf_counter()
     scale = gamma_scale(problem, K, r1, r2, gamma)

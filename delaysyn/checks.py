@@ -81,7 +81,9 @@ def _fmt(x: float) -> str:
 
 def _shown(value: Any) -> str:
     """The value as the user wrote it: the text of an option, the repr of anything else."""
-    return value if isinstance(value, str) else repr(value) if not isinstance(value, float) else f"{value:g}"
+    if isinstance(value, str):
+        return value
+    return f"{value:g}" if isinstance(value, float) else repr(value)
 
 
 def check_number(value: Any, bound: Bound, field: str) -> float | int:

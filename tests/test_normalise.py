@@ -146,3 +146,11 @@ def test_the_normalised_step_71_is_a_congruence_of_the_unscaled_one(no_feedthrou
     N = L.shape[0]
     t = np.concatenate([np.full(N - 2 * n - m, 1 / s), np.ones(m), np.full(n, 1 / s), np.full(n, s)])
     np.testing.assert_allclose(L_n, t[:, None] * L * t[None, :], rtol=1e-9, atol=1e-12 * np.abs(L_n).max())
+
+
+@pytest.mark.parametrize("gamma", [-1.0, 0.0, float("nan"), float("inf")])
+def test_the_library_rejects_a_level_that_is_not_a_positive_number(no_feedthrough, gamma: float) -> None:
+    from delaysyn.errors import DelaysynError
+
+    with pytest.raises(DelaysynError, match=r"^gamma: must be a positive finite number"):
+        delaysyn.analyse(no_feedthrough, K=PAPER_K, gamma=gamma, conservatism=False)
