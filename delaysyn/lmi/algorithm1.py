@@ -58,11 +58,15 @@ def lmi_71(
     J: SupplyMatrices,
     P_prev: np.ndarray,
     K_prev: np.ndarray,
+    scale: float = 1.0,
 ) -> Any:
     """(71) around (H~, K~) = (the first n rows of ``P_prev``, ``K_prev``) (must be < 0).
 
     ``[[Phi_hat + Sy(G~' Gamma + G' Gamma~ - G~' Gamma~), G' - G~', Gamma' - Gamma~'],
-    [*, -Z, O], [*, *, Z - I]]`` with ``G = bold-P`` and ``Gamma`` of (68).
+    [*, -Z / s^2, O], [*, *, s^2 (Z - I)]]`` with ``G = bold-P`` and ``Gamma`` of (68).
+    ``s`` is the output scale of ``cl`` (delaysyn.normalise; P is the unscaled one over s^2):
+    the congruence ``diag(I / s, I / s, s I)`` of the unscaled (71), whose ``[*, -Z, O],
+    [*, *, Z - I]`` is the case s = 1, so the over-estimate of ``Sy(G' Gamma)`` is the same.
     """
     n, m = cl.n, J.m
     G = bold_P(cl, v.P, m)
@@ -72,7 +76,8 @@ def lmi_71(
     M11 = phi_hat(cl, K, v, J) + sy(Gt.T @ Gam + G.T @ Gamt - Gt.T @ Gamt)
     dG, dGam = G - Gt, Gam - Gamt
     I = np.eye(n)
-    return sym(bmat([[M11, dG.T, dGam.T], [dG, -Z, np.zeros((n, n))], [dGam, np.zeros((n, n)), Z - I]]))
+    Z11, Z22 = (-Z, Z - I) if scale == 1.0 else (-Z / scale**2, scale**2 * (Z - I))
+    return sym(bmat([[M11, dG.T, dGam.T], [dG, Z11, np.zeros((n, n))], [dGam, np.zeros((n, n)), Z22]]))
 
 
 def relative_step(P: np.ndarray, K: np.ndarray, P_prev: np.ndarray, K_prev: np.ndarray, n: int) -> float:
@@ -106,6 +111,9 @@ class Settings:
     w_gamma: float = 1.0
     margin: float = 1e-7
     solver: str = "AUTO"
+    #: The output scale s of ``cl`` (delaysyn.normalise): the points hold the normalised
+    #: P, ..., mu (the unscaled ones over s^2); gamma, the step and ||H - H~|| are unscaled.
+    gamma_scale: float = 1.0
 
 
 @dataclass
@@ -162,11 +170,13 @@ def _one_step(
     def make(V: dict[str, Any]) -> tuple[dict[str, tuple[Any, int]], Any, list[Any]]:
         v = th1.variables_from(V)
         conds = positivity_conditions(cl, v)
-        conds["(71)"] = (lmi_71(cl, v, V["K"], V["Z"], J_of(V.get("mu")), prev.values["P"], prev.K), -1)
+        J = J_of(V.get("mu"))
+        conds["(71)"] = (lmi_71(cl, v, V["K"], V["Z"], J, prev.values["P"], prev.K, s.gamma_scale), -1)
         # ||D||_F^2 <= t as the cone ||[t - 1; 2 vec D]|| <= t + 1: better conditioned for Clarabel
         # than a quadratic objective (measured: 25 instead of 83 interior-point iterations).
         extra = []
-        for name, t, D in (("tH", V["tH"], V["P"][:n, :] - H_prev), ("tK", V["tK"], V["K"] - prev.K)):
+        dH = s.gamma_scale**2 * (V["P"][:n, :] - H_prev)  # of the unscaled H (delaysyn.normalise)
+        for name, t, D in (("tH", V["tH"], dH), ("tK", V["tK"], V["K"] - prev.K)):
             kind, c = _regulariser(t, D)
             if kind == "cone":
                 conds[f"||{name[1:]} - {name[1:]}~||^2 <= {name}"] = (c, +1)
@@ -254,8 +264,9 @@ def run(
             return th1.conditions(cl, K, th1.variables_from(values), J_of(mu_v))
 
         cert = certificate.check(build, th1_vals)
-        gamma = float(np.sqrt(max(float(vals["mu"]), 0.0))) if minimise else prev.gamma
-        step = relative_step(vals["P"], K, prev.values["P"], prev.K, cl.n)
+        g2 = settings.gamma_scale**2  # the unscaled P is g2 times the normalised one
+        gamma = settings.gamma_scale * float(np.sqrt(max(float(vals["mu"]), 0.0))) if minimise else prev.gamma
+        step = relative_step(g2 * vals["P"], K, g2 * prev.values["P"], prev.K, cl.n)
         improvement = None
         if minimise and prev.gamma:
             improvement = (prev.gamma - gamma) / prev.gamma
