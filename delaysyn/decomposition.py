@@ -33,6 +33,7 @@ import numpy as np
 from numpy.polynomial.legendre import leg2poly
 from scipy.linalg import solve_triangular
 
+from delaysyn.blas import single_thread
 from delaysyn.enclosure import NEGLIGIBLE, Unbounded, enclose, residual_bound
 from delaysyn.errors import DelaysynError, NumericalError
 from delaysyn.expr import (
@@ -121,6 +122,7 @@ def _first_bad(values: np.ndarray, tau: np.ndarray) -> float | None:
     return float(tau[np.argmax(bad)])
 
 
+@single_thread
 def gram(
     functions: Sequence[Expr],
     a: float,
@@ -137,7 +139,8 @@ def gram(
     breakpoints of :func:`delaysyn.resolution.partition_of`; default ``[a, b]``)
     and every panel is halved until two successive Gram matrices agree to
     ``rtol`` relative to their diagonal (``|dG_ij| <= rtol sqrt(G_ii G_jj)``) or
-    ``max_panels`` panels are reached; ``error`` is the last change.
+    ``max_panels`` panels are reached; ``error`` is the last change. The BLAS runs on one
+    thread, so that G is the same to the last bit in a sweep worker and in the caller.
 
     Raises
     ------
