@@ -254,6 +254,7 @@ def analyse(
             "d2": dec.far.d if dec.far else 0,
             "delta2": dec.far.delta if dec.far else 0,
             "degree": problem.basis.degree,
+            **_decomposition_quality(dec),
         },
         sdp={
             "n_vars": outcome.n_vars,
@@ -289,6 +290,16 @@ def analyse(
         conservatism=report,
         farkas=outcome.farkas,
     )
+
+
+def _decomposition_quality(dec: Any) -> dict[str, float | int]:
+    """The decomposition's error figures (docs/derivation.md, "The data of the LMIs")."""
+    segs = [seg for seg in (dec.near, dec.far) if seg is not None]
+    return {
+        "panels": sum(len(seg.breaks) - 1 if seg.breaks is not None else 1 for seg in segs),
+        "gram_error": max((seg.gram_error for seg in segs), default=0.0),
+        "reconstruction_error": max((seg.reconstruction_error for seg in segs), default=0.0),
+    }
 
 
 def _hint(problem: Problem, r1: float, r2: float) -> str:

@@ -52,7 +52,7 @@ class AnalysisResult:
     K: np.ndarray
     supply: str
     case: str
-    basis: dict[str, int]
+    basis: dict[str, Any]  # d1, delta1, d2, delta2, degree; panels, gram_error, reconstruction_error
     sdp: dict[str, Any]
     margins: dict[str, float]
     solver: dict[str, Any]
