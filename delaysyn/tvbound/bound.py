@@ -1,0 +1,224 @@
+"""``tv_bound``: the lower bound on the worst-case L2 gain over ``r(t)`` in ``[r1, r2]``.
+
+* Constant delays on a grid: the frequency-domain H-infinity norm
+  (:mod:`delaysyn.verify.hinf`), exact for each; an unstable constant delay proves
+  instability by itself (:mod:`delaysyn.verify.spectrum`).
+* Time-varying signals: :func:`delaysyn.tvbound.search.search` at step ``h``; the
+  worst signal is then iterated to convergence at ``h`` and at ``h / 2`` (the same
+  ``r(t)``, the ``w`` found warm-starting the finer run) and the smaller of the two
+  gains is reported, with their difference as the discretisation error.
+* Instability: the periodic signal with the largest monodromy spectral radius
+  ``rho_h`` is re-checked at ``h / 2``; it proves instability when
+  ``min(rho_h, rho_h2) - |rho_h - rho_h2| > 1``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any
+
+import numpy as np
+
+from delaysyn.blas import single_thread
+from delaysyn.errors import DelaysynError
+from delaysyn.model import Problem
+from delaysyn.tvbound.operator import spectral_radius, step_matrices
+from delaysyn.tvbound.power import worst_disturbance
+from delaysyn.tvbound.result import BoundResult
+from delaysyn.tvbound.search import Candidate, SearchLog, SearchSettings, search
+
+#: Default step of the time discretisation.
+DEFAULT_H = 0.02
+#: The automatic horizon: ``HORIZON_TIME_CONSTANTS / |abscissa|``, between these limits.
+HORIZON_TIME_CONSTANTS = 20.0
+HORIZON_MIN_DELAYS = 10.0
+HORIZON_CAP = 200.0
+#: Constant delays of the frequency-domain grid.
+DEFAULT_POINTS = 11
+#: Oscillation frequencies (imaginary parts of the rightmost roots) whose resonant periods are searched.
+RESONANCES = 4
+
+
+def constant_delays(problem: Problem, K: np.ndarray, r1: float, r2: float, points: int) -> dict[str, Any]:
+    """The frequency-domain H-infinity norm on a grid of constant delays (exact for each)."""
+    from delaysyn.verify.report import check_delay, delay_grid
+
+    rs = delay_grid(r1, r2, points)
+    grid = [check_delay(problem, K, float(r), r1) for r in rs]
+    values = [p.hinf.value for p in grid]
+    abscissa = [p.spectrum.abscissa for p in grid]
+    omega = np.unique(np.round(np.concatenate([np.abs(p.spectrum.roots.imag) for p in grid]), 3))
+    i = int(np.argmax(values))
+    out = {
+        "value": float(values[i]),
+        "at_r": float(rs[i]),
+        "points": len(grid),
+        "max_abscissa": float(max(abscissa)),
+        "frequencies": [float(w) for w in omega[omega > 0][:RESONANCES]],
+    }
+    if not all(p.spectrum.stable for p in grid):
+        out["unstable_at_r"] = float(rs[int(np.argmax(abscissa))])
+    return out
+
+
+def auto_horizon(r2: float, abscissa: float, h: float) -> float:
+    """A few time constants of the slowest constant-delay mode, at least ten delays, at most the cap."""
+    slow = HORIZON_TIME_CONSTANTS / abs(abscissa) if abscissa < 0 else HORIZON_CAP
+    T = min(max(slow, HORIZON_MIN_DELAYS * r2), HORIZON_CAP)
+    return h * math.ceil(T / h)
+
+
+def _check(r1: float, r2: float, h: float, horizon: float | None) -> None:
+    if not (0 <= r1 <= r2 and r2 > 0 and math.isfinite(r2)):
+        raise DelaysynError(f"need 0 <= r1 <= r2 and r2 > 0, got r1 = {r1}, r2 = {r2}", field="delay")
+    if not (math.isfinite(h) and h > 0):
+        raise DelaysynError(f"must be a positive step, got {h}", field="--h")
+    if horizon is not None and not (math.isfinite(horizon) and horizon >= 4 * h):
+        raise DelaysynError(f"must be at least 4 steps h = {h}, got {horizon}", field="--horizon")
+
+
+def _final(
+    problem: Problem, K: np.ndarray, best: Candidate, r1: float, h: float, iters: int
+) -> dict[str, Any]:
+    """The worst signal iterated to convergence at ``h`` and at ``h / 2``."""
+    sched = best.schedule
+    sm = step_matrices(problem, K, sched.values, h, r1)
+    fine = worst_disturbance(sm, sched.codes, best.response.w, iterations=iters)
+    half = sched.refined(2)
+    sm2 = step_matrices(problem, K, half.values, h / 2, r1)
+    w2 = np.repeat(fine.w, 2, axis=0)
+    coarse_to_fine = worst_disturbance(sm2, half.codes, w2, iterations=iters)
+    g_h, g_h2 = fine.gain, coarse_to_fine.gain
+    best.response = fine
+    return {
+        "value": min(g_h, g_h2),
+        "value_h": g_h,
+        "value_h2": g_h2,
+        "discretisation": abs(g_h - g_h2),
+        "iterations": [fine.iterations, coarse_to_fine.iterations],
+        "converged": bool(fine.converged and coarse_to_fine.converged),
+        "schedule": sched.describe(),
+    }
+
+
+def _instability(
+    problem: Problem, K: np.ndarray, log: SearchLog, r1: float, h: float
+) -> dict[str, Any] | None:
+    """The monodromy check of the most unstable periodic signal, confirmed at ``h / 2``."""
+    cand = log.unstable
+    if cand is None or cand.rho is None:
+        return None
+    out: dict[str, Any] = {"rho_h": cand.rho, "schedule": cand.schedule.describe()}
+    period = cand.schedule.period * h
+    out["growth_rate"] = math.log(cand.rho) / period if cand.rho > 0 else -math.inf
+    if cand.rho > 1:
+        half = cand.schedule.refined(2)
+        sm2 = step_matrices(problem, K, half.values, h / 2, r1)
+        rho2 = spectral_radius(sm2, half.codes[: half.period])
+        out["rho_h2"] = rho2
+        out["proven"] = bool(min(cand.rho, rho2) - abs(cand.rho - rho2) > 1)
+    else:
+        out["rho_h2"] = None
+        out["proven"] = False
+    if out["proven"]:
+        out["reason"] = f"periodic r(t), period {period:.4g}: monodromy spectral radius {cand.rho:.6g} > 1"
+    return out
+
+
+@single_thread
+def tv_bound(
+    problem: Problem,
+    r1: float | None = None,
+    r2: float | None = None,
+    K: Any = None,
+    *,
+    h: float = DEFAULT_H,
+    horizon: float | None = None,
+    settings: SearchSettings | None = None,
+    points: int = DEFAULT_POINTS,
+) -> BoundResult:
+    """A lower bound on ``sup_{r(t)} ||w -> z||`` over measurable ``r(t)`` in ``[r1, r2]`` (module docstring).
+
+    Parameters
+    ----------
+    problem
+        A loaded problem.
+    r1, r2
+        The delay interval (default the problem's); ``r1`` is also where split kernels switch.
+    K
+        The gain (p x n); default the problem's.
+    h
+        The time step (the check runs at ``h / 2`` too).
+    horizon
+        The simulated interval ``[0, T]``; default :func:`auto_horizon`.
+    settings
+        The search budget.
+    points
+        Constant delays of the frequency-domain grid.
+
+    Returns
+    -------
+    BoundResult
+    """
+    from delaysyn.analysis import check_gain
+
+    t0 = time.perf_counter()
+    r1 = problem.r1 if r1 is None else float(r1)
+    r2 = problem.r2 if r2 is None else float(r2)
+    _check(r1, r2, h, horizon)
+    K = check_gain(problem, K)
+    settings = settings or SearchSettings()
+    const = constant_delays(problem, K, r1, r2, points)
+    t1 = time.perf_counter()
+    T = auto_horizon(r2, const["max_abscissa"], h) if horizon is None else h * math.ceil(horizon / h)
+    run = {
+        "h": h,
+        "horizon": T,
+        "budget": settings.budget,
+        "screen_iterations": settings.screen_iterations,
+        "dwell": settings.dwell * h,
+        "points": points,
+        "seed": settings.seed,
+    }
+    base = dict(problem=problem.name, r1=r1, r2=r2, K=K, constant=const, settings=run)
+    if "unstable_at_r" in const:
+        reason = (
+            f"constant r = {const['unstable_at_r']:.6g}: spectral abscissa {const['max_abscissa']:.6g} > 0"
+        )
+        inst = {"proven": True, "reason": reason, "abscissa": const["max_abscissa"]}
+        return BoundResult(
+            **base,
+            lower=math.inf,
+            source="unstable",
+            time_varying=None,
+            instability=inst,
+            search={},
+            timing={"constant": t1 - t0},
+        )
+    values = np.unique([r1, r2, const["at_r"]])
+    sm = step_matrices(problem, K, values, h, r1)
+    idx = {v: int(np.flatnonzero(values == v)[0]) for v in (r1, r2, const["at_r"])}
+    resonant = [math.pi / w for w in const["frequencies"]] + [2 * math.pi / w for w in const["frequencies"]]
+    periods = sorted({max(2, round(P / h)) for P in resonant})
+    best, log = search(sm, int(round(T / h)), idx[const["at_r"]], idx[r1], idx[r2], settings, periods)
+    t2 = time.perf_counter()
+    tv = _final(problem, K, best, r1, h, settings.final_iterations)
+    tv["constant_same_horizon"] = log.best[0]
+    inst = _instability(problem, K, log, r1, h)
+    t3 = time.perf_counter()
+    proven = bool(inst and inst["proven"])
+    lower = math.inf if proven else max(const["value"], tv["value"])
+    source = "unstable" if proven else ("time-varying" if tv["value"] > const["value"] else "constant")
+    return BoundResult(
+        **base,
+        lower=lower,
+        source=source,
+        time_varying=tv,
+        instability=inst,
+        search={"best": log.best, "kinds": log.kinds},
+        timing={"constant": t1 - t0, "search": t2 - t1, "final": t3 - t2},
+        schedule=best.schedule,
+        w=best.response.w,
+        z=best.response.z,
+    )
