@@ -12,6 +12,7 @@ import click
 
 from delaysyn import __version__
 from delaysyn.commands.analyse import analyse
+from delaysyn.commands.bound import bound
 from delaysyn.commands.decompose import decompose
 from delaysyn.commands.schema import schema
 from delaysyn.commands.simulate import simulate
@@ -38,6 +39,7 @@ main.add_command(synthesise)
 main.add_command(sweep)
 main.add_command(verify)
 main.add_command(simulate)
+main.add_command(bound)
 
 
 if __name__ == "__main__":  # python -m delaysyn.cli

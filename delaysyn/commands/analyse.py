@@ -42,6 +42,7 @@ from delaysyn.errors import DelaysynError
 @click.option(
     "--verify", "run_verify", is_flag=True, help="Check the result with `delaysyn verify` (exit 1 if not ok)."
 )
+@click.option("--tv-bound", is_flag=True, help="Add tv_lower: a lower bound over r(t) (`delaysyn bound`).")
 def analyse(
     problems: tuple[str, ...],
     output: str | None,
@@ -58,6 +59,7 @@ def analyse(
     refine: bool,
     max_degree: int,
     run_verify: bool,
+    tv_bound: bool,
 ) -> None:
     """Theorem 1: stability and dissipativity for every r(t) in [r1, r2]."""
     from delaysyn.results import write_csv, write_json
@@ -68,6 +70,7 @@ def analyse(
         _fail(err)
     results = []
     checks: dict[str, Any] = {}  # --verify: path -> VerifyReport
+    bounds: dict[str, Any] = {}  # --tv-bound: path -> {"tv_lower": ...}
     for path in problems:
         try:
             t0 = time.perf_counter()
@@ -102,15 +105,25 @@ def analyse(
         _print_analysis(res)
         if run_verify:
             checks[path] = verify_result(pb, res, path)
+        if tv_bound:
+            bounds[path] = tv_lower(pb, res, path)
     if output:
         if len(results) == 1 and not Path(output).is_dir() and output.endswith(".json"):
-            write_json(output, {**results[0][1].to_dict(), **verify_json(checks.get(results[0][0]))})
+            write_json(
+                output,
+                {
+                    **results[0][1].to_dict(),
+                    **verify_json(checks.get(results[0][0])),
+                    **bounds.get(results[0][0], {}),
+                },
+            )
         else:
             out = Path(output)
             out.mkdir(parents=True, exist_ok=True)
             for path, res in results:
                 write_json(
-                    out / (Path(path).stem + ".json"), {**res.to_dict(), **verify_json(checks.get(path))}
+                    out / (Path(path).stem + ".json"),
+                    {**res.to_dict(), **verify_json(checks.get(path)), **bounds.get(path, {})},
                 )
             write_csv(out / "summary.csv", [r.csv_row() for _, r in results])
     if certificate:
@@ -122,6 +135,22 @@ def analyse(
         if not verify_ok(checks.get(path)):
             code = EXIT_NOT_CERTIFIED
     sys.exit(code)
+
+
+def tv_lower(pb: Any, res: Any, path: str) -> dict[str, Any]:
+    """``{"tv_lower": ...}``: :func:`delaysyn.tvbound.tv_bound` on the result's gain and interval, printed."""
+    from delaysyn.commands.bound import print_bound
+    from delaysyn.tvbound import tv_bound
+
+    if res.K is None:
+        return {}
+    gamma = res.gamma if res.certified and getattr(res, "supply", "l2_gain") == "l2_gain" else None
+    try:
+        b = tv_bound(pb, res.r1, res.r2, res.K)
+    except DelaysynError as err:
+        _fail(err.with_context(file=path))
+    print_bound(b, gamma)
+    return {"tv_lower": b.to_dict(gamma)}
 
 
 def _print_analysis(res: Any) -> None:

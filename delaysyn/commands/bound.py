@@ -1,0 +1,130 @@
+"""`delaysyn bound`: a lower bound on the worst-case L2 gain over r(t), and instability proofs.
+
+No mathematics here (see :mod:`delaysyn.tvbound`).  Exit codes: 0 done (a bound, or
+an instability proof); 1 the bound is above the certified gamma of ``--from`` (a bug in
+one of them); 2 bad input.
+"""
+
+from __future__ import annotations
+
+import sys
+from typing import Any
+
+import click
+
+from delaysyn.commands._common import EXIT_NOT_CERTIFIED, EXIT_OK, _fail, _fmt, _load, _parse_gain
+from delaysyn.errors import DelaysynError
+
+
+@click.command()
+@click.argument("problem", type=click.Path(dir_okay=False))
+@click.option("--gain", help="The gain K, e.g. '[[0.65, -2.6]]' (default: the problem's).")
+@click.option(
+    "--from",
+    "source",
+    type=click.Path(dir_okay=False),
+    help="An analyse/synthesise JSON result: its K, "
+    "[r1, r2] and certified gamma (the bracket lower <= gain <= gamma).",
+)
+@click.option("--r1", type=float, help="Override the lower delay bound.")
+@click.option("--r2", type=float, help="Override the upper delay bound.")
+@click.option(
+    "--h", "step", type=float, default=0.02, show_default=True, help="Time step (rechecked at h/2)."
+)
+@click.option("--horizon", type=float, help="Simulated interval [0, T] (default: from the slowest mode).")
+@click.option(
+    "--budget", type=click.IntRange(1, 100_000), default=16, show_default=True, help="Delay signals."
+)
+@click.option(
+    "--iterations",
+    type=click.IntRange(1, 10_000),
+    default=8,
+    show_default=True,
+    help="Power iterations per screened signal.",
+)
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the start disturbance.")
+@click.option("-o", "--output", type=click.Path(dir_okay=False), help="Write the result as JSON.")
+@click.option("--plot", type=click.Path(dir_okay=False), help="The worst r(t), w(t) and z(t) (PNG).")
+def bound(
+    problem: str,
+    gain: str | None,
+    source: str | None,
+    r1: float | None,
+    r2: float | None,
+    step: float,
+    horizon: float | None,
+    budget: int,
+    iterations: int,
+    seed: int,
+    output: str | None,
+    plot: str | None,
+) -> None:
+    """Lower bound on the worst-case L2 gain over r(t) in [r1, r2] (search over switching r(t))."""
+    from delaysyn.results import write_json
+    from delaysyn.tvbound import SearchSettings, tv_bound
+
+    gamma = None
+    try:
+        if gain is not None and source is not None:
+            raise DelaysynError("give --gain or --from, not both", field="--gain")
+        K = _parse_gain(gain)
+        pb = _load(problem)
+        if source is not None:
+            from delaysyn.verify import read_result
+
+            got = read_result(source)
+            K, gamma = got["K"], got["gamma"]
+            r1 = got["r1"] if r1 is None else r1
+            r2 = got["r2"] if r2 is None else r2
+        settings = SearchSettings(budget=budget, screen_iterations=iterations, seed=seed)
+        res = tv_bound(pb, r1, r2, K, h=step, horizon=horizon, settings=settings)
+    except DelaysynError as err:
+        _fail(err.with_context(file=problem))
+    if plot:
+        _plot(res, plot)
+    print_bound(res, gamma)
+    if output:
+        write_json(output, res.to_dict(gamma))
+    bracket = res.bracket(gamma)
+    sys.exit(EXIT_NOT_CERTIFIED if bracket and bracket["verdict"] != "consistent" else EXIT_OK)
+
+
+def _plot(res: Any, path: str) -> None:
+    """The figure, or one line saying why it is skipped (matplotlib missing, nothing to draw)."""
+    from delaysyn.tvbound.plot import plot_bound
+
+    try:
+        plot_bound(res, path)
+    except DelaysynError as err:
+        click.echo(f"plot skipped: {err.message}", err=True)
+
+
+def print_bound(res: Any, gamma: float | None = None) -> None:
+    """The bound as a rich table."""
+    from rich.console import Console
+    from rich.table import Table
+
+    t = Table(
+        title=f"{res.problem}: worst-case L2 gain over r(t) in [{res.r1:g}, {res.r2:g}]", show_header=False
+    )
+    c = res.constant
+    t.add_row("constant delays", f"max H-inf {_fmt(c['value'])} at r = {c['at_r']:g} ({c['points']} points)")
+    tv = res.time_varying
+    if tv is not None:
+        sch = tv["schedule"]
+        t.add_row(
+            "time-varying",
+            f"{_fmt(tv['value'])} (h: {_fmt(tv['value_h'])}, h/2: {_fmt(tv['value_h2'])}) "
+            f"from a {sch['kind']} r(t) with {sch['switch_count']} switches; "
+            f"constant on the same horizon {_fmt(tv['constant_same_horizon'])}",
+        )
+    inst = res.instability
+    if inst is not None and "rho_h" in inst:
+        t.add_row(
+            "monodromy", f"largest spectral radius {_fmt(inst['rho_h'])} (h/2: {_fmt(inst.get('rho_h2'))})"
+        )
+    t.add_row("bound", res.verdict(gamma))
+    s = res.settings
+    t.add_row("settings", f"h {s['h']:g}, horizon {s['horizon']:g}, budget {s['budget']}")
+    t.add_row("time", ", ".join(f"{k} {v:.2f}s" for k, v in res.timing.items()))
+    Console().print(t)
