@@ -83,9 +83,9 @@ def periodic_grid(
 ) -> list[Schedule]:
     """Two-level periodic signals: the ``resonant`` periods (cells) first, then a geometric grid.
 
-    ``count // len(DUTIES)`` periods in all (at least one), none longer than a quarter of the horizon.
+    ``count`` signals in all (``len(DUTIES)`` per period), none longer than a quarter of the horizon.
     """
-    n_periods = max(1, count // len(DUTIES))
+    n_periods = max(1, math.ceil(count / len(DUTIES)))
     top = max(2, cells // 4)
     chosen = [p for p in resonant if p <= top][:n_periods]
     rest = n_periods - len(chosen)
@@ -97,7 +97,7 @@ def periodic_grid(
         for d in DUTIES:
             hi = min(max(1, round(d * p)), p - 1)
             out.append(periodic(values, low, high, p, hi, cells, h))
-    return out[:count] if count >= len(DUTIES) else out[: max(count, 1)]
+    return out[:count]
 
 
 def _evaluate(sm: StepMatrices, sched: Schedule, w0: np.ndarray, iters: int) -> Candidate:
