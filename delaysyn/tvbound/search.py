@@ -12,7 +12,9 @@ disturbance found for it (:func:`~delaysyn.tvbound.power.worst_disturbance`) giv
 3. greedy rounds from the best signal so far: the switching sensitivity
    (:func:`~delaysyn.tvbound.operator.switching_gain`) picks, per dwell segment,
    the value that increases ``||z||^2`` most to first order; a round that does not
-   improve is retried on fewer segments (the largest predicted gains only).
+   improve is retried on fewer segments (the largest predicted gains only).  When
+   the climb stops with budget left (e.g. a constant delay that no single switch
+   improves), it restarts from the best switching signal.
 
 Screening uses few power iterations warm-started from the best ``w``; the winner is
 then iterated to convergence (:mod:`delaysyn.tvbound.bound`).
@@ -71,11 +73,12 @@ class Candidate:
 
 @dataclass
 class SearchLog:
-    """The best gain after each evaluation, and the most unstable periodic signal seen."""
+    """The best gain after each evaluation, the most unstable periodic and the best switching signal."""
 
     best: list[float] = field(default_factory=list)
     kinds: list[str] = field(default_factory=list)
     unstable: Candidate | None = None
+    switching: Candidate | None = None
 
 
 def periodic_grid(
@@ -176,13 +179,18 @@ def search(
             cand = _evaluate(sm, sched, best.response.w, iters)
             best = _record(log, best, cand)
             left -= 1
-        best = _greedy(sm, best, left, settings, log)
+        best, left = _greedy(sm, best, best, left, settings, log)
+        if left > 0 and log.switching is not None and log.switching is not best:
+            best, left = _greedy(sm, log.switching, best, left, settings, log)  # from a switching signal
     return best, log
 
 
 def _record(log: SearchLog, best: Candidate, cand: Candidate) -> Candidate:
     if cand.rho is not None and (log.unstable is None or cand.rho > (log.unstable.rho or 0.0)):
         log.unstable = cand
+    sw = log.switching
+    if cand.schedule.kind != "constant" and (sw is None or cand.response.gain > sw.response.gain):
+        log.switching = cand
     if cand.response.gain > best.response.gain:
         best = cand
     log.best.append(best.response.gain)
@@ -191,16 +199,19 @@ def _record(log: SearchLog, best: Candidate, cand: Candidate) -> Candidate:
 
 
 def _greedy(
-    sm: StepMatrices, best: Candidate, left: int, settings: SearchSettings, log: SearchLog
-) -> Candidate:
+    sm: StepMatrices, current: Candidate, best: Candidate, left: int, settings: SearchSettings, log: SearchLog
+) -> tuple[Candidate, int]:
+    """Greedy rounds climbing from ``current``; returns the overall best and the budget left."""
     fraction = 1.0
     while left > 0 and fraction >= 1 / 64:
-        sched = greedy_step(sm, best, settings.dwell, fraction)
+        sched = greedy_step(sm, current, settings.dwell, fraction)
         if sched is None:
             break
-        cand = _evaluate(sm, sched, best.response.w, settings.screen_iterations)
+        cand = _evaluate(sm, sched, current.response.w, settings.screen_iterations)
         left -= 1
-        if cand.response.gain <= best.response.gain:
-            fraction /= 4
         best = _record(log, best, cand)
-    return best
+        if cand.response.gain > current.response.gain:
+            current = cand
+        else:
+            fraction /= 4
+    return best, left
