@@ -42,7 +42,11 @@ from delaysyn.errors import DelaysynError
 @click.option(
     "--verify", "run_verify", is_flag=True, help="Check the result with `delaysyn verify` (exit 1 if not ok)."
 )
-@click.option("--tv-bound", is_flag=True, help="Add tv_lower: a lower bound over r(t) (`delaysyn bound`).")
+@click.option(
+    "--tv-bound",
+    is_flag=True,
+    help="Add tv_lower, a lower bound over r(t) (`delaysyn bound`); exit 1 if above gamma.",
+)
 def analyse(
     problems: tuple[str, ...],
     output: str | None,
@@ -134,6 +138,10 @@ def analyse(
             code = EXIT_NOT_CERTIFIED
         if not verify_ok(checks.get(path)):
             code = EXIT_NOT_CERTIFIED
+        if ((bounds.get(path) or {}).get("tv_lower", {}).get("bracket") or {}).get(
+            "verdict"
+        ) == "INCONSISTENT":
+            code = EXIT_NOT_CERTIFIED  # a lower bound above the certified gamma: a bug in one of them
     sys.exit(code)
 
 

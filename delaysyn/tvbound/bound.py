@@ -23,7 +23,7 @@ import numpy as np
 from delaysyn.blas import single_thread
 from delaysyn.errors import DelaysynError
 from delaysyn.model import Problem
-from delaysyn.tvbound.operator import spectral_radius, step_matrices
+from delaysyn.tvbound.operator import StepMatrices, spectral_radius, step_matrices
 from delaysyn.tvbound.power import worst_disturbance
 from delaysyn.tvbound.result import BoundResult
 from delaysyn.tvbound.search import Candidate, SearchLog, SearchSettings, search
@@ -100,6 +100,14 @@ def _final(
         "converged": bool(fine.converged and coarse_to_fine.converged),
         "schedule": sched.describe(),
     }
+
+
+def _same_horizon(sm: StepMatrices, log: SearchLog, best: Candidate, tv: dict[str, Any], iters: int) -> float:
+    """The worst constant delay's gain at step ``h`` on the same horizon, iterated like the winner."""
+    const = log.constant
+    if const is None or const is best:
+        return tv["value_h"]
+    return worst_disturbance(sm, const.schedule.codes, const.response.w, iterations=iters).gain
 
 
 def _instability(
@@ -204,7 +212,10 @@ def tv_bound(
     best, log = search(sm, int(round(T / h)), idx[const["at_r"]], idx[r1], idx[r2], settings, periods)
     t2 = time.perf_counter()
     tv = _final(problem, K, best, r1, h, settings.final_iterations)
-    tv["constant_same_horizon"] = log.best[0]
+    tv["constant_same_horizon"] = _same_horizon(sm, log, best, tv, settings.final_iterations)
+    tv["over_constant"] = (
+        tv["value_h"] / tv["constant_same_horizon"] if tv["constant_same_horizon"] > 0 else None
+    )
     inst = _instability(problem, K, log, r1, h)
     t3 = time.perf_counter()
     proven = bool(inst and inst["proven"])

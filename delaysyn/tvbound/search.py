@@ -78,6 +78,7 @@ class SearchLog:
     best: list[float] = field(default_factory=list)
     kinds: list[str] = field(default_factory=list)
     unstable: Candidate | None = None
+    constant: Candidate | None = None
     switching: Candidate | None = None
 
 
@@ -170,6 +171,7 @@ def search(
     best = _evaluate(
         sm, constant(sm.values, r_star, cells, sm.h), start_vector(cells, q, settings.seed), iters
     )
+    log.constant = best
     log.best.append(best.response.gain)
     log.kinds.append("constant")
     left = settings.budget - 1
