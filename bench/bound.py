@@ -60,6 +60,7 @@ def table_row(pb, r1: float, r2: float) -> dict:
         "tv_value_h2": tv["value_h2"],
         "constant_same_horizon": tv["constant_same_horizon"],
         "over_constant": tv["over_constant"],
+        "constant_first_order": tv["constant_first_order"],
         "worst_signal": tv["schedule"]["kind"],
         "max_monodromy_radius": (b.instability or {}).get("rho_h"),
         "horizon": b.settings["horizon"],

@@ -98,6 +98,7 @@ def test_bound_between_constant_bound_and_certified_gamma(ex41, interval):
     br = b.bracket(gamma)
     assert br["verdict"] == "consistent" and br["ratio"] >= 1
     assert b.time_varying["discretisation"] < 0.01 * b.time_varying["value"]
+    assert b.time_varying["constant_first_order"] <= 1e-12  # r2 is a local maximum over switching
     assert len(b.search["best"]) <= SMALL.budget  # the greedy rule stops when no switch helps
     assert np.all(np.diff(b.search["best"]) >= 0)
 
@@ -111,6 +112,7 @@ def test_switching_instability_is_proven(switching):
     inst = b.instability
     assert inst["rho_h"] > 3 and inst["rho_h2"] == pytest.approx(inst["rho_h"], rel=1e-3)
     assert "not certifiable by any method" in b.verdict(1.0)
+    assert b.time_varying["constant_first_order"] > 1  # switching away from a constant pays at once
     assert b.bracket(100.0)["verdict"] == "INCONSISTENT"
 
 
@@ -147,3 +149,16 @@ def test_analyse_tv_bound_brackets_gamma(tmp_path):
     tv = d["tv_lower"]
     assert tv["bracket"]["verdict"] == "consistent"
     assert tv["lower"] <= d["gamma"]
+
+
+def test_plot_of_the_worst_signal(tmp_path, switching):
+    png = tmp_path / "worst.png"
+    args = ["bound", str(PROBLEMS / "switching_unstable.yaml"), "--h", "0.005", "--horizon", "6"]
+    res = CliRunner().invoke(main, [*args, "--budget", "4", "--iterations", "2", "--plot", str(png)])
+    assert res.exit_code == 0, res.output
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError:
+        assert "plot skipped" in res.output and not png.exists()
+    else:
+        assert png.stat().st_size > 10_000

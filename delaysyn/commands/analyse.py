@@ -150,7 +150,7 @@ def tv_lower(pb: Any, res: Any, path: str) -> dict[str, Any]:
     from delaysyn.commands.bound import print_bound
     from delaysyn.tvbound import tv_bound
 
-    if res.K is None:
+    if res.K is None or pb.m == 0 or pb.q == 0:
         return {}
     gamma = res.gamma if res.certified and getattr(res, "supply", "l2_gain") == "l2_gain" else None
     try:

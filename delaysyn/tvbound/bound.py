@@ -69,11 +69,13 @@ def auto_horizon(r2: float, abscissa: float, h: float) -> float:
     return h * math.ceil(T / h)
 
 
-def _check(r1: float, r2: float, h: float, horizon: float | None) -> None:
+def _check(problem: Problem, r1: float, r2: float, h: float, horizon: float | None) -> None:
     if not (0 <= r1 <= r2 and r2 > 0 and math.isfinite(r2)):
         raise DelaysynError(f"need 0 <= r1 <= r2 and r2 > 0, got r1 = {r1}, r2 = {r2}", field="delay")
     if not (math.isfinite(h) and h > 0):
         raise DelaysynError(f"must be a positive step, got {h}", field="--h")
+    if problem.m == 0 or problem.q == 0:
+        raise DelaysynError("has no output z or no disturbance w: the L2 gain is 0", field="system")
     if horizon is not None and not (math.isfinite(horizon) and horizon >= 4 * h):
         raise DelaysynError(f"must be at least 4 steps h = {h}, got {horizon}", field="--horizon")
 
@@ -174,7 +176,7 @@ def tv_bound(
     t0 = time.perf_counter()
     r1 = problem.r1 if r1 is None else float(r1)
     r2 = problem.r2 if r2 is None else float(r2)
-    _check(r1, r2, h, horizon)
+    _check(problem, r1, r2, h, horizon)
     K = check_gain(problem, K)
     settings = settings or SearchSettings()
     const = constant_delays(problem, K, r1, r2, points)
@@ -213,6 +215,7 @@ def tv_bound(
     t2 = time.perf_counter()
     tv = _final(problem, K, best, r1, h, settings.final_iterations)
     tv["constant_same_horizon"] = _same_horizon(sm, log, best, tv, settings.final_iterations)
+    tv["constant_first_order"] = log.constant_first_order
     tv["over_constant"] = (
         tv["value_h"] / tv["constant_same_horizon"] if tv["constant_same_horizon"] > 0 else None
     )

@@ -79,6 +79,7 @@ class SearchLog:
     kinds: list[str] = field(default_factory=list)
     unstable: Candidate | None = None
     constant: Candidate | None = None
+    constant_first_order: float | None = None
     switching: Candidate | None = None
 
 
@@ -112,20 +113,42 @@ def _evaluate(sm: StepMatrices, sched: Schedule, w0: np.ndarray, iters: int) -> 
     return Candidate(sched, resp, rho)
 
 
+def _per_segment(s: np.ndarray, dwell: int) -> np.ndarray:
+    """Sums of ``s`` ``(N, V)`` over consecutive segments of ``dwell`` cells (the last one shorter)."""
+    N, V = s.shape
+    segs = math.ceil(N / dwell)
+    return np.concatenate([s, np.zeros((segs * dwell - N, V))]).reshape(segs, dwell, V).sum(axis=1)
+
+
+def segment_gains(sm: StepMatrices, cand: Candidate, dwell: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per segment of ``dwell`` cells: the best value and its predicted increase of ``||z||^2 / 2``."""
+    r = cand.response
+    seg = _per_segment(switching_gain(sm, cand.schedule.codes, r.X, r.z, r.lam), dwell)
+    choice = seg.argmax(axis=1)
+    return choice, seg[np.arange(seg.shape[0]), choice]
+
+
+def first_order_increase(sm: StepMatrices, cand: Candidate, dwell: int) -> float | None:
+    """For a constant signal: the relative increase of ``||z||^2`` predicted to first order when every
+    segment whose switch to another value would increase it does switch (0: the constant is a local
+    maximum over switching signals); None if there is no other value."""
+    r, codes = cand.response, cand.schedule.codes
+    s = np.delete(switching_gain(sm, codes, r.X, r.z, r.lam), codes[0], axis=1)
+    if s.shape[1] == 0 or r.gain == 0:
+        return None
+    return float(np.maximum(_per_segment(s, dwell).max(axis=1), 0).sum() / (0.5 * r.gain**2))
+
+
 def greedy_step(sm: StepMatrices, best: Candidate, dwell: int, fraction: float) -> Schedule | None:
     """The greedy rule: per segment of ``dwell`` cells, the value with the largest predicted increase.
 
     Only segments whose predicted increase is positive and among the top ``fraction`` change;
     None when no segment would.
     """
-    r, sched = best.response, best.schedule
-    s = switching_gain(sm, sched.codes, r.X, r.z, r.lam)
-    N, V = s.shape
-    segs = math.ceil(N / dwell)
-    pad = np.zeros((segs * dwell - N, V))
-    seg = np.concatenate([s, pad]).reshape(segs, dwell, V).sum(axis=1)
-    choice = seg.argmax(axis=1)
-    gain = seg[np.arange(segs), choice]
+    sched = best.schedule
+    N = sched.codes.size
+    choice, gain = segment_gains(sm, best, dwell)
+    segs = gain.size
     order = np.argsort(-gain)
     keep = order[: max(1, int(fraction * segs))]
     keep = keep[gain[keep] > 0]
@@ -172,6 +195,7 @@ def search(
         sm, constant(sm.values, r_star, cells, sm.h), start_vector(cells, q, settings.seed), iters
     )
     log.constant = best
+    log.constant_first_order = first_order_increase(sm, best, settings.dwell)
     log.best.append(best.response.gain)
     log.kinds.append("constant")
     left = settings.budget - 1
