@@ -89,8 +89,8 @@ def budget_curve(pb) -> dict:
         "constant_bound": b.constant["value"],
         "horizon": b.settings["horizon"],
         "total_s": wall,
-        "search_s": b.timing["search"],
-        "per_signal_s": b.timing["search"] / len(best),
+        "search_and_final_s": b.timing["search_and_final"],
+        "per_signal_s": b.timing["search_and_final"] / len(best),
     }
 
 

@@ -136,6 +136,35 @@ def _instability(
     return out
 
 
+def _time_varying(
+    problem: Problem,
+    K: np.ndarray,
+    r1: float,
+    r2: float,
+    const: dict[str, Any],
+    h: float,
+    T: float,
+    settings: SearchSettings,
+) -> tuple[Candidate, SearchLog, dict[str, Any], dict[str, Any] | None]:
+    """The search, the instability check and the final runs of the worst signal."""
+    values = np.unique([r1, r2, const["at_r"]])
+    sm = step_matrices(problem, K, values, h, r1)
+    idx = {v: int(np.flatnonzero(values == v)[0]) for v in (r1, r2, const["at_r"])}
+    resonant = [math.pi / w for w in const["frequencies"]] + [2 * math.pi / w for w in const["frequencies"]]
+    periods = sorted({max(2, round(P / h)) for P in resonant})
+    best, log = search(sm, int(round(T / h)), idx[const["at_r"]], idx[r1], idx[r2], settings, periods)
+    inst = _instability(problem, K, log, r1, h)
+    proven = bool(inst and inst["proven"])
+    iters = 1 if proven else settings.final_iterations  # an unstable signal's gain does not converge
+    tv = _final(problem, K, best, r1, h, iters)
+    tv["constant_same_horizon"] = _same_horizon(sm, log, best, tv, iters)
+    tv["constant_first_order"] = log.constant_first_order
+    tv["over_constant"] = (
+        tv["value_h"] / tv["constant_same_horizon"] if tv["constant_same_horizon"] > 0 else None
+    )
+    return best, log, tv, inst
+
+
 @single_thread
 def tv_bound(
     problem: Problem,
@@ -206,21 +235,8 @@ def tv_bound(
             search={},
             timing={"constant": t1 - t0},
         )
-    values = np.unique([r1, r2, const["at_r"]])
-    sm = step_matrices(problem, K, values, h, r1)
-    idx = {v: int(np.flatnonzero(values == v)[0]) for v in (r1, r2, const["at_r"])}
-    resonant = [math.pi / w for w in const["frequencies"]] + [2 * math.pi / w for w in const["frequencies"]]
-    periods = sorted({max(2, round(P / h)) for P in resonant})
-    best, log = search(sm, int(round(T / h)), idx[const["at_r"]], idx[r1], idx[r2], settings, periods)
+    best, log, tv, inst = _time_varying(problem, K, r1, r2, const, h, T, settings)
     t2 = time.perf_counter()
-    tv = _final(problem, K, best, r1, h, settings.final_iterations)
-    tv["constant_same_horizon"] = _same_horizon(sm, log, best, tv, settings.final_iterations)
-    tv["constant_first_order"] = log.constant_first_order
-    tv["over_constant"] = (
-        tv["value_h"] / tv["constant_same_horizon"] if tv["constant_same_horizon"] > 0 else None
-    )
-    inst = _instability(problem, K, log, r1, h)
-    t3 = time.perf_counter()
     proven = bool(inst and inst["proven"])
     lower = math.inf if proven else max(const["value"], tv["value"])
     source = "unstable" if proven else ("time-varying" if tv["value"] > const["value"] else "constant")
@@ -231,7 +247,7 @@ def tv_bound(
         time_varying=tv,
         instability=inst,
         search={"best": log.best, "kinds": log.kinds},
-        timing={"constant": t1 - t0, "search": t2 - t1, "final": t3 - t2},
+        timing={"constant": t1 - t0, "search_and_final": t2 - t1, "total": t2 - t0},
         schedule=best.schedule,
         w=best.response.w,
         z=best.response.z,

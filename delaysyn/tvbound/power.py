@@ -8,6 +8,7 @@ the iteration increases it monotonically to the largest singular value.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,6 +32,8 @@ class Response:
         Power iterations done.
     converged
         Whether the relative change of the gain fell below the tolerance.
+
+    A run that overflows (an unstable signal on a long horizon) stops with ``gain = inf``.
     """
 
     gain: float
@@ -75,9 +78,16 @@ def worst_disturbance(
     done = 0
     converged = False
     while True:
-        X, z = forward(sm, codes, w)
-        gain = float(np.linalg.norm(z))
-        wbar, lam = adjoint(sm, codes, z)
+        with np.errstate(over="ignore", invalid="ignore"):
+            X, z = forward(sm, codes, w)
+            gain = float(np.linalg.norm(z))
+            if gain == 0:
+                return Response(0.0, w, X, z, np.zeros_like(X[: codes.size]), done + 1, True)
+            if math.isfinite(gain):
+                wbar, lam = adjoint(sm, codes, z / gain)  # scaled: T^T z may overflow when T z does not
+                lam = lam * gain
+            if not (math.isfinite(gain) and np.isfinite(lam).all()):  # an unstable signal, long horizon
+                return Response(math.inf, w, X, z, np.zeros_like(X[: codes.size]), done + 1, False)
         done += 1
         converged = abs(gain - prev) <= rtol * max(gain, 1e-300)
         size = float(np.linalg.norm(wbar))

@@ -229,7 +229,7 @@ def _greedy(
 ) -> tuple[Candidate, int]:
     """Greedy rounds climbing from ``current``; returns the overall best and the budget left."""
     fraction = 1.0
-    while left > 0 and fraction >= 1 / 64:
+    while left > 0 and fraction >= 1 / 64 and math.isfinite(current.response.gain):
         sched = greedy_step(sm, current, settings.dwell, fraction)
         if sched is None:
             break
