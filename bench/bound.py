@@ -4,8 +4,8 @@ For every interval: the constant-delay bound (max H-inf over 11 constant delays)
 time-varying lower bound with the default settings (h = 0.02, checked at h = 0.01; the
 horizon from the slowest mode, at most 200; budget 16), the gamma Theorem 1 certifies
 (delaysyn.analyse, K = 0) and the time per bound.  Then how the bound improves with the
-budget (one run with budget 48 on [0.98, 1.25]: the best gain after each evaluated signal),
-and the instability proof on problems/switching_unstable.yaml.
+budget (budgets 1, 4, 16, 48 on [0.98, 1.25]), and the instability proof on
+problems/switching_unstable.yaml for the same budgets (h = 0.005, horizon 20).
 
 Run: `python bench/bound.py`.  Writes bench/results/bound.json, quoted in docs/benchmarks.md.
 One run, this machine; BLAS is pinned to one thread as in bench/analyse.py.
@@ -35,8 +35,7 @@ INTERVALS = [
     (1.32, 1.59),
 ]
 BUDGET_INTERVAL = (0.98, 1.25)
-BUDGET = 48
-CURVE_AT = (1, 4, 8, 16, 32, 48)
+BUDGETS = (1, 4, 16, 48)
 
 
 def table_row(pb, r1: float, r2: float) -> dict:
@@ -71,48 +70,61 @@ def table_row(pb, r1: float, r2: float) -> dict:
     }
 
 
-def budget_curve(pb) -> dict:
+def budget_curve(pb) -> list[dict]:
+    """The bound on BUDGET_INTERVAL for each budget: value, what switching adds, time."""
     from delaysyn.tvbound import SearchSettings, tv_bound
 
     r1, r2 = BUDGET_INTERVAL
-    t0 = time.perf_counter()
-    b = tv_bound(pb, r1, r2, settings=SearchSettings(budget=BUDGET))
-    wall = time.perf_counter() - t0
-    best = b.search["best"]
-    return {
-        "interval": [r1, r2],
-        "budget": BUDGET,
-        "evaluated": len(best),
-        "best_after": {str(k): best[min(k, len(best)) - 1] for k in CURVE_AT},
-        "kinds": b.search["kinds"],
-        "final_tv_value": b.time_varying["value"],
-        "constant_bound": b.constant["value"],
-        "horizon": b.settings["horizon"],
-        "total_s": wall,
-        "search_and_final_s": b.timing["search_and_final"],
-        "per_signal_s": b.timing["search_and_final"] / len(best),
-    }
+    rows = []
+    for budget in BUDGETS:
+        t0 = time.perf_counter()
+        b = tv_bound(pb, r1, r2, settings=SearchSettings(budget=budget))
+        tv = b.time_varying
+        rows.append(
+            {
+                "budget": budget,
+                "evaluated": len(b.search["best"]),
+                "lower": b.lower,
+                "tv_value": tv["value"],
+                "tv_value_h": tv["value_h"],
+                "constant_same_horizon": tv["constant_same_horizon"],
+                "over_constant": tv["over_constant"],
+                "worst_signal": tv["schedule"]["kind"],
+                "max_monodromy_radius": (b.instability or {}).get("rho_h"),
+                "horizon": b.settings["horizon"],
+                "total_s": time.perf_counter() - t0,
+            }
+        )
+        print(json.dumps(rows[-1]), flush=True)
+    return rows
 
 
-def instability() -> dict:
+def instability() -> list[dict]:
+    """The instability proof on problems/switching_unstable.yaml for each budget (horizon 20)."""
     import delaysyn
-    from delaysyn.tvbound import tv_bound
+    from delaysyn.tvbound import SearchSettings, tv_bound
 
     pb = delaysyn.load_problem(ROOT / "problems" / "switching_unstable.yaml")
-    t0 = time.perf_counter()
-    b = tv_bound(pb, h=0.005)
-    inst = b.instability
-    return {
-        "problem": "switching_unstable",
-        "max_constant_abscissa": b.constant["max_abscissa"],
-        "proven": inst["proven"],
-        "rho_h": inst["rho_h"],
-        "rho_h2": inst["rho_h2"],
-        "period": inst["schedule"]["period"],
-        "growth_rate": inst["growth_rate"],
-        "h": b.settings["h"],
-        "total_s": time.perf_counter() - t0,
-    }
+    rows = []
+    for budget in BUDGETS:
+        t0 = time.perf_counter()
+        b = tv_bound(pb, h=0.005, horizon=20.0, settings=SearchSettings(budget=budget))
+        inst = b.instability or {}
+        rows.append(
+            {
+                "budget": budget,
+                "max_constant_abscissa": b.constant["max_abscissa"],
+                "proven": bool(inst.get("proven")),
+                "rho_h": inst.get("rho_h"),
+                "rho_h2": inst.get("rho_h2"),
+                "period": (inst.get("schedule") or {}).get("period"),
+                "growth_rate": inst.get("growth_rate"),
+                "h": b.settings["h"],
+                "total_s": time.perf_counter() - t0,
+            }
+        )
+        print(json.dumps(rows[-1]), flush=True)
+    return rows
 
 
 def main() -> None:
@@ -130,8 +142,6 @@ def main() -> None:
         "instability": instability(),
         "machine": f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}",
     }
-    print(json.dumps(out["budget_curve"], indent=2))
-    print(json.dumps(out["instability"], indent=2))
     dest = ROOT / "bench" / "results"
     dest.mkdir(parents=True, exist_ok=True)
     (dest / "bound.json").write_text(json.dumps(out, indent=2) + "\n")
