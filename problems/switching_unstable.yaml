@@ -7,9 +7,10 @@
 #   r(t) = r2:  x' = A1 x + int_{-r2}^{-r1} A2 x(t + tau) dtau
 #               ~ (A1 + (r2 - r1) A2) x            = [[-0.1, 5], [-1, -0.1]] x,
 # two stable foci whose elliptic orbits are elongated along different axes.
-# Every constant r in [0.02, 0.04] is stable (spectral abscissa <= -0.079), but
-# switching every 0.65 time units (period 1.29, half the orbit period) pumps
-# energy into the state: the monodromy operator has spectral radius ~3.7.
+# Every constant r in [0.02, 0.04] is stable (spectral abscissa <= -0.0779), but
+# switching between r1 and r2 with a period of about 1.4 (half the orbit period)
+# pumps energy into the state: the monodromy operator has spectral radius ~3.7
+# (`delaysyn bound problems/switching_unstable.yaml --h 0.005`).
 name: switching_unstable
 
 delay: {r1: 0.02, r2: 0.04}
