@@ -52,6 +52,20 @@ def test_adjoint_is_the_transpose(ex41):
     assert np.sum(z * y) == pytest.approx(np.sum(w * wbar), rel=1e-12)
 
 
+def test_discrete_map_agrees_with_simulate(ex41):
+    """The trapezoidal map against delaysyn.simulate's Heun at a tenth of the step, switching r(t)."""
+    from delaysyn.simulate import l2_norm, simulate
+
+    h, N = 0.01, 2000
+    sm = step_matrices(ex41, ex41.K, np.array([1.0, 1.25]), h, ex41.r1)
+    sched = periodic(sm.values, 0, 1, 200, 100, N, h)  # 1.25 on [0, 1), 1.0 on [1, 2), ...
+    t = h * np.arange(N)
+    X, z = forward(sm, sched.codes, np.sin(t + h / 2)[:, None])  # w at the cell midpoints
+    ref = simulate(ex41, "1.0 + 0.25*(sin(pi*t) > 0)", "sin(t)", t_end=20, h=0.001)
+    assert np.sqrt(h) * np.linalg.norm(z) == pytest.approx(l2_norm(ref.t, ref.z), rel=1e-4)
+    assert np.abs(X[sm.lags + N - 1] - ref.x[-11]).max() < 1e-4
+
+
 def test_switching_gain_is_the_first_order_change(ex41):
     sm = step_matrices(ex41, ex41.K, np.array([1.0, 1.25]), 0.05, 1.0)
     codes = np.zeros(200, dtype=np.int64)

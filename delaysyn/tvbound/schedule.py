@@ -48,8 +48,11 @@ class Schedule:
         return Schedule(self.values, np.repeat(self.codes, factor), self.h / factor, self.kind, period)
 
     def with_codes(self, codes: np.ndarray, kind: str) -> Schedule:
-        """Another signal on the same grid and values."""
-        return Schedule(self.values, np.asarray(codes, dtype=np.int64), self.h, kind, None)
+        """Another signal on the same grid and values (kind ``constant`` if it does not switch)."""
+        codes = np.asarray(codes, dtype=np.int64)
+        if codes.size and np.all(codes == codes[0]):
+            kind = "constant"
+        return Schedule(self.values, codes, self.h, kind, None)
 
     def switches(self, limit: int = 200) -> list[list[float]]:
         """``[[t, r], ...]``: the times where ``r`` takes a new value (the first ``limit``)."""

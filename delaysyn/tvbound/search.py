@@ -97,15 +97,12 @@ def periodic_grid(
     if rest > 0:
         chosen += np.round(np.geomspace(2, top, rest)).astype(int).tolist()
     periods = np.unique(chosen)
-    out = []
-    for p in periods.tolist():
-        for d in DUTIES:
-            hi = min(max(1, round(d * p)), p - 1)
-            out.append(periodic(values, low, high, p, hi, cells, h))
-    return out[:count]
+    pairs = dict.fromkeys((p, min(max(1, round(d * p)), p - 1)) for p in periods.tolist() for d in DUTIES)
+    return [periodic(values, low, high, p, hi, cells, h) for p, hi in list(pairs)[:count]]
 
 
 def _evaluate(sm: StepMatrices, sched: Schedule, w0: np.ndarray, iters: int) -> Candidate:
+    """Screen one signal: ``iters`` power iterations from ``w0``, and its monodromy radius if periodic."""
     resp = worst_disturbance(sm, sched.codes, w0, iterations=iters)
     rho = None
     if sched.period is not None and sched.period <= MAX_MONODROMY_CELLS:
@@ -212,6 +209,7 @@ def search(
 
 
 def _record(log: SearchLog, best: Candidate, cand: Candidate) -> Candidate:
+    """Log ``cand`` (the most unstable and the best switching signal so far); return the new best."""
     if cand.rho is not None and (log.unstable is None or cand.rho > (log.unstable.rho or 0.0)):
         log.unstable = cand
     sw = log.switching
