@@ -18,6 +18,7 @@ from delaysyn.commands._common import (
     _parse_gain,
     solver_option,
 )
+from delaysyn.commands.bound import tv_lower, tv_lower_ok
 from delaysyn.commands.verify import verify_json, verify_ok, verify_result
 from delaysyn.errors import DelaysynError
 
@@ -138,27 +139,9 @@ def analyse(
             code = EXIT_NOT_CERTIFIED
         if not verify_ok(checks.get(path)):
             code = EXIT_NOT_CERTIFIED
-        if ((bounds.get(path) or {}).get("tv_lower", {}).get("bracket") or {}).get(
-            "verdict"
-        ) == "INCONSISTENT":
-            code = EXIT_NOT_CERTIFIED  # a lower bound above the certified gamma: a bug in one of them
+        if not tv_lower_ok(bounds.get(path)):
+            code = EXIT_NOT_CERTIFIED
     sys.exit(code)
-
-
-def tv_lower(pb: Any, res: Any, path: str) -> dict[str, Any]:
-    """``{"tv_lower": ...}``: :func:`delaysyn.tvbound.tv_bound` on the result's gain and interval, printed."""
-    from delaysyn.commands.bound import print_bound
-    from delaysyn.tvbound import tv_bound
-
-    if res.K is None or pb.m == 0 or pb.q == 0:
-        return {}
-    gamma = res.gamma if res.certified and getattr(res, "supply", "l2_gain") == "l2_gain" else None
-    try:
-        b = tv_bound(pb, res.r1, res.r2, res.K)
-    except DelaysynError as err:
-        _fail(err.with_context(file=path))
-    print_bound(b, gamma)
-    return {"tv_lower": b.to_dict(gamma)}
 
 
 def _print_analysis(res: Any) -> None:

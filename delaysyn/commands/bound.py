@@ -128,3 +128,24 @@ def print_bound(res: Any, gamma: float | None = None) -> None:
     t.add_row("settings", f"h {s['h']:g}, horizon {s['horizon']:g}, budget {s['budget']}")
     t.add_row("time", ", ".join(f"{k} {v:.2f}s" for k, v in res.timing.items()))
     Console().print(t)
+
+
+def tv_lower(pb: Any, res: Any, path: str) -> dict[str, Any]:
+    """``{"tv_lower": ...}``: :func:`delaysyn.tvbound.tv_bound` on the result's gain and interval, printed."""
+    from delaysyn.tvbound import tv_bound
+
+    if res.K is None or pb.m == 0 or pb.q == 0:
+        return {}
+    gamma = res.gamma if res.certified and getattr(res, "supply", "l2_gain") == "l2_gain" else None
+    try:
+        b = tv_bound(pb, res.r1, res.r2, res.K)
+    except DelaysynError as err:
+        _fail(err.with_context(file=path))
+    print_bound(b, gamma)
+    return {"tv_lower": b.to_dict(gamma)}
+
+
+def tv_lower_ok(entry: dict[str, Any] | None) -> bool:
+    """False when ``analyse --tv-bound`` found a lower bound above the certified gamma (a bug)."""
+    bracket = (entry or {}).get("tv_lower", {}).get("bracket") or {}
+    return bracket.get("verdict") != "INCONSISTENT"
