@@ -32,7 +32,10 @@ class BoundResult:
         The frequency-domain H-infinity norms: ``value``, ``at_r``, ``points``, ``max_abscissa``.
     time_varying
         ``value`` (the smaller of the runs at ``h`` and ``h / 2``), ``value_h``, ``value_h2``,
-        ``discretisation`` (their difference), ``schedule`` (the worst signal), ``iterations``.
+        ``discretisation`` (their difference), ``constant_same_horizon`` (the worst constant delay
+        on the same horizon and step), ``over_constant`` (``value_h`` over it),
+        ``constant_first_order`` (the switching sensitivity there), ``schedule`` (the worst
+        signal), ``iterations``, ``converged``.
     instability
         ``rho_h``, ``rho_h2`` (spectral radius of the monodromy operator of the most unstable
         periodic signal at both steps), ``proven``, ``schedule``; or a constant delay's abscissa.
