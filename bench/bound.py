@@ -5,7 +5,8 @@ time-varying lower bound with the default settings (h = 0.02, checked at h = 0.0
 horizon from the slowest mode, at most 200; budget 16), the gamma Theorem 1 certifies
 (delaysyn.analyse, K = 0) and the time per bound.  Then how the bound improves with the
 budget (budgets 1, 4, 16, 48 on [0.98, 1.25]), and the instability proof on
-problems/switching_unstable.yaml for the same budgets (h = 0.005, horizon 20).
+problems/switching_unstable.yaml for the same budgets (h = 0.005, horizon 20), and the
+time-varying bound on problems/switching_gain.yaml (h = 0.005, default budget).
 
 Run: `python bench/bound.py`.  Writes bench/results/bound.json, quoted in docs/benchmarks.md.
 One run, this machine; BLAS is pinned to one thread as in bench/analyse.py.
@@ -127,6 +128,31 @@ def instability() -> list[dict]:
     return rows
 
 
+def switching_gain() -> dict:
+    """problems/switching_gain.yaml, default budget, h = 0.005: a switching r(t) beats every constant."""
+    import delaysyn
+    from delaysyn.tvbound import tv_bound
+
+    pb = delaysyn.load_problem(ROOT / "problems" / "switching_gain.yaml")
+    t0 = time.perf_counter()
+    b = tv_bound(pb, h=0.005)
+    tv = b.time_varying
+    return {
+        "problem": "switching_gain",
+        "constant_bound": b.constant["value"],
+        "lower": b.lower,
+        "source": b.source,
+        "tv_value_h": tv["value_h"],
+        "tv_value_h2": tv["value_h2"],
+        "constant_same_horizon": tv["constant_same_horizon"],
+        "worst_signal": tv["schedule"]["kind"],
+        "switches": tv["schedule"]["switch_count"],
+        "max_monodromy_radius": (b.instability or {}).get("rho_h"),
+        "horizon": b.settings["horizon"],
+        "total_s": time.perf_counter() - t0,
+    }
+
+
 def main() -> None:
     import delaysyn
 
@@ -140,6 +166,7 @@ def main() -> None:
         "table": rows,
         "budget_curve": budget_curve(pb),
         "instability": instability(),
+        "switching_gain": switching_gain(),
         "machine": f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}",
     }
     dest = ROOT / "bench" / "results"

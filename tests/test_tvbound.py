@@ -176,3 +176,14 @@ def test_plot_of_the_worst_signal(tmp_path, switching):
         assert "plot skipped" in res.output and not png.exists()
     else:
         assert png.stat().st_size > 10_000
+
+
+def test_switching_raises_the_gain_above_every_constant_delay():
+    """problems/switching_gain.yaml: no instability found, yet a switching r(t) beats every constant r."""
+    pb = delaysyn.load_problem(PROBLEMS / "switching_gain.yaml")
+    settings = SearchSettings(budget=8, screen_iterations=4, final_iterations=20)
+    b = tv_bound(pb, h=0.005, horizon=20, settings=settings)
+    assert not b.unstable and b.instability["rho_h"] < 1
+    assert b.source == "time-varying" and b.time_varying["schedule"]["switch_count"] > 0
+    assert b.lower == b.time_varying["value"] > 1.01 * b.constant["value"]
+    assert b.time_varying["discretisation"] < 1e-4 * b.lower
