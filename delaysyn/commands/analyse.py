@@ -21,6 +21,7 @@ from delaysyn.commands._common import (
     integer_range,
     solver_option,
 )
+from delaysyn.commands.bound import tv_lower, tv_lower_ok
 from delaysyn.commands.verify import verify_json, verify_ok, verify_result
 from delaysyn.errors import DelaysynError
 
@@ -53,6 +54,11 @@ from delaysyn.errors import DelaysynError
 @click.option(
     "--verify", "run_verify", is_flag=True, help="Check the result with `delaysyn verify` (exit 1 if not ok)."
 )
+@click.option(
+    "--tv-bound",
+    is_flag=True,
+    help="Add tv_lower, a lower bound over r(t) (`delaysyn bound`); exit 1 if above gamma.",
+)
 def analyse(
     problems: tuple[str, ...],
     output: str | None,
@@ -69,6 +75,7 @@ def analyse(
     refine: bool,
     max_degree: int,
     run_verify: bool,
+    tv_bound: bool,
 ) -> None:
     """Theorem 1: stability and dissipativity for every r(t) in [r1, r2]."""
     from delaysyn.results import write_csv, write_json
@@ -79,6 +86,7 @@ def analyse(
         _fail(err)
     results = []
     checks: dict[str, Any] = {}  # --verify: path -> VerifyReport
+    bounds: dict[str, Any] = {}  # --tv-bound: path -> {"tv_lower": ...}
     for path in problems:
         try:
             t0 = time.perf_counter()
@@ -113,15 +121,25 @@ def analyse(
         _print_analysis(res)
         if run_verify:
             checks[path] = verify_result(pb, res, path)
+        if tv_bound:
+            bounds[path] = tv_lower(pb, res, path)
     if output:
         if len(results) == 1 and not Path(output).is_dir() and output.endswith(".json"):
-            write_json(output, {**results[0][1].to_dict(), **verify_json(checks.get(results[0][0]))})
+            write_json(
+                output,
+                {
+                    **results[0][1].to_dict(),
+                    **verify_json(checks.get(results[0][0])),
+                    **bounds.get(results[0][0], {}),
+                },
+            )
         else:
             out = Path(output)
             out.mkdir(parents=True, exist_ok=True)
             for path, res in results:
                 write_json(
-                    out / (Path(path).stem + ".json"), {**res.to_dict(), **verify_json(checks.get(path))}
+                    out / (Path(path).stem + ".json"),
+                    {**res.to_dict(), **verify_json(checks.get(path)), **bounds.get(path, {})},
                 )
             write_csv(out / "summary.csv", [r.csv_row() for _, r in results])
     if certificate:
@@ -131,6 +149,8 @@ def analyse(
         if not res.certified or (max_gamma is not None and res.gamma is not None and res.gamma > max_gamma):
             code = EXIT_NOT_CERTIFIED
         if not verify_ok(checks.get(path)):
+            code = EXIT_NOT_CERTIFIED
+        if not tv_lower_ok(bounds.get(path)):
             code = EXIT_NOT_CERTIFIED
     sys.exit(code)
 
