@@ -254,8 +254,8 @@ def analyse(
             "d2": dec.far.d if dec.far else 0,
             "delta2": dec.far.delta if dec.far else 0,
             "degree": problem.basis.degree,
-            **_decomposition_quality(dec),
         },
+        decomposition=_decomposition_quality(dec),
         sdp={
             "n_vars": outcome.n_vars,
             "lmi_sizes": outcome.lmi_sizes,

@@ -52,7 +52,7 @@ class AnalysisResult:
     K: np.ndarray
     supply: str
     case: str
-    basis: dict[str, Any]  # d1, delta1, d2, delta2, degree; panels, gram_error, reconstruction_error
+    basis: dict[str, int]
     sdp: dict[str, Any]
     margins: dict[str, float]
     solver: dict[str, Any]
@@ -62,6 +62,7 @@ class AnalysisResult:
     refinement: list[dict[str, Any]] | None = None  # one row per degree tried (delaysyn.refine)
     refinement_stop: str = ""
     farkas: dict[str, Any] | None = None  # the re-checked infeasibility certificate (certificate.Farkas)
+    decomposition: dict[str, Any] | None = None  # panels, gram_error, reconstruction_error (Proposition 1)
 
     @property
     def certified(self) -> bool:
@@ -76,6 +77,8 @@ class AnalysisResult:
             extra["refinement"] = {"steps": self.refinement, "stop": self.refinement_stop}
         if self.farkas is not None:
             extra["farkas"] = self.farkas
+        if self.decomposition is not None:
+            extra["decomposition"] = self.decomposition
         return jsonable(
             {
                 "problem": self.problem,
