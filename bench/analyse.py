@@ -46,14 +46,17 @@ class _Timer:
 def enclosure_share() -> dict[str, dict[str, float]]:
     """Seconds of `analyse` (Theorem 1 alone, from the file) spent in the enclosures, per problem."""
     import delaysyn
-    from delaysyn import decomposition, problem, resolution
+    from delaysyn import decomposition, expr, problem, resolution
 
-    timers = [_Timer(resolution.partition_of), _Timer(decomposition.residual_bound)]
+    timers = [_Timer(resolution.partition_of), _Timer(decomposition._Fit.certify)]
     decomposition.partition_of = problem.partition_of = resolution.partition_of = timers[0]
-    decomposition.residual_bound = timers[1]
+    decomposition._Fit.certify = lambda self, *a: timers[1](self, *a)  # the reconstruction bounds
     out = {}
-    for path in sorted((ROOT / "problems").glob("*.yaml")):
+    paths = sorted((ROOT / "problems").glob("*.yaml"))
+    delaysyn.analyse(delaysyn.load_problem(paths[0]), conservatism=False)  # warm-up
+    for path in paths:
         timers[0].fn.cache_clear()
+        expr._expanded.cache_clear()
         for tm in timers:
             tm.total = 0.0
         t = time.perf_counter()

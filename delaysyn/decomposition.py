@@ -27,6 +27,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
+from dataclasses import field as dc_field
 from typing import NamedTuple
 
 import numpy as np
@@ -34,7 +35,7 @@ from numpy.polynomial.legendre import leg2poly
 from scipy.linalg import solve_triangular
 
 from delaysyn.blas import single_thread
-from delaysyn.enclosure import NEGLIGIBLE, Unbounded, enclose, residual_bound
+from delaysyn.enclosure import NEGLIGIBLE, Unbounded, residual_bound
 from delaysyn.errors import DelaysynError, NumericalError
 from delaysyn.expr import (
     Const,
@@ -418,6 +419,18 @@ def _unbounded_near(g: Expr, a: float, b: float) -> float | None:
     return None
 
 
+def _bounded_all(functions: list[Expr], a: float, b: float) -> list[bool]:
+    """Which of ``functions`` are provably bounded on [a, b] (one enclosure pass for all)."""
+    ok = [True] * len(functions)
+    while True:
+        live = [k for k in range(len(functions)) if ok[k]]
+        try:
+            partition_of(tuple(functions[k] for k in live), a, b, tight=False)
+            return ok
+        except Unbounded as exc:
+            ok[live[exc.index]] = False
+
+
 def _check_kernels_bounded(entries: Sequence[_Entry], segment: str, a: float, b: float) -> None:
     """Prove every kernel entry bounded on [a, b] by its enclosures."""
     try:
@@ -500,17 +513,16 @@ def _auto_basis(problem: Problem, segment: str, a: float, b: float, entries: lis
     nondiff: list[Expr] = []
     derivs: dict[Expr, Expr] = {ONE: Const(0.0)}
     seen: set[Expr] = {ONE}
-    for en in entries:
-        for atom in expand(en.expr, TAU)[1]:
-            if atom in seen:
-                continue
-            seen.add(atom)
-            if is_differentiable(atom, TAU):
-                d_atom = diff(atom, TAU)
-                if _unbounded_near(d_atom, a, b) is None:
-                    f_cand.append(atom)
-                    derivs[atom] = d_atom
-                    continue
+    atoms = [atom for en in entries for atom in expand(en.expr, TAU)[1]]
+    atoms = [g for g in _unique(atoms) if g not in seen]
+    d_atoms = {g: diff(g, TAU) for g in atoms if is_differentiable(g, TAU)}
+    bounded = _bounded_all(list(d_atoms.values()), a, b)
+    smooth = {g for g, ok in zip(d_atoms, bounded, strict=True) if ok}
+    for atom in atoms:
+        if atom in smooth:
+            f_cand.append(atom)
+            derivs[atom] = d_atoms[atom]
+        else:
             nondiff.append(atom)
     # 2. enrichment: basis.extra_f and Legendre polynomials
     extra = [(g, f"basis.extra_f[{k}]") for k, g in enumerate(problem.basis.extra_f)]
@@ -614,20 +626,16 @@ class _Fit:
     sups: np.ndarray  # sup |fhat_k| (rigorous)
     edges: np.ndarray  # the breakpoints that resolve every function of the basis
     worst: float = 0.0  # the largest relative reconstruction error bound so far (L2 over sup * sqrt(length))
+    _expanded: dict[int, tuple[float, dict[Expr, float]]] = dc_field(default_factory=dict)
 
     def certify(self, g: Expr, coef: np.ndarray, what: str, field: str | None) -> None:
         """Bound the L2 norm of ``g - coef @ fhat`` rigorously; refuse unless it is below
         RECONSTRUCTION_TOL of ``sup |g| sqrt(b - a)`` (the L2 norm is what enters the closed loop)."""
-        # expanded, so that like atoms cancel symbolically (polynomials down to their monomials)
-        c0, atoms = expand(
-            add(g, *(mul(Const(-float(c)), f) for c, f in zip(coef, self.fhat, strict=True) if c != 0.0)),
-            TAU,
-        )
-        r = add(Const(c0), *(mul(Const(k), atom) for atom, k in atoms.items()))
+        r = self.residual(g, coef)
         if isinstance(r, Const) and r.value == 0.0:
             return
-        lo, hi = enclose(g, self.edges[:-1], self.edges[1:])
-        scale = max(float(np.max(np.maximum(np.abs(lo), np.abs(hi)))), float(np.abs(coef) @ self.sups))
+        peak = float(np.max(np.abs(np.broadcast_to(evaluate(g, self.grid.points), self.grid.points.shape))))
+        scale = max(peak, float(np.abs(coef) @ self.sups))
         tol = max(RECONSTRUCTION_TOL * scale, NEGLIGIBLE)
         root = math.sqrt(self.grid.b - self.grid.a)
         bound = residual_bound(r, self.edges, tol)
@@ -640,6 +648,27 @@ class _Fit:
             )
         if bound.l2 > NEGLIGIBLE:
             self.worst = max(self.worst, bound.l2 / (scale * root))
+
+
+    def residual(self, g: Expr, coef: np.ndarray) -> Expr:
+        """``g - coef @ fhat`` expanded into atoms, so that like atoms cancel (polynomials down to
+        their monomials); terms that cancel to rounding (4 eps of their sum of magnitudes) are dropped."""
+        total: dict[Expr, float] = {}
+        mags: dict[Expr, float] = {}
+        parts = [(1.0, expand(g, TAU))]
+        parts += [(-float(c), self.expanded(k)) for k, c in enumerate(coef) if c != 0.0]
+        for w, (c0, atoms) in parts:
+            for atom, k in ((ONE, c0), *atoms.items()):
+                total[atom] = total.get(atom, 0.0) + w * k
+                mags[atom] = mags.get(atom, 0.0) + abs(w * k)
+        kept = [(atom, v) for atom, v in total.items() if abs(v) > 4 * np.finfo(float).eps * mags[atom]]
+        return add(*(Const(v) if atom == ONE else mul(Const(v), atom) for atom, v in kept))
+
+    def expanded(self, k: int) -> tuple[float, dict[Expr, float]]:
+        """fhat_k expanded into atoms (cached)."""
+        if k not in self._expanded:
+            self._expanded[k] = expand(self.fhat[k], TAU)
+        return self._expanded[k]
 
 
 def _fit(basis: _Basis, a: float, b: float) -> _Fit:

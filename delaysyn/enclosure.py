@@ -127,10 +127,9 @@ def _add(x: Interval, y: Interval) -> Interval:
 
 
 def _mul(x: Interval, y: Interval) -> Interval:
-    cands = [_prod(a, b) for a in x for b in y]
-    lo = np.minimum.reduce([c[0] for c in cands])
-    hi = np.maximum.reduce([c[1] for c in cands])
-    return lo, hi
+    n = x[0].shape
+    lo, hi = _prod(np.stack([x[0], x[0], x[1], x[1]]), np.stack([y[0], y[1], y[0], y[1]]))
+    return lo.reshape(4, *n).min(axis=0), hi.reshape(4, *n).max(axis=0)
 
 
 def _scale(k: float, x: Interval) -> Interval:
@@ -167,7 +166,8 @@ def _abs_pow(v: np.ndarray, n: int) -> Interval:
     base = np.abs(v)
     lo, hi = base.copy(), base.copy()
     for _ in range(n - 1):
-        lo, hi = _prod(lo, base)[0], _prod(hi, base)[1]
+        p_lo, p_hi = _prod(np.stack([lo, hi]), np.stack([base, base]))
+        lo, hi = p_lo[0], p_hi[1]
     return np.maximum(lo, 0.0), hi
 
 
@@ -765,6 +765,12 @@ def _panel_bounds(r: Expr, edges: np.ndarray) -> np.ndarray:
     return np.minimum(np.where(np.isfinite(mv), mv, _INF), natural)
 
 
+def _l2(bound: np.ndarray, edges: np.ndarray) -> float:
+    """An upper bound of sqrt(sum bound_i^2 width_i), rounded up."""
+    with np.errstate(over="ignore"):
+        return math.sqrt(math.fsum(_prod(_prod(bound, bound)[1], np.diff(edges))[1])) * (1 + 8 * _EPS)
+
+
 def residual_bound(
     r: Expr,
     edges: np.ndarray,
@@ -788,13 +794,16 @@ def residual_bound(
         return ResidualBound(v * math.sqrt(b - a) * (1 + 4 * _EPS), v, edges)
     if min_width is None:
         min_width = 2.0**-40 * max(b - a, 1e-300) + 64 * _EPS * max(abs(a), abs(b))
+    with np.errstate(all="ignore"):  # a residual that is rounding noise is bounded on one panel
+        lo, hi = enclose(r, a, b)
+        whole = np.atleast_1d(np.maximum(np.abs(lo), np.abs(hi)))
+    if whole[0] <= target:
+        return ResidualBound(_l2(whole, np.array([a, b])), float(whole[0]), np.array([a, b]))
     while True:
         with np.errstate(all="ignore"):
             bound = _panel_bounds(r, edges)
         over = (bound > target) & (np.diff(edges) > min_width)
         if not over.any() or edges.size - 1 >= max_panels:
-            with np.errstate(over="ignore"):
-                l2 = math.sqrt(math.fsum(_prod(_prod(bound, bound)[1], np.diff(edges))[1])) * (1 + 8 * _EPS)
-            return ResidualBound(l2, float(np.max(bound)), edges)
+            return ResidualBound(_l2(bound, edges), float(np.max(bound)), edges)
         mids = 0.5 * (edges[:-1][over] + edges[1:][over])
         edges = np.sort(np.concatenate([edges, mids]))

@@ -1217,7 +1217,14 @@ def expand(e: Expr, var: str = "tau") -> tuple[float, dict[Expr, float]]:
         The constant and ``{atom: coefficient}`` in the canonical order of the atoms.
     """
     del var  # atoms are defined structurally
+    c, items = _expanded(e)
+    return c, dict(items)
+
+
+@functools.lru_cache(maxsize=8192)
+def _expanded(e: Expr) -> tuple[float, tuple[tuple[Expr, float], ...]]:
+    """:func:`expand` of ``e``, cached (expressions are immutable)."""
     poly = _expand(simplify(e))
     c = poly.pop(ONE, 0.0)
-    atoms = {m: k for m, k in sorted(poly.items(), key=lambda mk: _sort_key(mk[0])) if k != 0.0}
+    atoms = tuple((m, k) for m, k in sorted(poly.items(), key=lambda mk: _sort_key(mk[0])) if k != 0.0)
     return float(c), atoms
