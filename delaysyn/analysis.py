@@ -272,6 +272,7 @@ def analyse(
         },
         timing=timing,
         values=outcome.values,
+        duals=outcome.duals if status == "certified" else {},
         conservatism=report,
     )
 

@@ -59,6 +59,7 @@ class IPMResult:
     message: str = ""
     feasible: bool = False  # x is primal feasible (F(x) >= 0 was met exactly at some iterate)
     history: list[tuple[float, float, float, float]] | None = None  # (c'x, gap, pres, dres) per iteration
+    Z: list[np.ndarray] | None = None  # the dual matrices of the best bound (A*(Z) = c), one per block
 
 
 @dataclass(frozen=True)
@@ -241,6 +242,7 @@ def _solve(c: np.ndarray, F0: list[np.ndarray], F: list[np.ndarray], opt: Option
     fallback = None  # the best iterate by residuals, if no primal-feasible one is ever found
     best_p, best_x, best_lower, best_dres, last_gain = np.inf, None, -np.inf, np.inf, 0
     S_best: list[np.ndarray] = []
+    best_Z: list[np.ndarray] | None = None  # the dual matrices of best_lower
     last_polish = -10
     s_exact = False  # S = F(x) exactly: x is primal feasible
     for it in range(1, opt.max_iter + 1):
@@ -276,20 +278,20 @@ def _solve(c: np.ndarray, F0: list[np.ndarray], F: list[np.ndarray], opt: Option
                 polish_candidates = _dual_polish(cs, F0, F, best_x)
                 weighted = _weighted_correction(S_best, F)
                 for cand in polish_candidates:
-                    lower, dres_b = _dual_bound(cand, cs, F0, F, R0, S_best, At, weighted)
+                    lower, dres_b, Zc = _dual_bound(cand, cs, F0, F, R0, S_best, At, weighted)
                     if lower > best_lower:
                         last_gain = it
-                        best_lower, best_dres = lower, dres_b
+                        best_lower, best_dres, best_Z = lower, dres_b, Zc
                 if not candidates:
                     candidates.append(Z)  # the iterate itself (plain correction, below)
                 last_polish = it
         if best_x is not None:
             for cand in candidates:
-                lower, dres_b = _dual_bound(cand, cs, F0, F, R0, S_best, At)
+                lower, dres_b, Zc = _dual_bound(cand, cs, F0, F, R0, S_best, At)
                 if lower > best_lower:
                     if lower > best_lower + 1e-12 * _scale(lower):
                         last_gain = it
-                    best_lower, best_dres = lower, dres_b
+                    best_lower, best_dres, best_Z = lower, dres_b, Zc
         if np.isfinite(best_p) and (best_p - best_lower) <= opt.tol_gap * _scale(best_p):
             status, message = "optimal", ""
             break
@@ -376,9 +378,9 @@ def _solve(c: np.ndarray, F0: list[np.ndarray], F: list[np.ndarray], opt: Option
     if best_x is not None and status not in ("optimal", "infeasible", "user_limit"):
         weighted = _weighted_correction(S_best, F)
         for cand in [*_dual_polish(cs, F0, F, best_x), Z]:
-            lower, dres_b = _dual_bound(cand, cs, F0, F, R0, S_best, At, weighted)
+            lower, dres_b, Zc = _dual_bound(cand, cs, F0, F, R0, S_best, At, weighted)
             if lower > best_lower:
-                best_lower, best_dres = lower, dres_b
+                best_lower, best_dres, best_Z = lower, dres_b, Zc
         if best_p - best_lower <= opt.tol_gap * _scale(best_p):
             status, message = "optimal", ""
     if best_x is not None:
@@ -401,6 +403,7 @@ def _solve(c: np.ndarray, F0: list[np.ndarray], F: list[np.ndarray], opt: Option
         message=message,
         feasible=best_x is not None,
         history=history,
+        Z=best_Z if best_Z is not None else Z,
     )
 
 
@@ -455,8 +458,8 @@ def _dual_bound(
     S_ref: list[np.ndarray],
     At: Any,
     weighted: Any = None,
-) -> tuple[float, float]:
-    """A lower bound on the optimum from a dual guess ``Z``: (bound, relative residual of the guess).
+) -> tuple[float, float, list[np.ndarray]]:
+    """A lower bound on the optimum from a dual guess ``Z``: (bound, relative residual, corrected guess).
 
     ``Z`` is first made exactly dual feasible by the least-norm correction
     ``Z' = Z + sum_k y_k F_k`` with ``(B0 B0') y = c - A*(Z)`` (``B0 B0' = R0' R0``), so that
@@ -483,7 +486,7 @@ def _dual_bound(
             Vn = V[:, lam < 0]
             neg += float(np.sum(-lam[lam < 0] * np.einsum("ij,ik,kj->j", Vn, s, Vn)))  # <S, Z'_->
     lower = -float(sum(np.sum(f0 * z) for f0, z in zip(F0, Zc, strict=True))) - neg
-    return lower, float(np.linalg.norm(rd) / (1 + np.linalg.norm(c)))
+    return lower, float(np.linalg.norm(rd) / (1 + np.linalg.norm(c))), Zc
 
 
 def _weighted_correction(S_ref: list[np.ndarray], F: list[np.ndarray], delta: float = 1e-10) -> Any:

@@ -58,6 +58,7 @@ class AnalysisResult:
     solver: dict[str, Any]
     timing: dict[str, float]
     values: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
+    duals: dict[str, np.ndarray] = field(default_factory=dict, repr=False)  # condition -> dual Z (sdp)
     conservatism: dict[str, Any] | None = None  # gamma_lower (constant-delay H-inf) and the ratio
     refinement: list[dict[str, Any]] | None = None  # one row per degree tried (delaysyn.refine)
     refinement_stop: str = ""

@@ -83,6 +83,8 @@ class SolveOutcome:
     attempts: int = 1
     solver_time: float | None = None  # the solver's own time (without cvxpy's compilation)
     gap: float | None = None  # estimated relative duality gap (our IPM only)
+    #: condition name -> its dual matrix Z >= 0 (Lagrangian ``c'x - sum <Z, sign M - margin I>``)
+    duals: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 def solver_attempts(name: str) -> list[dict[str, Any]]:
@@ -144,12 +146,14 @@ def solve(
     t0 = build_start if build_start is not None else time.perf_counter()
     cons = []
     sizes = {}
+    named = {}
     for name, (M, sign) in conditions.items():
         k = M.shape[0]
         sizes[name] = k
         if k == 0:
             continue
         cons.append(sign * M >> margin * np.eye(k))
+        named[name] = cons[-1]
     cons += list(extra_constraints or [])
     goal = cp.Minimize(objective) if objective is not None else cp.Minimize(0)
     prob = cp.Problem(goal, cons)
@@ -160,7 +164,7 @@ def solve(
         name = ROBUST_SOLVER
     t1 = time.perf_counter()
     status, message, values, value, iterations, attempts = "solver_error", "", {}, None, None, 0
-    own = None
+    own, duals = None, {}
     for options in solver_attempts(name):
         attempts += 1
         if attempts > 1:  # a fresh problem: no state carried over from the failed attempt
@@ -185,6 +189,9 @@ def solve(
         if status in ("optimal", "optimal_inaccurate"):
             values = {k: np.array(v.value, dtype=float) for k, v in variables.items()}
             value = float(prob.value) if prob.value is not None and np.isfinite(prob.value) else None
+            duals = {
+                k: np.array(c.dual_value, dtype=float) for k, c in named.items() if c.dual_value is not None
+            }
         if status in ("optimal", "infeasible", "unbounded", "user_limit"):
             break
     solve_time = time.perf_counter() - t1
@@ -201,6 +208,7 @@ def solve(
         lmi_sizes=sizes,
         attempts=attempts,
         solver_time=own,
+        duals=duals,
     )
 
 
@@ -225,12 +233,13 @@ def solve_affine(
     from delaysyn import ipm
 
     t0 = build_start if build_start is not None else time.perf_counter()
-    F0, F, sizes = [], [], {}
+    F0, F, sizes, blocks = [], [], {}, []
     for name, (M, sign) in conditions.items():
         k = M.shape[0]
         sizes[name] = k
         if k == 0:
             continue
+        blocks.append(name)
         C = sign * M.coeffs
         F0.append(C[0] - margin * np.eye(k))
         F.append(C[1:])
@@ -267,6 +276,7 @@ def solve_affine(
         attempts=1,
         solver_time=res.time,
         gap=res.gap,
+        duals=dict(zip(blocks, res.Z, strict=True)) if res.feasible and res.Z is not None else {},
     )
 
 

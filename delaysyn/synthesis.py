@@ -1,11 +1,13 @@
-"""State-feedback synthesis: Theorem 2 (convex start) then Algorithm 1 (inner convex approximation).
+"""State-feedback synthesis: the direct method, or Theorem 2 (convex start) then Algorithm 1.
 
 ``synthesise`` is the library entry point under ``delaysyn synthesise``:
 Problem -> Decomposition -> closed loop -> Theorem 2 (47)-(49) for the given
-alpha (or a small alpha_{3hat} grid) -> gain K = V X^-1 -> Theorem 1 at K
-(the start of Algorithm 1) -> the convex steps (71) -> the best certified
-gain -> a final, fresh :func:`delaysyn.analysis.analyse` of that gain, whose
-verified certificate gives the reported status and gamma.
+alpha (or a small alpha_{3hat} grid) -> gain K = V X^-1 -> Theorem 1 at K ->
+either quasi-Newton descent on Theorem 1's gamma*(K) from several starts
+(``method="direct"``, :mod:`delaysyn.synthesis_direct`) or the convex steps (71)
+of Algorithm 1 (``method="algorithm1"``) -> the best certified gain -> a final,
+fresh :func:`delaysyn.analysis.analyse` of that gain, whose verified
+certificate gives the reported status and gamma.
 """
 
 from __future__ import annotations
@@ -23,9 +25,15 @@ from delaysyn.results import AnalysisResult, jsonable
 #: alpha_{3hat} values tried by ``alpha_search`` (Remark 7), in this order after the given one.
 ALPHA_GRID = (0.1, 0.2, 0.5, 1.0, 2.0, 5.0)
 
-#: Defaults of Algorithm 1 (chosen on Example 4.2, docs/synthesis.md "Defaults").
+#: The synthesis methods (``--method``).
+METHODS = ("direct", "algorithm1")
+
+#: Defaults of the synthesis (chosen on Example 4.2, docs/synthesis.md "Defaults").
 DEFAULTS: dict[str, Any] = {
+    "method": "direct",
     "iterations": 20,
+    "starts": 2,
+    "time_limit": None,
     "rho1": 1e-2,
     "rho2": 1e-2,
     "epsilon": 1e-4,
@@ -52,9 +60,16 @@ class SynthesisResult:
         {alpha, K, gamma_theorem2 (Theorem 2's own bound), gamma (Theorem 1 at its K),
         status, tried (one entry per alpha_{3hat} tried)}.
     iterations
-        One row per step of Algorithm 1 (see :func:`delaysyn.lmi.algorithm1.run`).
+        One row per step: of Algorithm 1 (see :func:`delaysyn.lmi.algorithm1.run`), or of
+        the direct method's descent from each start (the row's ``start`` says which).
     final
-        The final :class:`AnalysisResult`.
+        The final :class:`AnalysisResult` (with the constant-delay lower bound ``conservatism``).
+    method
+        ``direct`` or ``algorithm1``.
+    start
+        The start of the winning run: {source, K, gamma}.
+    starts
+        Direct method: every start tried, {source, K, gamma, status, descended, best_gamma}.
     """
 
     problem: str
@@ -71,10 +86,19 @@ class SynthesisResult:
     settings: dict[str, Any] = field(default_factory=dict)
     start: dict[str, Any] = field(default_factory=dict)
     stop: str = ""
+    method: str = "algorithm1"
+    starts: list[dict[str, Any]] = field(default_factory=list)
 
     @property
     def certified(self) -> bool:
         return self.status == "certified"
+
+    @property
+    def gammas(self) -> list[float]:
+        """The certified gammas of the winning run: its start, then every accepted step."""
+        src = self.start.get("source")
+        rows = [r for r in self.iterations if r.get("certified") and r.get("start", src) == src]
+        return [g for g in [self.start.get("gamma"), *(r.get("gamma") for r in rows)] if g is not None]
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON view (numpy -> lists, NaN -> None)."""
@@ -84,9 +108,12 @@ class SynthesisResult:
                 "status": self.status,
                 "gamma": self.gamma,
                 "K": self.K,
+                "method": self.method,
+                "gammas": self.gammas,
                 "delay": {"r1": self.r1, "r2": self.r2, "case": self.case},
                 "theorem2": self.theorem2,
                 "start": self.start,
+                "starts": self.starts,
                 "iterations": self.iterations,
                 "stop": self.stop,
                 "settings": self.settings,
@@ -96,12 +123,16 @@ class SynthesisResult:
         )
 
     def iteration_rows(self) -> list[dict[str, Any]]:
-        """The CSV view: one flat row per iteration (iteration 0 = the start), K entries as K_i_j."""
+        """The CSV view: one flat row per iteration (iteration 0 = a start), K entries as K_i_j.
+
+        ``start`` names the start a row descends from and ``won`` marks the winning start's rows.
+        """
         rows = []
-        src = []
-        if self.start.get("K") is not None:
-            src.append({"iteration": 0, "certified": True, "status": "start", **self.start})
-        src += self.iterations
+        won = self.start.get("source")
+        src: list[dict[str, Any]] = []
+        for st in self.starts or ([self.start] if self.start.get("K") is not None else []):
+            src.append({"iteration": 0, "certified": True, "status": "start", **st, "start": st["source"]})
+        src += [{"start": won, **r} for r in self.iterations]
         for r in src:
             row = {
                 "iteration": r.get("iteration"),
@@ -111,6 +142,8 @@ class SynthesisResult:
                 "certified": r.get("certified"),
                 "status": r.get("status"),
                 "solve_time_s": r.get("solve_time"),
+                "start": r.get("start"),
+                "won": r.get("start") == won,
             }
             K = r.get("K")
             if K is not None:
@@ -122,7 +155,7 @@ class SynthesisResult:
 
 
 def _settings(problem: Problem, overrides: dict[str, Any]) -> dict[str, Any]:
-    """DEFAULTS < problem.synthesis < keyword arguments (None = not given)."""
+    """DEFAULTS < problem.synthesis < keyword arguments (None = not given); validated by problem.py."""
     out = dict(DEFAULTS)
     out["alpha"] = None
     for key, val in (problem.synthesis or {}).items():
@@ -134,8 +167,15 @@ def _settings(problem: Problem, overrides: dict[str, Any]) -> dict[str, Any]:
     if out["alpha"] is not None:
         out["alpha"] = {int(k): float(v) for k, v in dict(out["alpha"]).items()}
     out["iterations"] = int(out["iterations"])
+    out["starts"] = int(out["starts"])
     for key in ("rho1", "rho2", "epsilon", "gamma_tol", "w_gamma"):
         out[key] = float(out[key])
+    if out["time_limit"] is not None:
+        out["time_limit"] = float(out["time_limit"])
+    if out["method"] not in METHODS:
+        from delaysyn.errors import DelaysynError
+
+        raise DelaysynError(f"'{out['method']}' is not one of {', '.join(METHODS)}", field="method")
     return out
 
 
@@ -192,10 +232,14 @@ def synthesise(
     r1: float | None = None,
     r2: float | None = None,
     *,
+    method: str | None = None,
     alpha: dict[int, float] | None = None,
     alpha3: float | None = None,
     alpha_search: bool = False,
     iterations: int | None = None,
+    starts: int | None = None,
+    time_limit: float | None = None,
+    start_gains: list[np.ndarray] | None = None,
     rho1: float | None = None,
     rho2: float | None = None,
     epsilon: float | None = None,
@@ -206,7 +250,7 @@ def synthesise(
     callback: Callable[[dict[str, Any]], None] | None = None,
     decomposition: Decomposition | None = None,
 ) -> SynthesisResult:
-    """Synthesise a state-feedback gain K for [r1, r2]: Theorem 2, then Algorithm 1.
+    """Synthesise a state-feedback gain K for [r1, r2]: the direct method, or Theorem 2 then Algorithm 1.
 
     Parameters
     ----------
@@ -214,24 +258,36 @@ def synthesise(
         A loaded problem with an input (p > 0).
     r1, r2
         The delay bounds; default the problem's ``delay``.
+    method
+        ``direct`` (the default: quasi-Newton descent on Theorem 1's gamma*(K) from several
+        starts, :mod:`delaysyn.synthesis_direct`) or ``algorithm1`` (the paper's (64)-(71)).
     alpha
         1-based index -> alpha_i of (56) (default ``problem.synthesis["alpha"]``,
         else every alpha_i = 0 except alpha_{3hat} = 0.5, Remark 7).
     alpha3
         alpha_{3hat} (the x(t) block), overriding ``alpha`` at that index.
     alpha_search
-        When Theorem 2 is infeasible at the given alpha, try alpha_{3hat} in
-        :data:`ALPHA_GRID` and keep the one with the smallest Theorem 1 gamma.
-    iterations, rho1, rho2, epsilon, gamma_tol, w_gamma
-        Algorithm 1: maximum number of steps (0 = Theorem 2 only), the
-        regularisation weights of ||H - H~||_F^2 and ||K - K~||_F^2, the
+        Algorithm 1: when Theorem 2 is infeasible at the given alpha, try alpha_{3hat} in
+        :data:`ALPHA_GRID` and keep the one with the smallest Theorem 1 gamma.  Direct
+        method: Theorem 2 at every alpha_{3hat} of the grid, each gain a start.
+    iterations
+        The largest number of steps (of Algorithm 1; of the direct method, per start); 0 = the start only.
+    starts
+        Direct method: the number of starts (the best by gamma) the descent runs from.
+    time_limit
+        Direct method: seconds for the whole synthesis; the descent stops when they run out.
+    start_gains
+        Direct method: further start gains (e.g. a gain found for a neighbouring interval).
+    rho1, rho2, epsilon, gamma_tol, w_gamma
+        Algorithm 1: the regularisation weights of ||H - H~||_F^2 and ||K - K~||_F^2, the
         relative-step tolerance, the relative gamma improvement below which
         the iteration stops, and the weight of mu / mu~ (L2 gain only).
         Defaults: ``problem.synthesis``, then :data:`DEFAULTS`.
     solver, margin
-        The SDP solver (default Clarabel) and the margin of the strict LMIs.
+        The SDP solver chain (default AUTO) and the margin of the strict LMIs.
     callback
-        Called with each iteration's row (dict) after it is certified.
+        Called with each accepted iteration's row (dict); the direct method also reports
+        its phases as rows with a ``phase`` key (``theorem2``, ``start``, ``iteration``).
     decomposition
         A precomputed Proposition 1 decomposition for [r1, r2].
 
@@ -242,190 +298,211 @@ def synthesise(
         the returned K with its own numpy certificate.  A problem for which no
         start gain is found ends with status ``infeasible`` (no exception).
     """
+    overrides = {
+        "method": method, "alpha": alpha, "iterations": iterations, "starts": starts,
+        "time_limit": time_limit, "rho1": rho1, "rho2": rho2, "epsilon": epsilon,
+        "gamma_tol": gamma_tol, "w_gamma": w_gamma,
+    }  # fmt: skip
+    cfg = _settings(problem, overrides)
+    ctx = make_context(problem, r1, r2, solver, margin, decomposition)
+    if cfg["method"] == "direct":
+        from delaysyn.synthesis_direct import run_direct
+
+        return run_direct(ctx, cfg, alpha3, alpha_search, start_gains or [], callback)
+    return _run_algorithm1(ctx, cfg, alpha3, alpha_search, callback)
+
+
+@dataclass
+class Context:
+    """What every synthesis stage shares: the problem on [r1, r2], its closed loop and the solver."""
+
+    problem: Problem
+    r1: float
+    r2: float
+    dec: Decomposition
+    cl: Any
+    minimise: bool
+    m_eff: int
+    fixed_mu: float | None
+    solver: str
+    margin: float
+    timing: dict[str, float]
+    t0: float
+
+    def J_of(self, mu: Any) -> Any:
+        from delaysyn.lmi.supply import supply_matrices
+
+        q = self.cl.layout.dim("w")
+        return supply_matrices(self.problem.supply, self.m_eff, q, mu if self.minimise else self.fixed_mu)
+
+    def analyse(self, K: np.ndarray, conservatism: bool = False) -> AnalysisResult:
+        """Theorem 1 at K (the constant-delay lower bound only for the reported result)."""
+        from delaysyn.analysis import analyse
+
+        return analyse(
+            self.problem, self.r1, self.r2, K, solver=self.solver, margin=self.margin,
+            decomposition=self.dec, conservatism=conservatism,
+        )  # fmt: skip
+
+    def settings(self, cfg: dict[str, Any], alpha_search: bool) -> dict[str, Any]:
+        out = {k: v for k, v in cfg.items() if k != "alpha"}
+        return {**out, "solver": self.solver, "margin": self.margin, "alpha_search": alpha_search}
+
+
+def make_context(
+    problem: Problem, r1: float | None, r2: float | None, solver: str | None, margin: float | None,
+    decomposition: Decomposition | None,
+) -> Context:  # fmt: skip
+    """Decompose (unless given) and build the closed loop; refuse a problem without an input."""
     from delaysyn import sdp
-    from delaysyn.analysis import analyse
     from delaysyn.decomposition import decompose
     from delaysyn.errors import DelaysynError
-    from delaysyn.lmi import algorithm1 as alg
-    from delaysyn.lmi import theorem2 as th2
     from delaysyn.lmi.closed_loop import closed_loop
-    from delaysyn.lmi.supply import supply_matrices
 
     t_all = time.perf_counter()
-    timing: dict[str, float] = {}
     r1 = problem.r1 if r1 is None else float(r1)
     r2 = problem.r2 if r2 is None else float(r2)
-    cfg = _settings(
-        problem,
-        {
-            "alpha": alpha,
-            "iterations": iterations,
-            "rho1": rho1,
-            "rho2": rho2,
-            "epsilon": epsilon,
-            "gamma_tol": gamma_tol,
-            "w_gamma": w_gamma,
-        },
-    )
-    solver = (solver or sdp.DEFAULT_SOLVER).upper()
-    margin = sdp.DEFAULT_MARGIN if margin is None else float(margin)
-
-    t = time.perf_counter()
-    dec = decomposition if decomposition is not None else decompose(problem, r1, r2)
-    timing["decompose"] = time.perf_counter() - t
-    try:
-        cl = closed_loop(problem, dec)
-    except DelaysynError as err:
-        raise err.with_context(file=problem.file) from None
-    lay = cl.layout
-    m_eff = problem.m if lay.dim("w") else 0
-    fixed_gamma = problem.supply.gamma if problem.supply.kind == "l2_gain" else None
-    minimise = problem.supply.kind == "l2_gain" and fixed_gamma is None and m_eff > 0
-    fixed_mu = None if fixed_gamma is None else float(fixed_gamma) ** 2
-
-    def J_of(mu: Any) -> Any:
-        return supply_matrices(problem.supply, m_eff, lay.dim("w"), mu if minimise else fixed_mu)
-
-    def final_analysis(K: np.ndarray, conservatism: bool = False) -> AnalysisResult:
-        # the constant-delay lower bound (seconds) only for the reported result, not for start points
-        return analyse(
-            problem, r1, r2, K, solver=solver, margin=margin, decomposition=dec, conservatism=conservatism
-        )
-
-    # -- Theorem 2 ------------------------------------------------------------------------
-    t = time.perf_counter()
-    a_given = th2.alpha_vector(lay, cfg["alpha"], alpha3)
-    i3 = th2.hat3(lay)
-    candidates = [float(a_given[i3 - 1])]
-    tried: list[dict[str, Any]] = []
-    best_t2: dict[str, Any] | None = None
     if problem.p == 0:
         raise DelaysynError(
             "has no input (B1, B2, B4, B5 are zero, p = 0): use 'analyse' (Remark 6)",
             file=problem.file,
             field="system",
         )
+    t = time.perf_counter()
+    dec = decomposition if decomposition is not None else decompose(problem, r1, r2)
+    timing = {"decompose": time.perf_counter() - t}
+    try:
+        cl = closed_loop(problem, dec)
+    except DelaysynError as err:
+        raise err.with_context(file=problem.file) from None
+    m_eff = problem.m if cl.layout.dim("w") else 0
+    fixed_gamma = problem.supply.gamma if problem.supply.kind == "l2_gain" else None
+    return Context(
+        problem=problem, r1=r1, r2=r2, dec=dec, cl=cl,
+        minimise=problem.supply.kind == "l2_gain" and fixed_gamma is None and m_eff > 0,
+        m_eff=m_eff, fixed_mu=None if fixed_gamma is None else float(fixed_gamma) ** 2,
+        solver=(solver or sdp.DEFAULT_SOLVER).upper(),
+        margin=sdp.DEFAULT_MARGIN if margin is None else float(margin),
+        timing=timing, t0=t_all,
+    )  # fmt: skip
+
+
+def theorem2_stage(
+    ctx: Context,
+    cfg: dict[str, Any],
+    alpha3: float | None,
+    grid: str,
+    report: Callable[[dict[str, Any]], None] | None = None,
+) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    """Theorem 2 at the given alpha, then (``grid``) at the other alpha_{3hat} of :data:`ALPHA_GRID`.
+
+    ``grid`` is ``"never"``, ``"if_infeasible"`` (Algorithm 1's ``--alpha-search``) or ``"always"``.
+    Returns (the ``theorem2`` JSON section, the certified starts as {alpha, res, analysis}, best first).
+    """
+    from delaysyn.lmi import theorem2 as th2
+
+    t = time.perf_counter()
+    lay = ctx.cl.layout
+    a_given = th2.alpha_vector(lay, cfg["alpha"], alpha3)
+    i3 = th2.hat3(lay)
+    candidates = [float(a_given[i3 - 1])]
+    if grid == "always":
+        candidates += [g for g in ALPHA_GRID if not np.isclose(g, candidates[0])]
+    tried: list[dict[str, Any]] = []
+    good: list[dict[str, Any]] = []
     k = 0
     while k < len(candidates):
-        a3 = candidates[k]
         a = a_given.copy()
-        a[i3 - 1] = a3
-        res = solve_theorem2(cl, J_of, a, minimise, solver=solver, margin=margin)
+        a[i3 - 1] = candidates[k]
+        res = solve_theorem2(ctx.cl, ctx.J_of, a, ctx.minimise, solver=ctx.solver, margin=ctx.margin)
         entry = {
-            "alpha3": a3,
-            "status": res["status"],
-            "gamma_theorem2": res["gamma_theorem2"],
-            "K": res["K"],
-            "gamma": None,
-            "solve_time": res["solve_time"],
-        }
+            "alpha3": candidates[k], "status": res["status"], "gamma_theorem2": res["gamma_theorem2"],
+            "K": res["K"], "gamma": None, "solve_time": res["solve_time"],
+        }  # fmt: skip
         if res["status"] == "certified":
-            an = final_analysis(res["K"])
+            an = ctx.analyse(res["K"])
             entry.update(gamma=an.gamma, analysis_status=an.status)
-            if an.certified and (best_t2 is None or _better(an.gamma, best_t2["analysis"].gamma)):
-                best_t2 = {"alpha": a, "res": res, "analysis": an}
+            if an.certified:
+                good.append({"alpha": a, "alpha3": candidates[k], "res": res, "analysis": an})
         tried.append(entry)
-        if k == 0 and best_t2 is None and alpha_search:
-            candidates += [g for g in ALPHA_GRID if not np.isclose(g, a3)]
+        if report:
+            report({"phase": "theorem2", **entry})
+        if k == 0 and not good and grid == "if_infeasible":
+            candidates += [g for g in ALPHA_GRID if not np.isclose(g, candidates[0])]
         k += 1
-    timing["theorem2"] = time.perf_counter() - t
-
+    ctx.timing["theorem2"] = time.perf_counter() - t
+    good.sort(key=lambda c: np.inf if c["analysis"].gamma is None else c["analysis"].gamma)
     theorem2: dict[str, Any] = {
-        "alpha": {i + 1: float(x) for i, x in enumerate(a_given)},
-        "hat3": i3,
-        "status": tried[0]["status"],
-        "K": tried[0]["K"],
-        "gamma_theorem2": tried[0]["gamma_theorem2"],
-        "gamma": tried[0]["gamma"],
-        "tried": tried,
-    }
-    settings = {
-        **{k2: v for k2, v in cfg.items() if k2 != "alpha"},
-        "solver": solver,
-        "margin": margin,
-        "alpha_search": alpha_search,
-    }
+        "alpha": {i + 1: float(x) for i, x in enumerate(a_given)}, "hat3": i3,
+        "status": tried[0]["status"], "K": tried[0]["K"], "gamma_theorem2": tried[0]["gamma_theorem2"],
+        "gamma": tried[0]["gamma"], "tried": tried,
+    }  # fmt: skip
+    if good:
+        best = good[0]
+        theorem2.update(
+            alpha={i + 1: float(x) for i, x in enumerate(best["alpha"])}, status=best["res"]["status"],
+            K=best["res"]["K"], gamma_theorem2=best["res"]["gamma_theorem2"], gamma=best["analysis"].gamma,
+        )  # fmt: skip
+    return theorem2, good
 
-    # -- the start of Algorithm 1: Theorem 1 at Theorem 2's gain, else at the problem's gain -----------
+
+def infeasible_result(
+    ctx: Context, theorem2: dict[str, Any], settings: dict[str, Any], **extra: Any
+) -> SynthesisResult:
+    """The result when no start gain is certified (no exception)."""
+    ctx.timing["total"] = time.perf_counter() - ctx.t0
+    return SynthesisResult(
+        problem=ctx.problem.name, status="infeasible", K=None, gamma=None, r1=ctx.r1, r2=ctx.r2,
+        case=ctx.cl.layout.case, theorem2=theorem2, iterations=[], timing=ctx.timing, final=None,
+        settings=settings, stop="Theorem 2 infeasible and the problem's K is not certified", **extra,
+    )  # fmt: skip
+
+
+def _run_algorithm1(
+    ctx: Context, cfg: dict[str, Any], alpha3: float | None, alpha_search: bool,
+    callback: Callable[[dict[str, Any]], None] | None,
+) -> SynthesisResult:  # fmt: skip
+    """Theorem 2 (the start, else the problem's K), Algorithm 1 (71), the final verified analysis."""
+    from delaysyn.lmi import algorithm1 as alg
+
+    theorem2, good = theorem2_stage(ctx, cfg, alpha3, "if_infeasible" if alpha_search else "never")
+    settings = ctx.settings(cfg, alpha_search)
     start_an: AnalysisResult | None = None
     source = ""
-    if best_t2 is not None:
-        start_an, source = best_t2["analysis"], "theorem2"
-        a_used = best_t2["alpha"]
-        theorem2.update(
-            alpha={i + 1: float(x) for i, x in enumerate(a_used)},
-            status=best_t2["res"]["status"],
-            K=best_t2["res"]["K"],
-            gamma_theorem2=best_t2["res"]["gamma_theorem2"],
-            gamma=best_t2["analysis"].gamma,
-        )
+    if good:
+        start_an, source = good[0]["analysis"], "theorem2"
     else:
-        an = final_analysis(np.asarray(problem.K, float))
+        an = ctx.analyse(np.asarray(ctx.problem.K, float))
         if an.certified:
             start_an, source = an, "problem K"
-
     if start_an is None:
-        timing["total"] = time.perf_counter() - t_all
-        return SynthesisResult(
-            problem=problem.name,
-            status="infeasible",
-            K=None,
-            gamma=None,
-            r1=r1,
-            r2=r2,
-            case=lay.case,
-            theorem2=theorem2,
-            iterations=[],
-            timing=timing,
-            final=None,
-            settings=settings,
-            stop="Theorem 2 infeasible and the problem's K is not certified",
-        )
+        return infeasible_result(ctx, theorem2, settings, method="algorithm1")
 
-    # -- Algorithm 1 ----------------------------------------------------------------------------------
     t = time.perf_counter()
     start = alg.Point(K=np.asarray(start_an.K, float), values=dict(start_an.values), gamma=start_an.gamma)
     s = alg.Settings(
-        iterations=cfg["iterations"],
-        rho1=cfg["rho1"],
-        rho2=cfg["rho2"],
-        epsilon=cfg["epsilon"],
-        gamma_tol=cfg["gamma_tol"],
-        w_gamma=cfg["w_gamma"],
-        margin=margin,
-        solver=solver,
-    )
+        iterations=cfg["iterations"], rho1=cfg["rho1"], rho2=cfg["rho2"], epsilon=cfg["epsilon"],
+        gamma_tol=cfg["gamma_tol"], w_gamma=cfg["w_gamma"], margin=ctx.margin, solver=ctx.solver,
+    )  # fmt: skip
     if cfg["iterations"] > 0:
-        run = alg.run(cl, J_of, start, s, minimise=minimise, callback=callback)
+        run = alg.run(ctx.cl, ctx.J_of, start, s, minimise=ctx.minimise, callback=callback)
     else:
         run = alg.Run(best=start, stop="no iterations requested")
-    timing["algorithm1"] = time.perf_counter() - t
+    ctx.timing["algorithm1"] = time.perf_counter() - t
+    return final_result(
+        ctx, run.best.K, theorem2=theorem2, iterations=run.rows, settings=settings,
+        start={"source": source, "K": start.K, "gamma": start.gamma}, stop=run.stop, method="algorithm1",
+    )  # fmt: skip
 
-    # -- the final, fresh analysis of the best gain --------------------------------------------
+
+def final_result(ctx: Context, K: np.ndarray, **fields: Any) -> SynthesisResult:
+    """The final, fresh analysis of the best gain (with the constant-delay lower bound) as the result."""
     t = time.perf_counter()
-    final = final_analysis(run.best.K, conservatism=True)
-    timing["final"] = time.perf_counter() - t
-    timing["total"] = time.perf_counter() - t_all
+    final = ctx.analyse(K, conservatism=True)
+    ctx.timing["final"] = time.perf_counter() - t
+    ctx.timing["total"] = time.perf_counter() - ctx.t0
     return SynthesisResult(
-        problem=problem.name,
-        status=final.status,
-        K=run.best.K,
-        gamma=final.gamma,
-        r1=r1,
-        r2=r2,
-        case=lay.case,
-        theorem2=theorem2,
-        iterations=run.rows,
-        timing=timing,
-        final=final,
-        settings=settings,
-        start={"source": source, "K": start.K, "gamma": start.gamma},
-        stop=run.stop,
-    )
+        problem=ctx.problem.name, status=final.status, K=K, gamma=final.gamma, r1=ctx.r1, r2=ctx.r2,
+        case=ctx.cl.layout.case, timing=ctx.timing, final=final, **fields,
+    )  # fmt: skip
 
-
-def _better(g: float | None, ref: float | None) -> bool:
-    """Is gamma ``g`` strictly better than ``ref`` (None = no gamma, e.g. a passivity supply)?"""
-    if g is None or ref is None:
-        return False
-    return g < ref

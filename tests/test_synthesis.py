@@ -42,7 +42,7 @@ def ex42():
 @pytest.fixture(scope="module")
 def ex42_synthesis(ex42):
     pb, dec = ex42
-    return synthesise(pb, alpha3=0.5, decomposition=dec)
+    return synthesise(pb, method="algorithm1", alpha3=0.5, decomposition=dec)
 
 
 # -- Theorem 2 implies Theorem 1 --------------------------------------------------------------
@@ -169,7 +169,7 @@ def test_algorithm1_lowers_gamma_monotonically() -> None:
     """Without feedthrough, Algorithm 1 lowers gamma strictly at every step, each iterate certified."""
     pb = load_problem(EX42_NF)
     seen = []
-    res = synthesise(pb, iterations=3, gamma_tol=0.0, callback=seen.append)
+    res = synthesise(pb, method="algorithm1", iterations=3, gamma_tol=0.0, callback=seen.append)
     t2 = res.theorem2
     seq = [t2["gamma"]] + [r["gamma"] for r in res.iterations]
     print("Theorem 2 bound:", t2["gamma_theorem2"], "Theorem 1 at Theorem 2's K, then iterates:", seq)
