@@ -48,6 +48,8 @@ MAX_BACKTRACKS = 6
 FIRST_STEP = 0.25
 #: No step moves the gain by more than this multiple of (1 + ||K||_inf).
 MAX_STEP = 1.0
+#: The descent stops after two consecutive steps that each lower gamma by less than this (relative).
+GAMMA_TOL = 1e-5
 
 
 def dual_gradient(cl: ClosedLoop, values: dict[str, Any], Z35: np.ndarray, J: SupplyMatrices) -> np.ndarray:
@@ -185,7 +187,7 @@ def descend(
     start: Point,
     *,
     iterations: int,
-    gamma_tol: float = 1e-6,
+    gamma_tol: float = GAMMA_TOL,
     callback: Callable[[dict[str, Any]], None] | None = None,
 ) -> Descent:
     """BFGS on ``log mu*(K)`` from the certified ``start``, with the Armijo line search on certified values.

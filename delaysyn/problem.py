@@ -10,7 +10,7 @@ The format is described for users in ``docs/problem-format.md``.  In short::
     supply: {type: l2_gain}  # or passivity, or general (32)
     controller: {K: [[0, 0]]}
     basis: {extra_f: ["exp(tau)"], degree: 1}
-    synthesis: {}            # kept as a plain mapping
+    synthesis: {method: direct, iterations: 20}   # checked: parse_synthesis
     sweep: {}                # kept as a plain mapping
 
 Every problem with the input is raised as a :class:`~delaysyn.errors.DelaysynError`
@@ -58,6 +58,13 @@ SUPPLY_KEYS = {
 }
 CONTROLLER_KEYS = ("K",)
 BASIS_KEYS = ("near", "far", "extra_f", "degree")
+#: ``synthesis:`` keys -> the kind of value (delaysyn.synthesis.DEFAULTS has the defaults).
+SYNTHESIS_KEYS = {
+    "method": "method", "alpha": "alpha", "iterations": "count", "starts": "count1",
+    "time_limit": "positive", "w_gamma": "positive",
+    "rho1": "nonnegative", "rho2": "nonnegative", "epsilon": "nonnegative", "gamma_tol": "nonnegative",
+}  # fmt: skip
+SYNTHESIS_METHODS = ("direct", "algorithm1")
 BASIS_SEGMENT_KEYS = ("f", "phi")
 #: The paper's names of the far-segment coefficient matrices, which users may
 #: mistake for kernel names; they get a hint instead of a plain "unknown key".
@@ -156,7 +163,7 @@ def build_problem(data: Any, file: str = "<string>") -> Problem:
     supply = parse_supply(data.get("supply"), m, q)
     K, K_given = parse_controller(data.get("controller"), n, p, system["p_source"])
     basis = parse_basis(data.get("basis"))
-    synthesis = _plain_mapping(data.get("synthesis"), "synthesis")
+    synthesis = parse_synthesis(data.get("synthesis"))
     sweep = _plain_mapping(data.get("sweep"), "sweep")
     return Problem(
         name=name,
@@ -383,6 +390,44 @@ def _fmt(x: float) -> str:
 
 # ---------------------------------------------------------------------------
 # name and delay
+
+
+def parse_synthesis(value: Any) -> dict[str, Any]:
+    """The ``synthesis`` section: known keys only (:data:`SYNTHESIS_KEYS`), each value checked."""
+    section = _plain_mapping(value, "synthesis")
+    _check_keys(section, tuple(SYNTHESIS_KEYS), "synthesis")
+    out: dict[str, Any] = {}
+    for key, val in section.items():
+        field, kind = f"synthesis.{key}", SYNTHESIS_KEYS[key]
+        if val is None:
+            continue
+        if kind == "method":
+            if val not in SYNTHESIS_METHODS:
+                names = ", ".join(SYNTHESIS_METHODS)
+                raise DelaysynError(f"expected one of {names}, got {_describe(val)}", field=field)
+            out[key] = val
+        elif kind == "alpha":  # 1-based block index -> alpha_i >= 0 of (56)
+            alpha = {}
+            for i, a in _mapping(val, field).items():
+                if isinstance(i, bool) or not isinstance(i, int) or i < 1:
+                    raise DelaysynError(f"keys are block indices 1, 2, ..., got {_describe(i)}", field=field)
+                alpha[i] = _at_least(a, f"{field}.{i}", 0.0)
+            out[key] = alpha
+        elif kind.startswith("count"):
+            low = 1 if kind == "count1" else 0
+            if isinstance(val, bool) or not isinstance(val, int) or val < low:
+                raise DelaysynError(f"expected a whole number >= {low}, got {_describe(val)}", field=field)
+            out[key] = val
+        else:
+            out[key] = _positive(val, field) if kind == "positive" else _at_least(val, field, 0.0)
+    return out
+
+
+def _at_least(value: Any, field: str, low: float) -> float:
+    result = _number(value, field)
+    if result < low:
+        raise DelaysynError(f"must be >= {_fmt(low)}, got {_fmt(result)}", field=field)
+    return result
 
 
 def _parse_name(value: Any, default: str) -> str:

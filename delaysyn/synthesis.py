@@ -88,6 +88,7 @@ class SynthesisResult:
     stop: str = ""
     method: str = "algorithm1"
     starts: list[dict[str, Any]] = field(default_factory=list)
+    evaluations: int = 0  # direct method: Theorem 1 analyses of the descent and the starts
 
     @property
     def certified(self) -> bool:
@@ -114,6 +115,7 @@ class SynthesisResult:
                 "theorem2": self.theorem2,
                 "start": self.start,
                 "starts": self.starts,
+                "evaluations": self.evaluations,
                 "iterations": self.iterations,
                 "stop": self.stop,
                 "settings": self.settings,

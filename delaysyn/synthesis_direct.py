@@ -113,7 +113,6 @@ def run_direct(
         rows += [{"start": source, **r} for r in run.rows]
         runs.append((source, p, run))
     ctx.timing["descent"] = time.perf_counter() - t
-    ctx.timing["evaluations"] = float(f.evaluations)
     source, p, run = min(runs, key=lambda spr: spr[2].best.mu)
     for row in starts:
         mine = [r for s, _, r in runs if s == row["source"]]
@@ -121,4 +120,5 @@ def run_direct(
     return final_result(
         ctx, run.best.K, theorem2=theorem2, iterations=rows, settings=settings,
         start={"source": source, "K": p.K, "gamma": p.gamma}, stop=run.stop, method="direct", starts=starts,
+        evaluations=f.evaluations,
     )  # fmt: skip

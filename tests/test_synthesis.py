@@ -16,6 +16,7 @@ import pytest
 from delaysyn import certificate
 from delaysyn.analysis import analyse
 from delaysyn.decomposition import decompose
+from delaysyn.errors import DelaysynError
 from delaysyn.lmi import algorithm1 as alg
 from delaysyn.lmi import theorem1 as th1
 from delaysyn.lmi import theorem2 as th2
@@ -112,7 +113,7 @@ def test_alpha_indexing() -> None:
         a = th2.alpha_vector(lay, None)
         assert a[h - 1] == th2.DEFAULT_ALPHA3 and np.count_nonzero(a) == 1
         assert a.size * pb.n + lay.dim("w") == lay.reduced_size
-        with pytest.raises(ValueError):
+        with pytest.raises(DelaysynError, match="out of range"):
             th2.alpha_vector(lay, {a.size + 1: 1.0})
 
 

@@ -1,4 +1,4 @@
-"""`delaysyn synthesise`: Theorem 2, then Algorithm 1, then a fresh verified Theorem 1 analysis."""
+"""`delaysyn synthesise`: the direct method (or Theorem 2, Algorithm 1), then a fresh verified analysis."""
 
 from __future__ import annotations
 
@@ -19,9 +19,26 @@ from delaysyn.errors import DelaysynError
 @click.option("--log", "log", type=click.Path(dir_okay=False), help="Write the iterations as CSV.")
 @click.option("--r1", type=float, help="Override the lower delay bound.")
 @click.option("--r2", type=float, help="Override the upper delay bound.")
-@click.option("--iterations", type=int, help="Maximum number of Algorithm 1 steps (0: Theorem 2 only).")
+@click.option(
+    "--method",
+    type=click.Choice(["direct", "algorithm1"]),
+    help="direct (default): quasi-Newton descent on Theorem 1's gamma*(K); algorithm1: (64)-(71).",
+)
+@click.option(
+    "--iterations",
+    type=click.IntRange(min=0),
+    help="Maximum number of steps (direct: per start; 0: the starts only). Default 20.",
+)
+@click.option("--starts", type=click.IntRange(min=1), help="Direct: descend from the N best starts (def. 2).")
+@click.option(
+    "--time-limit", type=click.FloatRange(min=0, min_open=True), help="Direct: seconds for the synthesis."
+)
 @click.option("--alpha3", type=float, help="alpha_{3hat} of Theorem 2 (Remark 7; default 0.5).")
-@click.option("--alpha-search", is_flag=True, help="Scan a grid of alpha_{3hat} if Theorem 2 is infeasible.")
+@click.option(
+    "--alpha-search",
+    is_flag=True,
+    help="Theorem 2 on a grid of alpha_{3hat} (algorithm1: only if the given alpha is infeasible).",
+)
 @click.option("--rho1", type=float, help="Weight of ||H - H~||_F^2 in Algorithm 1.")
 @click.option("--rho2", type=float, help="Weight of ||K - K~||_F^2 in Algorithm 1.")
 @click.option("--epsilon", type=float, help="Relative-step tolerance of Algorithm 1.")
@@ -36,7 +53,10 @@ def synthesise(
     log: str | None,
     r1: float | None,
     r2: float | None,
+    method: str | None,
     iterations: int | None,
+    starts: int | None,
+    time_limit: float | None,
     alpha3: float | None,
     alpha_search: bool,
     rho1: float | None,
@@ -46,9 +66,8 @@ def synthesise(
     margin: float | None,
     run_verify: bool,
 ) -> None:
-    """Theorem 2 and Algorithm 1: a state-feedback gain K and its certified gamma."""
+    """A state-feedback gain K and its certified gamma (the direct method, or Theorem 2 and Algorithm 1)."""
     from rich.console import Console
-    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
     from delaysyn.results import write_csv, write_json
     from delaysyn.synthesis import synthesise as run
@@ -58,34 +77,21 @@ def synthesise(
         t0 = time.perf_counter()
         pb = _load(problem)
         t_load = time.perf_counter() - t0
-        n_max = iterations if iterations is not None else int(pb.synthesis.get("iterations", 20))
-        with Progress(
-            TextColumn("Algorithm 1"),
-            BarColumn(),
-            TextColumn("{task.completed}/{task.total}  gamma {task.fields[gamma]}  step {task.fields[step]}"),
-            TimeElapsedColumn(),
-            console=con,
-            transient=False,
-            disable=not con.is_terminal,
-        ) as bar:
-            task = bar.add_task("iterations", total=max(n_max, 1), gamma="-", step="-")
+        from delaysyn.synthesis import _settings
 
-            def progress(row: dict[str, Any]) -> None:
-                bar.update(task, advance=1, gamma=_fmt(row.get("gamma")), step=_fmt(row.get("step"), 3))
-                if not con.is_terminal:
-                    click.echo(
-                        f"iteration {row.get('iteration')}: gamma {_fmt(row.get('gamma'))} "
-                        f"step {_fmt(row.get('step'), 3)} certified {row.get('certified')}",
-                        err=True,
-                    )
-
+        cfg = _settings(pb, {"method": method, "iterations": iterations, "starts": starts})
+        total = cfg["iterations"] * (cfg["starts"] if cfg["method"] == "direct" else 1)
+        with _progress(con, total) as progress:
             res = run(
                 pb,
                 r1,
                 r2,
+                method=method,
                 alpha3=alpha3,
                 alpha_search=alpha_search,
                 iterations=iterations,
+                starts=starts,
+                time_limit=time_limit,
                 rho1=rho1,
                 rho2=rho2,
                 epsilon=epsilon,
@@ -105,6 +111,47 @@ def synthesise(
     sys.exit(EXIT_OK if res.certified and verify_ok(check) else EXIT_NOT_CERTIFIED)
 
 
+class _progress:
+    """A progress bar over the steps, with the phase (Theorem 2, starts, iterations) and the best gamma.
+
+    On a terminal a rich bar; otherwise one line per event on stderr.
+    """
+
+    def __init__(self, con: Any, total: int) -> None:
+        self.con, self.total, self.best, self.bar, self.task = con, max(total, 1), None, None, None
+
+    def __enter__(self) -> _progress:
+        if self.con.is_terminal:
+            from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+            self.bar = Progress(
+                TextColumn("{task.fields[phase]}"), BarColumn(), TextColumn("gamma {task.fields[gamma]}"),
+                TimeElapsedColumn(), console=self.con,
+            )  # fmt: skip
+            self.bar.__enter__()
+            self.task = self.bar.add_task("synthesis", total=self.total, phase="Theorem 2", gamma="-")
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self.bar is not None:
+            self.bar.__exit__(None, None, None)
+
+    def __call__(self, row: dict[str, Any]) -> None:
+        phase = row.get("phase", "iteration")
+        g = row.get("gamma")
+        if g is not None and (self.best is None or g < self.best):
+            self.best = g
+        what = {
+            "theorem2": f"Theorem 2 (alpha3 {_fmt(row.get('alpha3'))})",
+            "start": f"start {row.get('source')}",
+        }.get(phase, f"iteration {row.get('iteration')} from {row.get('start')}")
+        if self.bar is not None:
+            step = 1 if phase == "iteration" else 0
+            self.bar.update(self.task, advance=step, phase=what, gamma=_fmt(self.best))
+        else:
+            click.echo(f"{what}: gamma {_fmt(g)} (best {_fmt(self.best)})", err=True)
+
+
 def _print(res: Any) -> None:
     from rich.console import Console
     from rich.table import Table
@@ -113,10 +160,23 @@ def _print(res: Any) -> None:
     t.add_row("status", res.status)
     t.add_row("K", "-" if res.K is None else str(res.K.round(6).tolist()))
     t.add_row("gamma (Theorem 1, verified)", _fmt(res.gamma))
+    cons = res.final.conservatism if res.final is not None else None
+    if cons:
+        t.add_row(
+            "constant-delay lower bound",
+            f"{_fmt(cons.get('gamma_lower'))} at r = {_fmt(cons.get('at_r'))}, "
+            f"ratio {_fmt(cons.get('ratio'), 5)}",
+        )
     th2 = res.theorem2
     alpha = {k: v for k, v in (th2.get("alpha") or {}).items() if v}
     t.add_row("Theorem 2", f"alpha {alpha} (others 0)  gamma at its K {_fmt(th2.get('gamma'))}")
-    t.add_row("Algorithm 1", f"{len(res.iterations)} iterations, stop: {res.stop}")
+    if res.method == "direct":
+        t.add_row("starts", ", ".join(f"{s['source']} {_fmt(s.get('gamma'))}" for s in res.starts) or "-")
+        seq = " > ".join(_fmt(g, 7) for g in res.gammas)
+        t.add_row("won", f"{res.start.get('source', '-')}: gammas {seq}")
+        t.add_row("direct", f"{len(res.iterations)} steps in all, stop: {res.stop}")
+    else:
+        t.add_row("Algorithm 1", f"{len(res.iterations)} iterations, stop: {res.stop}")
     t.add_row("delay", f"[{res.r1:g}, {res.r2:g}] ({res.case})")
     t.add_row("time", ", ".join(f"{k} {v:.2f}s" for k, v in res.timing.items() if isinstance(v, float)))
     Console().print(t)

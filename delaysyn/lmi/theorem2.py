@@ -101,7 +101,10 @@ def alpha_vector(
     for i, val in (alpha or {}).items():
         i = int(i)
         if not 1 <= i <= len(a):
-            raise ValueError(f"alpha index {i} is out of range 1..{len(a)} for this delay case")
+            from delaysyn.errors import DelaysynError
+
+            msg = f"index {i} is out of range 1..{len(a)} for this delay case"
+            raise DelaysynError(msg, field="synthesis.alpha")
         a[i - 1] = float(val)
     i3 = hat3(lay) - 1
     if alpha3 is not None:
