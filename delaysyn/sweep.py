@@ -406,6 +406,8 @@ def run_task(task: Task, reuse: bool = True) -> dict[str, Any]:
         The record: the CSV fields (:data:`COLUMNS` and ``K``), ``attempts``, ``load_s``,
         ``pid`` and ``result`` (the full JSON of the analysis or synthesis).
     """
+    import numpy as np
+
     t0 = time.perf_counter()
     rec = base_record(task)
     load_s = None
@@ -430,7 +432,13 @@ def run_task(task: Task, reuse: bool = True) -> dict[str, Any]:
         else:
             from delaysyn.synthesis import synthesise
 
-            res = synthesise(pb, task.r1, task.r2, solver=opts.get("solver"), margin=opts.get("margin"))
+            res = synthesise(
+                pb, task.r1, task.r2, solver=opts.get("solver"), margin=opts.get("margin"),
+                method=opts.get("method"), alpha_search=bool(opts.get("alpha_search")),
+                starts=opts.get("starts"), iterations=opts.get("iterations"),
+                start_gains=[np.asarray(K, float) for K in opts.get("start_gains") or []],
+                conservatism=opts.get("conservatism", True),
+            )  # fmt: skip
             rec.update(_synthesis_fields(res))
     except Exception as exc:  # a failed solve is a row, and the sweep goes on
         rec.update(error_record(task, exc))
@@ -1360,7 +1368,8 @@ def run_search(
     by_t: dict[float, dict[str, Any]] = {}
 
     def check(ts: list[float]) -> list[bool]:
-        recs = session.run(make([spec.interval(t) for t in ts]), search=True)
+        tasks = [_with_start(t, by_t, spec) for t in make([spec.interval(t) for t in ts])]
+        recs = session.run(tasks, search=True)
         by_t.update(zip(ts, recs, strict=True))
         return [certified_within(r, spec.gamma_max) for r in recs]
 
@@ -1375,6 +1384,7 @@ def run_search(
         "best": res.best,
         "best_interval": None if res.best is None else list(spec.interval(res.best)),
         "gamma": None if best is None else best.get("gamma"),
+        "K": None if best is None else best.get("K"),
         "failed": res.failed,
         "failed_interval": None if res.failed is None else list(spec.interval(res.failed)),
         "tol": spec.tol,
@@ -1385,3 +1395,20 @@ def run_search(
         "points": [{"t": t, "certified": ok} for t, ok in res.points],
         "wall_s": time.perf_counter() - t0,
     }
+
+
+def _with_start(task: Task, by_t: Mapping[float, Mapping[str, Any]], spec: SearchSpec) -> Task:
+    """A synthesis task with the certified gain of the largest certified parameter so far as a start.
+
+    The gain found at one r2 (or width) is where the synthesis at the next one starts
+    (``start_gains`` of :func:`delaysyn.synthesis.synthesise`); an analysis task is unchanged.
+    """
+    import dataclasses
+
+    if task.mode != "synthesise":
+        return task
+    good = [t for t, r in by_t.items() if certified_within(r, spec.gamma_max) and r.get("K") is not None]
+    if not good:
+        return task
+    K = by_t[max(good)]["K"]
+    return dataclasses.replace(task, options={**task.options, "start_gains": [K]})

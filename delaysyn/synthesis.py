@@ -251,6 +251,7 @@ def synthesise(
     margin: float | None = None,
     callback: Callable[[dict[str, Any]], None] | None = None,
     decomposition: Decomposition | None = None,
+    conservatism: bool = True,
 ) -> SynthesisResult:
     """Synthesise a state-feedback gain K for [r1, r2]: the direct method, or Theorem 2 then Algorithm 1.
 
@@ -292,6 +293,8 @@ def synthesise(
         its phases as rows with a ``phase`` key (``theorem2``, ``start``, ``iteration``).
     decomposition
         A precomputed Proposition 1 decomposition for [r1, r2].
+    conservatism
+        Compute the final gain's constant-delay lower bound (``final.conservatism``, seconds).
 
     Returns
     -------
@@ -307,6 +310,7 @@ def synthesise(
     }  # fmt: skip
     cfg = _settings(problem, overrides)
     ctx = make_context(problem, r1, r2, solver, margin, decomposition)
+    ctx.conservatism = conservatism
     if cfg["method"] == "direct":
         from delaysyn.synthesis_direct import run_direct
 
@@ -330,6 +334,7 @@ class Context:
     margin: float
     timing: dict[str, float]
     t0: float
+    conservatism: bool = True  # the final analysis computes the constant-delay lower bound
 
     def J_of(self, mu: Any) -> Any:
         from delaysyn.lmi.supply import supply_matrices
@@ -500,7 +505,7 @@ def _run_algorithm1(
 def final_result(ctx: Context, K: np.ndarray, **fields: Any) -> SynthesisResult:
     """The final, fresh analysis of the best gain (with the constant-delay lower bound) as the result."""
     t = time.perf_counter()
-    final = ctx.analyse(K, conservatism=True)
+    final = ctx.analyse(K, conservatism=ctx.conservatism)
     ctx.timing["final"] = time.perf_counter() - t
     ctx.timing["total"] = time.perf_counter() - ctx.t0
     return SynthesisResult(

@@ -297,6 +297,34 @@ def test_synthesise_rows_carry_K(tmp_path: Path) -> None:
     assert check.status == "certified" and float(row["gamma"]) == pytest.approx(check.gamma, rel=1e-9)
 
 
+def test_max_r2_synthesise_reports_the_gain_and_synthesise_agrees(tmp_path: Path) -> None:
+    """``--max-r2 --mode synthesise`` on Example 4.2 with D2 = 0: the largest r2 with a certified gain
+    (here with gamma <= 0.005, to keep the search short), with that gain; ``synthesise --r2`` agrees.
+    Each point starts (also) from the gain of the largest certified r2 before it."""
+    pb = PROBLEMS / "example_4_2_no_feedthrough.yaml"
+    out = tmp_path / "m.csv"
+    fast = ["--starts", "1", "--iterations", "2"]
+    res = CliRunner().invoke(
+        main,
+        ["sweep", str(pb), "--max-r2", "--mode", "synthesise", *fast, "--no-conservatism", "--gamma-max",
+         "0.005", "--start", "1", "--step", "0.2", "--tol", "0.1", "--workers", "0", "-o", str(out)],
+    )  # fmt: skip
+    assert res.exit_code == 0, res.output
+    (search,) = json.loads(out.with_suffix(".json").read_text())["searches"]
+    assert search["reason"] == "bracketed" and search["failed"] - search["best"] <= 0.1
+    best, K = search["best"], search["K"]
+    assert K is not None and search["gamma"] <= 0.005
+    assert f"K {K}" in res.output
+    single = tmp_path / "s.json"
+    res = CliRunner().invoke(main, ["synthesise", str(pb), "--r2", str(best), *fast, "-o", str(single)])
+    assert res.exit_code == 0, res.output
+    data = json.loads(single.read_text())
+    assert data["status"] == "certified" and data["delay"]["r2"] == best
+    assert data["gamma"] == pytest.approx(search["gamma"], rel=0.05)
+    check = delaysyn.analyse(delaysyn.load_problem(pb), 0.5, best, K, conservatism=False)
+    assert check.status == "certified" and check.gamma == pytest.approx(search["gamma"], rel=1e-6)
+
+
 # ---------------------------------------------------------------------------
 # executors
 

@@ -20,6 +20,8 @@ from delaysyn.errors import DelaysynError
 
 EXIT_INTERRUPTED = 130
 CLI_NAMES = {"intervals": "--intervals", "r1": "--r1", "r2": "--r2", "width": "--width"}
+#: Options passed to the synthesis of a row (--mode synthesise only).
+SYNTHESIS_OPTIONS = ("method", "alpha_search", "starts", "iterations")
 
 
 @click.command()
@@ -66,6 +68,12 @@ CLI_NAMES = {"intervals": "--intervals", "r1": "--r1", "r2": "--r2", "width": "-
 @click.option("--margin", type=float, default=None, help="Margin of the strict LMIs (default 1e-7).")
 @click.option("--gamma", type=float, help="Check this L2-gain level instead of minimising gamma.")
 @click.option("--time-limit", type=float, help="Seconds per SDP solve (analyse); then the row is 'timeout'.")
+@click.option(
+    "--method", type=click.Choice(["direct", "algorithm1"]), help="Synthesis method (--mode synthesise)."
+)
+@click.option("--alpha-search", is_flag=True, help="Theorem 2 on a grid of alpha_{3hat} (--mode synthesise).")
+@click.option("--starts", type=click.IntRange(min=1), help="Direct method: starts to descend from.")
+@click.option("--iterations", type=click.IntRange(min=0), help="Synthesis steps (direct: per start).")
 @click.option(
     "--no-conservatism",
     is_flag=True,
@@ -144,6 +152,7 @@ def _settings(opts: dict[str, Any]) -> dict[str, Any]:
         "gamma": opts["gamma"],
         "time_limit": opts["time_limit"],
         "conservatism": not opts["no_conservatism"],
+        **{k: opts[k] for k in SYNTHESIS_OPTIONS if opts[k] not in (None, False)},
     }
 
 
@@ -168,6 +177,9 @@ def _item(
     for key in ("gamma", "time_limit"):
         if mode == "synthesise" and opts[key] is not None:
             raise DelaysynError("goes with --mode analyse only", field="--" + key.replace("_", "-"))
+    for key in SYNTHESIS_OPTIONS:
+        if mode == "analyse" and opts[key] not in (None, False):
+            raise DelaysynError("goes with --mode synthesise only", field="--" + key.replace("_", "-"))
     item = {"path": path, "problem": pb, "text": text, "mode": mode}
     if search == "max_r2":
         item["at"] = sw.parse_values(opts["r1"], "--r1") if opts["r1"] is not None else (pb.r1,)
@@ -375,7 +387,8 @@ def _search_line(s: dict[str, Any]) -> str:
     tail = f"; {s['solves']} solves in {s['rounds']} rounds, {s['wall_s']:.1f} s"
     if s["best"] is None:
         return head + f"none (not certified at {_interval(s['failed_interval'])})" + tail
-    value = f"{s['best']:g} {_interval(s['best_interval'])}, gamma {_fmt(s['gamma'])}"
+    gain = f", K {s['K']}" if s.get("K") is not None else ""
+    value = f"{s['best']:g} {_interval(s['best_interval'])}, gamma {_fmt(s['gamma'])}{gain}"
     if s["failed"] is None:
         return head + f"{value}, certified up to the search limit" + tail
     return head + f"{value}; not certified at {s['failed']:g} (tolerance {s['tol']:g})" + tail
