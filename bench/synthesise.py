@@ -1,8 +1,12 @@
-"""Benchmark: Algorithm 1 on Example 4.2 without feedthrough: time per iteration and its parts.
+"""Benchmark: synthesis on Example 4.2 without feedthrough (r in [0.5, 1]).
 
-Run: `python bench/synthesise.py`. Writes bench/results/synthesise.json (quoted in the README).
-One run of each solver path (the default AUTO, i.e. delaysyn.ipm with Clarabel as fallback, and
-Clarabel alone), this machine, BLAS pinned to one thread.
+Run: `python bench/synthesise.py` — Algorithm 1 and the direct method side by side, each with
+its defaults, in one run: certified gamma, time, iterations, analyses; writes
+bench/results/synthesise_methods.json (quoted in docs/benchmarks.md).
+
+`python bench/synthesise.py --solvers` — Algorithm 1's time per iteration on each solver path
+(the default AUTO, i.e. delaysyn.ipm with Clarabel as fallback, and Clarabel alone); writes
+bench/results/synthesise.json (quoted in the README).  This machine, BLAS pinned to one thread.
 """
 
 from __future__ import annotations
@@ -21,7 +25,49 @@ ROOT = Path(__file__).resolve().parents[1]
 ITERATIONS = 5
 
 
-def main() -> None:
+def methods() -> None:
+    """Algorithm 1 (20 iterations) and the direct method (2 starts, 20 steps each), defaults."""
+    import delaysyn
+    from delaysyn.synthesis import synthesise
+
+    pb = delaysyn.load_problem(ROOT / "problems" / "example_4_2_no_feedthrough.yaml")
+    out: dict = {
+        "problem": "example_4_2_no_feedthrough [0.5, 1]",
+        "command": "python bench/synthesise.py",
+        "machine": f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}",
+        "paper_K_gamma": delaysyn.analyse(pb, K=[[0.6505, -2.6021]], conservatism=False).gamma,
+    }
+    for method in ("algorithm1", "direct"):
+        t0 = time.perf_counter()
+        res = synthesise(pb, method=method)
+        total = time.perf_counter() - t0
+        cons = res.final.conservatism or {} if res.final is not None else {}
+        out[method] = {
+            "status": res.status,
+            "gamma": res.gamma,
+            "K": res.K.tolist() if res.K is not None else None,
+            "gammas": res.gammas,
+            "all_iterates_certified": all(r["certified"] for r in res.iterations),
+            "iterations": len(res.iterations),
+            "analyses": res.evaluations if method == "direct" else None,
+            "start": res.start.get("source"),
+            "starts": [{k: s[k] for k in ("source", "gamma", "best_gamma") if k in s} for s in res.starts],
+            "stop": res.stop,
+            "gamma_lower": cons.get("gamma_lower"),
+            "ratio": cons.get("ratio"),
+            "timing_s": res.timing,
+            "total_s": total,
+        }
+        print(method, json.dumps(out[method]["gamma"]), f"{total:.1f} s", flush=True)
+    a, d = out["algorithm1"], out["direct"]
+    out["gamma_improvement"] = 1 - d["gamma"] / a["gamma"]
+    print(json.dumps(out, indent=2))
+    dest = ROOT / "bench" / "results"
+    dest.mkdir(parents=True, exist_ok=True)
+    (dest / "synthesise_methods.json").write_text(json.dumps(out, indent=2) + "\n")
+
+
+def solvers() -> None:
     import delaysyn
     from delaysyn.synthesis import synthesise
 
@@ -35,6 +81,7 @@ def main() -> None:
         t0 = time.perf_counter()
         res = synthesise(
             pb,
+            method="algorithm1",
             iterations=ITERATIONS,
             gamma_tol=0.0,
             solver=solver,
@@ -67,4 +114,6 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    import sys
+
+    solvers() if "--solvers" in sys.argv[1:] else methods()
