@@ -52,7 +52,7 @@ def collect_starts(
         out.append((source, f(K)))
         report({"phase": "start", "source": source, "gamma": out[-1][1].gamma})
     certified = [p for _, p in out if p.certified]
-    if certified:
+    if certified and ctx.minimise:  # (an H-infinity norm says nothing about another supply rate)
         best = min(certified, key=lambda p: p.mu)
         t = time.perf_counter()
         K, _ = hinf_gain(ctx.problem, best.K, ctx.r1, ctx.r2)
@@ -67,8 +67,11 @@ def _start_row(source: str, p: Point) -> dict[str, Any]:
 
 
 def _distinct(points: list[tuple[str, Point]], count: int) -> list[tuple[str, Point]]:
-    """The ``count`` best certified starts by gamma, without repeats of (nearly) the same gain."""
-    ranked = sorted((sp for sp in points if sp[1].certified and sp[1].gamma), key=lambda sp: sp[1].mu)
+    """The ``count`` best certified starts by gamma, without repeats of (nearly) the same gain.
+
+    A certified start without a gamma (a supply rate other than a minimised L2 gain) ranks last.
+    """
+    ranked = sorted((sp for sp in points if sp[1].certified), key=lambda sp: sp[1].mu)
     out: list[tuple[str, Point]] = []
     for sp in ranked:
         if all(np.max(np.abs(sp[1].K - q.K)) > 1e-6 * (1 + np.max(np.abs(q.K))) for _, q in out):
