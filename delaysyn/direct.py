@@ -118,11 +118,17 @@ class Objective:
             decomposition=self.dec, conservatism=False,
         )  # fmt: skip
         self.evaluations += 1
+        point = self.point(K, an)
+        self.seconds += time.perf_counter() - t
+        return point
+
+    def point(self, K: np.ndarray, an: Any) -> Point:
+        """The :class:`Point` of an analysis of K, with the dual gradient when it has a dual of (35)."""
         grad = None
         if an.certified and an.gamma is not None and "(35)" in an.duals and "mu" in an.values:
             J = self.J_of(float(an.values["mu"]))
             grad = dual_gradient(self.cl, an.values, an.duals["(35)"], J)
-        self.seconds += time.perf_counter() - t
+        K = np.asarray(K, float)
         return Point(K=K, gamma=an.gamma, certified=an.certified, status=an.status, grad=grad, analysis=an)
 
 

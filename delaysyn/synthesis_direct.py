@@ -25,18 +25,6 @@ from delaysyn.direct import Descent, Objective, Point, descend
 from delaysyn.synthesis import Context, SynthesisResult, final_result, infeasible_result, theorem2_stage
 
 
-def _as_point(f: Objective, K: np.ndarray, analysis: Any) -> Point:
-    """A :class:`Point` from an analysis already made (Theorem 2's starts)."""
-    from delaysyn.direct import dual_gradient
-
-    grad = None
-    if analysis.certified and "(35)" in analysis.duals and "mu" in analysis.values:
-        J = f.J_of(float(analysis.values["mu"]))
-        grad = dual_gradient(f.cl, analysis.values, analysis.duals["(35)"], J)
-    return Point(K=np.asarray(K, float), gamma=analysis.gamma, certified=analysis.certified,
-                 status=analysis.status, grad=grad, analysis=analysis)  # fmt: skip
-
-
 def collect_starts(
     ctx: Context, f: Objective, good: list[dict[str, Any]], extra: list[np.ndarray],
     report: Callable[[dict[str, Any]], None],
@@ -44,7 +32,7 @@ def collect_starts(
     """Every start as (source, point): Theorem 2's, the problem's K, the given gains, the H-inf gain."""
     from delaysyn.hinf_start import hinf_gain
 
-    out = [(f"theorem2 alpha3={c['alpha3']:g}", _as_point(f, c["res"]["K"], c["analysis"])) for c in good]
+    out = [(f"theorem2 alpha3={c['alpha3']:g}", f.point(c["res"]["K"], c["analysis"])) for c in good]
     gains = [("problem K", np.asarray(ctx.problem.K, float))] if ctx.problem.K_given or not good else []
     shape = (f.problem.p, f.problem.n)
     gains += [(f"given {i + 1}", np.asarray(K, float).reshape(shape)) for i, K in enumerate(extra)]

@@ -17,6 +17,7 @@ from delaysyn.decomposition import decompose
 from delaysyn.direct import Objective
 from delaysyn.problem import load_problem
 from delaysyn.synthesis import make_context, synthesise
+from tests.test_synthesis import UNREACHABLE as _UNREACHABLE
 
 ROOT = Path(__file__).resolve().parents[1]
 PROBLEMS = ROOT / "problems"
@@ -108,23 +109,10 @@ def test_direct_beats_algorithm1_on_three_states_two_inputs() -> None:
     assert direct.gamma <= 0.98 * alg1.gamma
 
 
-UNREACHABLE = """
-name: unreachable_unstable
-delay: {r1: 0.2, r2: 0.5}
-system:
-  A1: [[1, 0], [0, -1]]
-  A2:
-    - [0, 0]
-    - [0, "0.1*exp(tau)"]
-  B1: [[0], [1]]
-  B2:
-    - [0]
-    - ["0.1*exp(tau)"]
-  D1: [[0.1], [0.2]]
-  C1: [[1, 0], [0, 1]]
-  D2: [[0], [0]]
-supply: {type: l2_gain}
-"""
+# x1' = x1 is reached by neither B1 nor B2 (tests/test_synthesis.py's system, with a B2 added)
+UNREACHABLE = _UNREACHABLE.replace(
+    "  B1: [[0], [1]]\n", '  B1: [[0], [1]]\n  B2:\n    - [0]\n    - ["0.1*exp(tau)"]\n'
+)
 
 
 def test_direct_unstabilisable_is_infeasible_quickly(tmp_path: Path) -> None:
