@@ -1101,11 +1101,15 @@ class SweepSession:
         self.computed = 0
         self.started = time.perf_counter()
 
-    def run(self, tasks: Sequence[Task], *, search: bool = False) -> list[dict[str, Any]]:
+    def run(
+        self, tasks: Sequence[Task], *, search: bool = False, of: int | None = None
+    ) -> list[dict[str, Any]]:
         """The records of ``tasks`` in their order; only the rows not finished before are computed.
 
         With ``search`` (the points of a search, whose number is not known in advance) the
-        progress callback gets ``total = None`` and counts every point evaluated so far.
+        progress callback gets ``total = None`` and counts every point evaluated so far.  With
+        ``of`` (one round of a sweep of ``of`` rows, :func:`run_chained`) it counts every
+        finished row of the session.
         """
         unique = list({t.key: t for t in tasks}.values())
         for t in unique:
@@ -1113,6 +1117,8 @@ class SweepSession:
         todo = [t for t in unique if t.key not in self.done]
         if search:
             total, count = None, len(self.order) - len(todo)
+        elif of is not None:
+            total, count = of, sum(k in self.done for k in self.order)
         else:
             total, count = len(unique), len(unique) - len(todo)
         if self.progress:
@@ -1412,3 +1418,34 @@ def _with_start(task: Task, by_t: Mapping[float, Mapping[str, Any]], spec: Searc
         return task
     K = by_t[max(good)]["K"]
     return dataclasses.replace(task, options={**task.options, "start_gains": [K]})
+
+
+def run_chained(session: SweepSession, tasks: Sequence[Task]) -> list[dict[str, Any]]:
+    """Synthesis rows in rounds, so that the gain found at one r2 is a start for the next.
+
+    The rows of each chain (one file and r1) run by increasing r2, each synthesis given the
+    certified gain of the row before it (``start_gains``); the chains run side by side, one row
+    of each per round.  Analysis rows are unchanged.  Returns the records in the order of ``tasks``.
+    """
+    import dataclasses
+
+    chains: dict[tuple[str, str, float], list[Task]] = {}
+    for t in {t.key: t for t in tasks}.values():
+        chains.setdefault((t.file, t.sha256, t.r1), []).append(t)
+    for chain in chains.values():
+        chain.sort(key=lambda t: t.r2)
+    session.order.update(dict.fromkeys(t.key for t in tasks))  # the output keeps the sweep's order
+    total = sum(len(c) for c in chains.values())
+    gains: dict[tuple[str, str, float], Any] = {}
+    for k in range(max((len(c) for c in chains.values()), default=0)):
+        batch = []
+        for name, chain in chains.items():
+            if k < len(chain):
+                t, K = chain[k], gains.get(name)
+                use = K is not None and t.mode == "synthesise"
+                batch.append(dataclasses.replace(t, options={**t.options, "start_gains": [K]}) if use else t)
+        for t, rec in zip(batch, session.run(batch, of=total), strict=True):
+            if rec["status"] == "certified" and rec.get("K") is not None:
+                gains[(t.file, t.sha256, t.r1)] = rec["K"]
+    return [session.done[t.key] for t in tasks]
+

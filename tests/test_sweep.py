@@ -297,6 +297,23 @@ def test_synthesise_rows_carry_K(tmp_path: Path) -> None:
     assert check.status == "certified" and float(row["gamma"]) == pytest.approx(check.gamma, rel=1e-9)
 
 
+def test_synthesis_rows_chain_their_gains() -> None:
+    """In a synthesis sweep the gain certified at one r2 is a start of the next r2 (same file and r1)."""
+    text = CONSTANT.read_text()
+    tasks = sw.make_tasks(
+        str(CONSTANT), text, "constant_delay", [(0.8, 1.0), (0.8, 0.8)], "synthesise",
+        {"iterations": 1, "starts": 1, "conservatism": False},
+    )  # fmt: skip
+    session = sw.SweepSession(sw.InProcess())
+    recs = sw.run_chained(session, tasks)
+    assert [(r["r1"], r["r2"]) for r in recs] == [(0.8, 1.0), (0.8, 0.8)]  # the sweep's order
+    assert all(r["status"] == "certified" for r in recs)
+    first = [s["source"] for s in recs[1]["result"]["starts"]]  # r2 = 0.8 ran first
+    second = {s["source"]: s for s in recs[0]["result"]["starts"]}
+    assert "given 1" not in first and "given 1" in second
+    assert second["given 1"]["K"] == recs[1]["K"]
+
+
 def test_max_r2_synthesise_reports_the_gain_and_synthesise_agrees(tmp_path: Path) -> None:
     """``--max-r2 --mode synthesise`` on Example 4.2 with D2 = 0: the largest r2 with a certified gain
     (here with gamma <= 0.005, to keep the search short), with that gain; ``synthesise --r2`` agrees.

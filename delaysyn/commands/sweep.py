@@ -229,10 +229,13 @@ def _run(plan: dict[str, Any], output: Any, executor: Any, opts: dict[str, Any])
     complete = True
     try:
         with progress:
+            tasks = [t for it in plan["items"] for t in it.get("tasks", [])]
             if plan["search"]:
                 searches = _searches(session, plan, opts)
+            elif any(t.mode == "synthesise" for t in tasks):
+                sw.run_chained(session, tasks)  # a gain found at one r2 starts the next
             else:
-                session.run([t for it in plan["items"] for t in it["tasks"]])
+                session.run(tasks)
     except KeyboardInterrupt:
         complete = False
     except DelaysynError as err:
