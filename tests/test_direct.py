@@ -174,3 +174,10 @@ def test_synthesis_section_is_validated(tmp_path: Path, section: str, field: str
     assert res.exit_code == 2
     lines = [line for line in res.output.splitlines() if line.strip()]
     assert len(lines) == 1 and field in lines[0], res.output
+
+
+def test_time_limit_keeps_the_best_certified_start() -> None:
+    pb = load_problem(PROBLEMS / "constant_delay.yaml")
+    res = synthesise(pb, time_limit=1e-3, conservatism=False)
+    assert res.status == "certified" and res.stop == "time limit" and res.iterations == []
+    assert res.gamma == pytest.approx(res.start["gamma"], rel=1e-6)
