@@ -287,6 +287,7 @@ def analyse(
         },
         timing=timing,
         values=unscale_values(outcome.values, s),
+        duals=outcome.duals if status == "certified" else {},  # of the problem solved (z / s)
         conservatism=report,
         farkas=outcome.farkas,
     )

@@ -84,8 +84,10 @@ class SolveOutcome:
     solver_time: float | None = None  # the solver's own time (without cvxpy's compilation)
     gap: float | None = None  # estimated relative duality gap (our IPM only)
     farkas: dict[str, Any] | None = None  # the re-checked infeasibility certificate (check_infeasibility)
-    duals: list[np.ndarray] = field(default_factory=list, repr=False)  # the cvxpy path's claimed
+    farkas_duals: list[np.ndarray] = field(default_factory=list, repr=False)  # the cvxpy path's claimed
     # Farkas certificate: the dual value of each non-empty condition, in order (infeasible statuses)
+    #: condition name -> its dual matrix Z >= 0 (Lagrangian ``c'x - sum <Z, sign M - margin I>``)
+    duals: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 def solver_attempts(name: str) -> list[dict[str, Any]]:
@@ -147,12 +149,14 @@ def solve(
     t0 = build_start if build_start is not None else time.perf_counter()
     cons = []
     sizes = {}
+    named = {}
     for name, (M, sign) in conditions.items():
         k = M.shape[0]
         sizes[name] = k
         if k == 0:
             continue
         cons.append(sign * M >> margin * np.eye(k))
+        named[name] = cons[-1]
     n_lmi = len(cons)
     cons += list(extra_constraints or [])
     goal = cp.Minimize(objective) if objective is not None else cp.Minimize(0)
@@ -164,7 +168,7 @@ def solve(
         name = ROBUST_SOLVER
     t1 = time.perf_counter()
     status, message, values, value, iterations, attempts = "solver_error", "", {}, None, None, 0
-    own = None
+    own, duals = None, {}
     for options in solver_attempts(name):
         attempts += 1
         if attempts > 1:  # a fresh problem: no state carried over from the failed attempt
@@ -189,6 +193,9 @@ def solve(
         if status in ("optimal", "optimal_inaccurate"):
             values = {k: np.array(v.value, dtype=float) for k, v in variables.items()}
             value = float(prob.value) if prob.value is not None and np.isfinite(prob.value) else None
+            duals = {
+                k: np.array(c.dual_value, dtype=float) for k, c in named.items() if c.dual_value is not None
+            }
         if status in ("optimal", "infeasible", "unbounded", "user_limit"):
             break
     solve_time = time.perf_counter() - t1
@@ -206,7 +213,8 @@ def solve(
         lmi_sizes=sizes,
         attempts=attempts,
         solver_time=own,
-        duals=_lmi_duals(prob.constraints[:n_lmi]) if claimed else [],
+        farkas_duals=_lmi_duals(prob.constraints[:n_lmi]) if claimed else [],
+        duals=duals,
     )
 
 
@@ -238,6 +246,7 @@ def solve_affine(
 
     t0 = build_start if build_start is not None else time.perf_counter()
     F0, F, sizes = affine_blocks(conditions, margin)
+    blocks = [name for name, (M, _) in conditions.items() if M.shape[0] > 0]
     c = np.zeros(unknowns.count)
     if isinstance(objective, str):
         c[unknowns.offsets[objective]] = 1.0
@@ -276,6 +285,7 @@ def solve_affine(
         solver_time=res.time,
         gap=res.gap,
         farkas=farkas,
+        duals=dict(zip(blocks, res.Z, strict=True)) if res.feasible and res.Z is not None else {},
     )
 
 
@@ -355,11 +365,11 @@ def check_infeasibility(outcome: SolveOutcome, conditions: dict[str, tuple[Any, 
         return
     said = f"{outcome.solver}: {outcome.status}"
     F0, F, _ = affine_blocks(conditions, margin)
-    shapes = [d.shape for d in outcome.duals]
+    shapes = [d.shape for d in outcome.farkas_duals]
     if shapes != [f.shape for f in F0]:
         outcome.status, outcome.message = "infeasible_unverified", f"{said}; no dual values to check"
         return
-    fk = certificate.farkas(F0, F, outcome.duals, source=outcome.solver)
+    fk = certificate.farkas(F0, F, outcome.farkas_duals, source=outcome.solver)
     outcome.farkas = {**fk.to_dict(), "phase1": None}
     if fk.verified:
         outcome.status, outcome.message = "infeasible", f"{said}; Farkas certificate verified"

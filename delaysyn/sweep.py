@@ -406,6 +406,8 @@ def run_task(task: Task, reuse: bool = True) -> dict[str, Any]:
         The record: the CSV fields (:data:`COLUMNS` and ``K``), ``attempts``, ``load_s``,
         ``pid`` and ``result`` (the full JSON of the analysis or synthesis).
     """
+    import numpy as np
+
     t0 = time.perf_counter()
     rec = base_record(task)
     load_s = None
@@ -430,7 +432,13 @@ def run_task(task: Task, reuse: bool = True) -> dict[str, Any]:
         else:
             from delaysyn.synthesis import synthesise
 
-            res = synthesise(pb, task.r1, task.r2, solver=opts.get("solver"), margin=opts.get("margin"))
+            res = synthesise(
+                pb, task.r1, task.r2, solver=opts.get("solver"), margin=opts.get("margin"),
+                method=opts.get("method"), alpha_search=bool(opts.get("alpha_search")),
+                starts=opts.get("starts"), iterations=opts.get("iterations"),
+                start_gains=[np.asarray(K, float) for K in opts.get("start_gains") or []],
+                conservatism=opts.get("conservatism", True),
+            )  # fmt: skip
             rec.update(_synthesis_fields(res))
     except Exception as exc:  # a failed solve is a row, and the sweep goes on
         rec.update(error_record(task, exc))
@@ -1093,11 +1101,15 @@ class SweepSession:
         self.computed = 0
         self.started = time.perf_counter()
 
-    def run(self, tasks: Sequence[Task], *, search: bool = False) -> list[dict[str, Any]]:
+    def run(
+        self, tasks: Sequence[Task], *, search: bool = False, of: int | None = None
+    ) -> list[dict[str, Any]]:
         """The records of ``tasks`` in their order; only the rows not finished before are computed.
 
         With ``search`` (the points of a search, whose number is not known in advance) the
-        progress callback gets ``total = None`` and counts every point evaluated so far.
+        progress callback gets ``total = None`` and counts every point evaluated so far.  With
+        ``of`` (one round of a sweep of ``of`` rows, :func:`run_chained`) it counts every
+        finished row of the session.
         """
         unique = list({t.key: t for t in tasks}.values())
         for t in unique:
@@ -1105,6 +1117,8 @@ class SweepSession:
         todo = [t for t in unique if t.key not in self.done]
         if search:
             total, count = None, len(self.order) - len(todo)
+        elif of is not None:
+            total, count = of, sum(k in self.done for k in self.order)
         else:
             total, count = len(unique), len(unique) - len(todo)
         if self.progress:
@@ -1360,7 +1374,8 @@ def run_search(
     by_t: dict[float, dict[str, Any]] = {}
 
     def check(ts: list[float]) -> list[bool]:
-        recs = session.run(make([spec.interval(t) for t in ts]), search=True)
+        tasks = [_with_start(t, by_t, spec) for t in make([spec.interval(t) for t in ts])]
+        recs = session.run(tasks, search=True)
         by_t.update(zip(ts, recs, strict=True))
         return [certified_within(r, spec.gamma_max) for r in recs]
 
@@ -1375,6 +1390,7 @@ def run_search(
         "best": res.best,
         "best_interval": None if res.best is None else list(spec.interval(res.best)),
         "gamma": None if best is None else best.get("gamma"),
+        "K": None if best is None else best.get("K"),
         "failed": res.failed,
         "failed_interval": None if res.failed is None else list(spec.interval(res.failed)),
         "tol": spec.tol,
@@ -1385,3 +1401,51 @@ def run_search(
         "points": [{"t": t, "certified": ok} for t, ok in res.points],
         "wall_s": time.perf_counter() - t0,
     }
+
+
+def _with_start(task: Task, by_t: Mapping[float, Mapping[str, Any]], spec: SearchSpec) -> Task:
+    """A synthesis task with the certified gain of the largest certified parameter so far as a start.
+
+    The gain found at one r2 (or width) is where the synthesis at the next one starts
+    (``start_gains`` of :func:`delaysyn.synthesis.synthesise`); an analysis task is unchanged.
+    """
+    import dataclasses
+
+    if task.mode != "synthesise":
+        return task
+    good = [t for t, r in by_t.items() if certified_within(r, spec.gamma_max) and r.get("K") is not None]
+    if not good:
+        return task
+    K = by_t[max(good)]["K"]
+    return dataclasses.replace(task, options={**task.options, "start_gains": [K]})
+
+
+def run_chained(session: SweepSession, tasks: Sequence[Task]) -> list[dict[str, Any]]:
+    """Synthesis rows in rounds, so that the gain found at one r2 is a start for the next.
+
+    The rows of each chain (one file and r1) run by increasing r2, each synthesis given the
+    certified gain of the row before it (``start_gains``); the chains run side by side, one row
+    of each per round.  Analysis rows are unchanged.  Returns the records in the order of ``tasks``.
+    """
+    import dataclasses
+
+    chains: dict[tuple[str, str, float], list[Task]] = {}
+    for t in {t.key: t for t in tasks}.values():
+        chains.setdefault((t.file, t.sha256, t.r1), []).append(t)
+    for chain in chains.values():
+        chain.sort(key=lambda t: t.r2)
+    session.order.update(dict.fromkeys(t.key for t in tasks))  # the output keeps the sweep's order
+    total = sum(len(c) for c in chains.values())
+    gains: dict[tuple[str, str, float], Any] = {}
+    for k in range(max((len(c) for c in chains.values()), default=0)):
+        batch = []
+        for name, chain in chains.items():
+            if k < len(chain):
+                t, K = chain[k], gains.get(name)
+                use = K is not None and t.mode == "synthesise"
+                batch.append(dataclasses.replace(t, options={**t.options, "start_gains": [K]}) if use else t)
+        for t, rec in zip(batch, session.run(batch, of=total), strict=True):
+            if rec["status"] == "certified" and rec.get("K") is not None:
+                gains[(t.file, t.sha256, t.r1)] = rec["K"]
+    return [session.done[t.key] for t in tasks]
+

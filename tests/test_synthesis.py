@@ -16,6 +16,7 @@ import pytest
 from delaysyn import certificate
 from delaysyn.analysis import analyse
 from delaysyn.decomposition import decompose
+from delaysyn.errors import DelaysynError
 from delaysyn.lmi import algorithm1 as alg
 from delaysyn.lmi import theorem1 as th1
 from delaysyn.lmi import theorem2 as th2
@@ -42,7 +43,7 @@ def ex42():
 @pytest.fixture(scope="module")
 def ex42_synthesis(ex42):
     pb, dec = ex42
-    return synthesise(pb, alpha3=0.5, decomposition=dec)
+    return synthesise(pb, method="algorithm1", alpha3=0.5, decomposition=dec)
 
 
 # -- Theorem 2 implies Theorem 1 --------------------------------------------------------------
@@ -112,7 +113,7 @@ def test_alpha_indexing() -> None:
         a = th2.alpha_vector(lay, None)
         assert a[h - 1] == th2.DEFAULT_ALPHA3 and np.count_nonzero(a) == 1
         assert a.size * pb.n + lay.dim("w") == lay.reduced_size
-        with pytest.raises(ValueError):
+        with pytest.raises(DelaysynError, match="out of range"):
             th2.alpha_vector(lay, {a.size + 1: 1.0})
 
 
@@ -169,7 +170,7 @@ def test_algorithm1_lowers_gamma_monotonically() -> None:
     """Without feedthrough, Algorithm 1 lowers gamma strictly at every step, each iterate certified."""
     pb = load_problem(EX42_NF)
     seen = []
-    res = synthesise(pb, iterations=3, gamma_tol=0.0, callback=seen.append)
+    res = synthesise(pb, method="algorithm1", iterations=3, gamma_tol=0.0, callback=seen.append)
     t2 = res.theorem2
     seq = [t2["gamma"]] + [r["gamma"] for r in res.iterations]
     print("Theorem 2 bound:", t2["gamma_theorem2"], "Theorem 1 at Theorem 2's K, then iterates:", seq)

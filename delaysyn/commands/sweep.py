@@ -30,6 +30,8 @@ from delaysyn.errors import DelaysynError
 
 EXIT_INTERRUPTED = 130
 CLI_NAMES = {"intervals": "--intervals", "r1": "--r1", "r2": "--r2", "width": "--width"}
+#: Options passed to the synthesis of a row (--mode synthesise only).
+SYNTHESIS_OPTIONS = ("method", "alpha_search", "starts", "iterations")
 
 
 @click.command()
@@ -96,6 +98,12 @@ CLI_NAMES = {"intervals": "--intervals", "r1": "--r1", "r2": "--r2", "width": "-
 @click.option(
     "--time-limit", type=POSITIVE_NUMBER, help="Seconds per SDP solve (analyse); then the row is 'timeout'."
 )
+@click.option(
+    "--method", type=click.Choice(["direct", "algorithm1"]), help="Synthesis method (--mode synthesise)."
+)
+@click.option("--alpha-search", is_flag=True, help="Theorem 2 on a grid of alpha_{3hat} (--mode synthesise).")
+@click.option("--starts", type=click.IntRange(min=1), help="Direct method: starts to descend from.")
+@click.option("--iterations", type=click.IntRange(min=0), help="Synthesis steps (direct: per start).")
 @click.option(
     "--no-conservatism",
     is_flag=True,
@@ -174,6 +182,7 @@ def _settings(opts: dict[str, Any]) -> dict[str, Any]:
         "gamma": opts["gamma"],
         "time_limit": opts["time_limit"],
         "conservatism": not opts["no_conservatism"],
+        **{k: opts[k] for k in SYNTHESIS_OPTIONS if opts[k] not in (None, False)},
     }
 
 
@@ -198,6 +207,9 @@ def _item(
     for key in ("gamma", "time_limit"):
         if mode == "synthesise" and opts[key] is not None:
             raise DelaysynError("goes with --mode analyse only", field="--" + key.replace("_", "-"))
+    for key in SYNTHESIS_OPTIONS:
+        if mode == "analyse" and opts[key] not in (None, False):
+            raise DelaysynError("goes with --mode synthesise only", field="--" + key.replace("_", "-"))
     item = {"path": path, "problem": pb, "text": text, "mode": mode}
     if search == "max_r2":
         item["at"] = sw.parse_values(opts["r1"], "--r1") if opts["r1"] is not None else (pb.r1,)
@@ -247,10 +259,13 @@ def _run(plan: dict[str, Any], output: Any, executor: Any, opts: dict[str, Any])
     complete = True
     try:
         with progress:
+            tasks = [t for it in plan["items"] for t in it.get("tasks", [])]
             if plan["search"]:
                 searches = _searches(session, plan, opts)
+            elif any(t.mode == "synthesise" for t in tasks):
+                sw.run_chained(session, tasks)  # a gain found at one r2 starts the next
             else:
-                session.run([t for it in plan["items"] for t in it["tasks"]])
+                session.run(tasks)
     except KeyboardInterrupt:
         complete = False
     except DelaysynError as err:
@@ -405,7 +420,8 @@ def _search_line(s: dict[str, Any]) -> str:
     tail = f"; {s['solves']} solves in {s['rounds']} rounds, {s['wall_s']:.1f} s"
     if s["best"] is None:
         return head + f"none (not certified at {_interval(s['failed_interval'])})" + tail
-    value = f"{s['best']:g} {_interval(s['best_interval'])}, gamma {_fmt(s['gamma'])}"
+    gain = f", K {s['K']}" if s.get("K") is not None else ""
+    value = f"{s['best']:g} {_interval(s['best_interval'])}, gamma {_fmt(s['gamma'])}{gain}"
     if s["failed"] is None:
         return head + f"{value}, certified up to the search limit" + tail
     return head + f"{value}; not certified at {s['failed']:g} (tolerance {s['tol']:g})" + tail
