@@ -89,7 +89,8 @@ def gamma_scale(
     Returns
     -------
     GammaScale
-        ``value = gamma_hat / NORMALISED_GAMMA`` within [SCALE_MIN, SCALE_MAX]; 1 when there
+        ``value = gamma_hat / NORMALISED_GAMMA`` within [SCALE_MIN, SCALE_MAX], rounded down to a
+        power of two (so the normalised gamma is between 0.1 and 0.2 of it); 1 when there
         is nothing to normalise or gamma_hat >= NORMALISED_GAMMA (``source`` then still says
         what was looked at).
     """
@@ -101,7 +102,10 @@ def gamma_scale(
         value, source = gain_estimate(problem, K, r1, r2), "estimate"
     if not (math.isfinite(value) and value > 0):
         return GammaScale()
-    return GammaScale(min(max(value / NORMALISED_GAMMA, SCALE_MIN), SCALE_MAX), source)
+    scale = min(max(value / NORMALISED_GAMMA, SCALE_MIN), SCALE_MAX)
+    # a power of two: dividing by it is exact, and s is the same for nearby gains (so that
+    # gamma*(K) is one smooth function of K, as the direct synthesis's gradient assumes)
+    return GammaScale(min(2.0 ** math.floor(math.log2(scale)), SCALE_MAX), source)
 
 
 def gain_estimate(problem: Problem, K: np.ndarray, r1: float, r2: float) -> float:

@@ -41,15 +41,15 @@ def _objective(path: Path) -> Objective:
 def test_dual_gradient_matches_central_differences(path: Path, K: list, monkeypatch) -> None:
     """d mu*/dK = <Z_(35), d(35)/dK> agrees with central differences of mu*(K) = gamma*(K)^2.
 
-    The solves are tightened (tol_gap 1e-10) so that the differences (h = 3e-3) are not
-    dominated by the solver's accuracy; the relative error is ||fd - grad|| / ||grad||.
+    The solves are tightened (tol_gap 1e-10) so that the differences are not
+    dominated by the solver's accuracy (h = 1e-3); the relative error is ||fd - grad|| / ||grad||.
     """
     monkeypatch.setattr(sdp, "IPM_OPTIONS", ipm.Options(tol_gap=1e-10, stall=10, max_iter=120))
     f = _objective(path)
     K0 = np.array(K)
     p0 = f(K0)
     assert p0.certified and p0.grad is not None
-    h = 3e-3
+    h = 1e-3
     fd = np.zeros_like(K0)
     for idx in np.ndindex(K0.shape):
         E = np.zeros_like(K0)
