@@ -43,8 +43,9 @@ class _Timer:
             self.total += time.perf_counter() - t
 
 
-def enclosure_share() -> dict[str, dict[str, float]]:
-    """Seconds of `analyse` (Theorem 1 alone, from the file) spent in the enclosures, per problem."""
+def enclosure_share(conservatism: bool = False) -> dict[str, dict[str, float]]:
+    """Seconds of `analyse` (from the file; Theorem 1 alone, or with the constant-delay lower bound
+    as `delaysyn analyse` runs by default) spent in the enclosures, per problem."""
     import delaysyn
     from delaysyn import decomposition, expr, problem, resolution
 
@@ -60,7 +61,7 @@ def enclosure_share() -> dict[str, dict[str, float]]:
         for tm in timers:
             tm.total = 0.0
         t = time.perf_counter()
-        res = delaysyn.analyse(delaysyn.load_problem(path), conservatism=False)
+        res = delaysyn.analyse(delaysyn.load_problem(path), conservatism=conservatism)
         total = time.perf_counter() - t
         spent = sum(tm.total for tm in timers)
         share = spent / total
@@ -106,6 +107,7 @@ def main() -> None:
         "lmi_sizes": res.sdp["lmi_sizes"],
         "machine": f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}",
         "enclosure_share": enclosure_share(),
+        "enclosure_share_default_analyse": enclosure_share(conservatism=True),
     }
     print(json.dumps(out, indent=2))
     dest = ROOT / "bench" / "results"

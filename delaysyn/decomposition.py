@@ -35,7 +35,7 @@ from numpy.polynomial.legendre import leg2poly
 from scipy.linalg import solve_triangular
 
 from delaysyn.blas import single_thread
-from delaysyn.enclosure import NEGLIGIBLE, Unbounded, residual_bound
+from delaysyn.enclosure import NEGLIGIBLE, Unbounded, polynomial_magnitude, residual_bound
 from delaysyn.errors import DelaysynError, NumericalError
 from delaysyn.expr import (
     Const,
@@ -412,6 +412,8 @@ def _entries(problem: Problem, segment: str) -> tuple[dict[str, tuple[tuple[Expr
 
 def _unbounded_near(g: Expr, a: float, b: float) -> float | None:
     """Where ``g`` is not provably bounded on [a, b] (by its enclosures), or None if it is."""
+    if polynomial_magnitude(g, max(abs(a), abs(b))) < 1e300:  # a polynomial, far from overflow
+        return None
     try:
         partition_of((g,), a, b, tight=False)
     except Unbounded as exc:

@@ -44,6 +44,8 @@ __all__ = [
     "enclose",
     "resolve",
     "ResidualBound",
+    "polynomial_degree",
+    "polynomial_magnitude",
     "residual_bound",
     "slope",
 ]
@@ -483,6 +485,21 @@ def polynomial_degree(e: Expr) -> int | None:
     return None
 
 
+def polynomial_magnitude(e: Expr, m: float) -> float:
+    """A bound of ``sup |e|`` for ``|tau| <= m`` when ``e`` is a polynomial (inf otherwise):
+    |c| for constants, m for tau, sums and products of the bounds, rounded up by a factor."""
+    if isinstance(e, Const):
+        return abs(e.value)
+    if isinstance(e, Var):
+        return m
+    if isinstance(e, Pow) and polynomial_degree(e) is not None:
+        return polynomial_magnitude(e.base, m) ** int(e.exponent.value) * (1 + 128 * _EPS)  # type: ignore[attr-defined]
+    if isinstance(e, Add | Mul):
+        parts = [polynomial_magnitude(p, m) for p in (e.terms if isinstance(e, Add) else e.factors)]
+        return (math.fsum(parts) if isinstance(e, Add) else math.prod(parts)) * (1 + 128 * _EPS)
+    return math.inf
+
+
 _SMOOTH_FUNCS = frozenset({"exp", "sin", "cos", "sinh", "cosh", "tanh", "atan"})
 
 
@@ -677,7 +694,8 @@ def resolve(
         loose = ~finite
         if math.isfinite(theta):
             loose |= (upper - lower) > theta * scale[:, None] + NEGLIGIBLE
-        split = (loose.any(axis=0) if funcs else np.zeros(edges.size - 1, dtype=bool)) | singular
+        coarse = loose.any(axis=0) if funcs else np.zeros(edges.size - 1, dtype=bool)
+        split = coarse | singular
         try:
             _check_points_defined(funcs, edges, finite, a, b)
         except Unbounded as exc:
@@ -697,7 +715,7 @@ def resolve(
                 f"varies too fast to be resolved near tau = {0.5 * (edges[k] + edges[k + 1]):.6g} "
                 f"(more than {max_panels} panels on [{a:.6g}, {b:.6g}])"
             )
-        edges, lower, upper, singular = _bisect(funcs, edges, lower, upper, singular, split, grade)
+        edges, lower, upper, singular = _bisect(funcs, edges, lower, upper, singular, split, coarse, grade)
 
 
 def _final(functions: Sequence[Expr], edges: np.ndarray) -> Partition:
@@ -717,13 +735,24 @@ def _bisect(
     upper: np.ndarray,
     singular: np.ndarray,
     split: np.ndarray,
+    coarse: np.ndarray,
     grade: bool,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Halve the ``split`` panels, enclosing the functions on the new panels only."""
+    """Halve the ``split`` panels, enclosing the functions on the new panels only.
+
+    A panel split only to grade toward a singular point (not ``coarse``) passes its
+    enclosures to its halves: they contain the halves' ranges (natural interval extensions
+    are inclusion-monotone), so the halves are tight and finite where it was, and only the
+    singularity test is redone. :func:`_final` encloses everything on the final panels.
+    """
     left, right = edges[:-1][split], edges[1:][split]
     mid = 0.5 * (left + right)
     c_lo, c_hi = np.concatenate([left, mid]), np.concatenate([mid, right])
-    n_lower, n_upper = _enclose_all(funcs, c_lo, c_hi)
+    fresh = np.concatenate([coarse[split], coarse[split]])
+    n_lower = np.concatenate([lower[:, split], lower[:, split]], axis=1)
+    n_upper = np.concatenate([upper[:, split], upper[:, split]], axis=1)
+    if fresh.any():
+        n_lower[:, fresh], n_upper[:, fresh] = _enclose_all(funcs, c_lo[fresh], c_hi[fresh])
     n_sing = _singular(funcs, c_lo, c_hi) if grade else np.zeros(c_lo.size, dtype=bool)
     keep = ~split
     starts = np.concatenate([edges[:-1][keep], c_lo])
@@ -765,6 +794,29 @@ def _panel_bounds(r: Expr, edges: np.ndarray) -> np.ndarray:
     return np.minimum(np.where(np.isfinite(mv), mv, _INF), natural)
 
 
+def _monomial_bound(r: Expr, m: float) -> float | None:
+    """sum |c_k| m^k for r = sum c_k tau^k (a polynomial in monomials), else None; rounded up."""
+    terms = r.terms if isinstance(r, Add) else (r,)
+    total = 0.0
+    for t in terms:
+        k, mono = (t.value, None) if isinstance(t, Const) else (1.0, t)
+        if isinstance(t, Mul) and isinstance(t.factors[0], Const) and len(t.factors) == 2:
+            k, mono = t.factors[0].value, t.factors[1]
+        if mono is None:
+            power = 0
+        elif isinstance(mono, Var):
+            power = 1
+        elif isinstance(mono, Pow) and isinstance(mono.base, Var) and isinstance(mono.exponent, Const):
+            x = mono.exponent.value
+            if not (float(x).is_integer() and 0 <= x <= 64):
+                return None
+            power = int(x)
+        else:
+            return None
+        total += abs(k) * m**power
+    return total * (1 + 256 * _EPS) + _TINY  # each term's rounding is below 70 ulps
+
+
 def _l2(bound: np.ndarray, edges: np.ndarray) -> float:
     """An upper bound of sqrt(sum bound_i^2 width_i), rounded up."""
     with np.errstate(over="ignore"):
@@ -795,8 +847,11 @@ def residual_bound(
     if min_width is None:
         min_width = 2.0**-40 * max(b - a, 1e-300) + 64 * _EPS * max(abs(a), abs(b))
     with np.errstate(all="ignore"):  # a residual that is rounding noise is bounded on one panel
-        lo, hi = enclose(r, a, b)
-        whole = np.atleast_1d(np.maximum(np.abs(lo), np.abs(hi)))
+        quick = _monomial_bound(r, max(abs(a), abs(b)))
+        if quick is None or quick > target:
+            lo, hi = enclose(r, a, b)
+            quick = float(np.max(np.maximum(np.abs(lo), np.abs(hi))))
+        whole = np.array([quick])
     if whole[0] <= target:
         return ResidualBound(_l2(whole, np.array([a, b])), float(whole[0]), np.array([a, b]))
     while True:

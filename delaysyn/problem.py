@@ -694,18 +694,17 @@ def check_kernels_finite(kernels: Mapping[str, Kernel], r1: float, r2: float) ->
     for kernel in kernels.values():
         for segment, interval, a, b in _kernel_segments(kernel, r1, r2):
             matrix = kernel.near if segment == "near" else kernel.far
-            for i, row in enumerate(matrix):
-                for j, entry in enumerate(row):
-                    if isinstance(entry, Const):
-                        continue
-                    try:
-                        partition_of((entry,), a, b, tight=False)
-                    except Unbounded as exc:
-                        raise DelaysynError(
-                            f"unbounded near tau = {exc.where:.12g} (a pole, log of 0, sqrt of a negative "
-                            f"number or an overflow; a kernel must be bounded on {interval})",
-                            field=kernel.field(segment, i, j),
-                        ) from None
+            entries = [(i, j, e) for i, row in enumerate(matrix) for j, e in enumerate(row)]
+            entries = [(i, j, e) for i, j, e in entries if not isinstance(e, Const)]
+            try:  # one enclosure pass for the whole matrix
+                partition_of(tuple(e for _, _, e in entries), a, b, tight=False)
+            except Unbounded as exc:
+                i, j, _ = entries[exc.index]
+                raise DelaysynError(
+                    f"unbounded near tau = {exc.where:.12g} (a pole, log of 0, sqrt of a negative "
+                    f"number or an overflow; a kernel must be bounded on {interval})",
+                    field=kernel.field(segment, i, j),
+                ) from None
 
 
 # ---------------------------------------------------------------------------
