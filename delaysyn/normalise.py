@@ -89,8 +89,8 @@ def gamma_scale(
     Returns
     -------
     GammaScale
-        ``value = gamma_hat / NORMALISED_GAMMA`` within [SCALE_MIN, SCALE_MAX], rounded down to a
-        power of two (so the normalised gamma is between 0.1 and 0.2 of it); 1 when there
+        ``value = gamma_hat / NORMALISED_GAMMA`` within [SCALE_MIN, SCALE_MAX], an estimate's rounded
+        down to a power of two (the normalised gamma is then 0.1 to 0.2); 1 when there
         is nothing to normalise or gamma_hat >= NORMALISED_GAMMA (``source`` then still says
         what was looked at).
     """
@@ -103,9 +103,9 @@ def gamma_scale(
     if not (math.isfinite(value) and value > 0):
         return GammaScale()
     scale = min(max(value / NORMALISED_GAMMA, SCALE_MIN), SCALE_MAX)
-    # a power of two: dividing by it is exact, and s is the same for nearby gains (so that
-    # gamma*(K) is one smooth function of K, as the direct synthesis's gradient assumes)
-    return GammaScale(min(2.0 ** math.floor(math.log2(scale)), SCALE_MAX), source)
+    if source == "estimate":  # a power of two, the same for nearby gains: gamma*(K) stays one
+        scale = 2.0 ** math.floor(math.log2(scale))  # smooth function of K (the direct synthesis)
+    return GammaScale(scale, source)
 
 
 def gain_estimate(problem: Problem, K: np.ndarray, r1: float, r2: float) -> float:
