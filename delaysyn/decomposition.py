@@ -434,7 +434,17 @@ def _bounded_all(functions: list[Expr], a: float, b: float) -> list[bool]:
 
 
 def _check_kernels_bounded(entries: Sequence[_Entry], segment: str, a: float, b: float) -> None:
-    """Prove every kernel entry bounded on [a, b] by its enclosures."""
+    """Prove every kernel entry bounded on [a, b] by its enclosures (one pass per kernel, as the
+    loader's check: for the file's own delays the result is cached)."""
+    by_kernel: dict[str, list[_Entry]] = {}
+    for en in entries:
+        if not isinstance(en.expr, Const):
+            by_kernel.setdefault(en.kernel.name, []).append(en)
+    for group in by_kernel.values():
+        _check_group_bounded(group, segment, a, b)
+
+
+def _check_group_bounded(entries: Sequence[_Entry], segment: str, a: float, b: float) -> None:
     try:
         partition_of(tuple(en.expr for en in entries), a, b, tight=False)
     except Unbounded as exc:

@@ -676,8 +676,8 @@ def resolve(
     a, b = float(a), float(b)
     if min_width is None:
         min_width = 2.0**-40 * max(b - a, 1e-300) + 64 * _EPS * max(abs(a), abs(b))
-    edges = np.linspace(a, b, initial + 1)
     everything = list(functions)
+    edges = np.unique(np.concatenate([np.linspace(a, b, initial + 1), _switch_points(everything, a, b)]))
     # polynomials of degree <= 15 need no panels of their own: the 16-point rule integrates the
     # products of two of them exactly (and their expanded enclosures overestimate badly); they
     # are enclosed once, on the final panels
@@ -685,8 +685,9 @@ def resolve(
     active = [k for k, d in enumerate(degrees) if d is None or d > 15]
     funcs = [everything[k] for k in active]
     grade = math.isfinite(theta) and bool(funcs)  # grade the panels toward kinks, jumps, singular slopes
-    lower, upper = _enclose_all(funcs, edges[:-1], edges[1:])
-    singular = _singular(funcs, edges[:-1], edges[1:]) if grade else np.zeros(edges.size - 1, dtype=bool)
+    inner = _interior(edges[:-1], edges[1:])
+    lower, upper = _enclose_all(funcs, *inner)
+    singular = _singular(funcs, *inner) if grade else np.zeros(edges.size - 1, dtype=bool)
     while True:
         finite = np.isfinite(lower) & np.isfinite(upper)
         mag = np.where(finite, np.maximum(np.abs(lower), np.abs(upper)), 0.0)
@@ -724,8 +725,53 @@ def _final(functions: Sequence[Expr], edges: np.ndarray) -> Partition:
     finite = np.isfinite(lower) & np.isfinite(upper)
     if not finite.all():
         g, k = (int(v[0]) for v in np.nonzero(~finite))
-        raise Unbounded(g, _shortest(edges[k], edges[k + 1]))
+        ends = [e for e in (edges[k], edges[k + 1]) if _point_bad(functions[g], np.array([e]))[0]]
+        raise Unbounded(g, float(ends[0]) if ends else _shortest(edges[k], edges[k + 1]))
     return Partition(edges, lower, upper)
+
+
+def _interior(lo: np.ndarray, hi: np.ndarray) -> Interval:
+    """The panels without a sliver of 64 ulps at each end, for the resolution's tests only.
+
+    Quadrature nodes are interior, so a jump exactly at (within rounding of) a panel's end is
+    not a feature of that panel; boundedness is proven on the closed panels (:func:`_final`).
+    """
+    delta = np.minimum(64 * _EPS * np.maximum(np.abs(lo), np.abs(hi)) + _TINY, 0.25 * (hi - lo))
+    return lo + delta, hi - delta
+
+
+def _switch_points(functions: Sequence[Expr], a: float, b: float) -> np.ndarray:
+    """Where the linear argument of a comparison or of ``abs`` vanishes inside (a, b): a jump or a
+    kink, made a breakpoint at once."""
+    roots: set[float] = set()
+
+    def visit(e: Expr) -> None:
+        arg = e.left if isinstance(e, Cmp) else e.arg if isinstance(e, Func) and e.name == "abs" else None
+        if arg is not None and polynomial_degree(arg) == 1:
+            c0 = float(_enclose(arg, (np.zeros(1), np.zeros(1)), "tau", {})[0][0])
+            c1 = float(_enclose(arg, (np.ones(1), np.ones(1)), "tau", {})[0][0]) - c0
+            if c1 != 0.0 and a < -c0 / c1 < b:
+                roots.add(-c0 / c1)
+        for child in _parts(e):
+            visit(child)
+
+    for g in functions:
+        visit(g)
+    return np.array(sorted(roots), dtype=float)
+
+
+def _parts(e: Expr) -> tuple[Expr, ...]:
+    if isinstance(e, Add):
+        return e.terms
+    if isinstance(e, Mul):
+        return e.factors
+    if isinstance(e, Pow):
+        return (e.base, e.exponent)
+    if isinstance(e, Func):
+        return (e.arg,)
+    if isinstance(e, Cmp):
+        return (e.left, e.right)
+    return ()
 
 
 def _bisect(
@@ -752,8 +798,8 @@ def _bisect(
     n_lower = np.concatenate([lower[:, split], lower[:, split]], axis=1)
     n_upper = np.concatenate([upper[:, split], upper[:, split]], axis=1)
     if fresh.any():
-        n_lower[:, fresh], n_upper[:, fresh] = _enclose_all(funcs, c_lo[fresh], c_hi[fresh])
-    n_sing = _singular(funcs, c_lo, c_hi) if grade else np.zeros(c_lo.size, dtype=bool)
+        n_lower[:, fresh], n_upper[:, fresh] = _enclose_all(funcs, *_interior(c_lo[fresh], c_hi[fresh]))
+    n_sing = _singular(funcs, *_interior(c_lo, c_hi)) if grade else np.zeros(c_lo.size, dtype=bool)
     keep = ~split
     starts = np.concatenate([edges[:-1][keep], c_lo])
     order = np.argsort(starts, kind="stable")
@@ -795,7 +841,8 @@ def _panel_bounds(r: Expr, edges: np.ndarray) -> np.ndarray:
 
 
 def _monomial_bound(r: Expr, m: float) -> float | None:
-    """sum |c_k| m^k for r = sum c_k tau^k (a polynomial in monomials), else None; rounded up."""
+    """sum |c_k| m^k for r = sum c_k tau^k (monomials, and indicators counted as 1), else None;
+    rounded up."""
     terms = r.terms if isinstance(r, Add) else (r,)
     total = 0.0
     for t in terms:
@@ -803,6 +850,8 @@ def _monomial_bound(r: Expr, m: float) -> float | None:
         if isinstance(t, Mul) and isinstance(t.factors[0], Const) and len(t.factors) == 2:
             k, mono = t.factors[0].value, t.factors[1]
         if mono is None:
+            power = 0
+        elif isinstance(mono, Cmp):  # an indicator: at most 1
             power = 0
         elif isinstance(mono, Var):
             power = 1

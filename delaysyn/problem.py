@@ -674,14 +674,16 @@ def _matrix_of(item: Matrix | Kernel) -> Matrix | tuple:
 
 
 def _kernel_segments(kernel: Kernel, r1: float, r2: float) -> list[tuple[str, str, float, float]]:
-    """(segment, interval text, a, b) for each non-empty segment the kernel's matrices cover."""
-    if not kernel.split:
-        return [("near", "[-r2, 0]", -r2, 0.0)]
+    """(segment, interval text, a, b) for each non-empty segment the kernel's matrices cover.
+
+    An unsplit kernel is checked on the same two segments as a split one (the decomposition's
+    own check of them is then a cached result), and named by its whole interval [-r2, 0].
+    """
     out = []
     if r1 > 0:
-        out.append(("near", "[-r1, 0]", -r1, 0.0))
+        out.append(("near", "[-r1, 0]" if kernel.split else "[-r2, 0]", -r1, 0.0))
     if r2 > r1:
-        out.append(("far", "[-r2, -r1]", -r2, -r1))
+        out.append(("far", "[-r2, -r1]" if kernel.split else "[-r2, 0]", -r2, -r1))
     return out
 
 
