@@ -49,24 +49,29 @@ def enclosure_share(conservatism: bool = False) -> dict[str, dict[str, float]]:
     import delaysyn
     from delaysyn import decomposition, expr, problem, resolution
 
-    timers = [_Timer(resolution.partition_of), _Timer(decomposition._Fit.certify)]
+    partition_of, certify = resolution.partition_of, decomposition._Fit.certify
+    timers = [_Timer(partition_of), _Timer(certify)]
     decomposition.partition_of = problem.partition_of = resolution.partition_of = timers[0]
     decomposition._Fit.certify = lambda self, *a: timers[1](self, *a)  # the reconstruction bounds
     out = {}
     paths = sorted((ROOT / "problems").glob("*.yaml"))
-    delaysyn.analyse(delaysyn.load_problem(paths[0]), conservatism=False)  # warm-up
-    for path in paths:
-        timers[0].fn.cache_clear()
-        expr._expanded.cache_clear()
-        for tm in timers:
-            tm.total = 0.0
-        t = time.perf_counter()
-        res = delaysyn.analyse(delaysyn.load_problem(path), conservatism=conservatism)
-        total = time.perf_counter() - t
-        spent = sum(tm.total for tm in timers)
-        share = spent / total
-        out[path.stem] = {"status": res.status, "analyse_s": total, "enclosures_s": spent, "share": share}
-        print(f"{path.stem:32s} analyse {total:7.3f} s  enclosures {spent:6.3f} s  share {share:6.1%}")
+    try:
+        delaysyn.analyse(delaysyn.load_problem(paths[0]), conservatism=False)  # warm-up
+        for path in paths:
+            partition_of.cache_clear()
+            expr._expanded.cache_clear()
+            for tm in timers:
+                tm.total = 0.0
+            t = time.perf_counter()
+            res = delaysyn.analyse(delaysyn.load_problem(path), conservatism=conservatism)
+            total = time.perf_counter() - t
+            spent = sum(tm.total for tm in timers)
+            share = spent / total
+            out[path.stem] = {"status": res.status, "analyse_s": total, "enclosures_s": spent, "share": share}
+            print(f"{path.stem:32s} analyse {total:7.3f} s  enclosures {spent:6.3f} s  share {share:6.1%}")
+    finally:
+        decomposition.partition_of = problem.partition_of = resolution.partition_of = partition_of
+        decomposition._Fit.certify = certify
     return out
 
 
