@@ -1,4 +1,4 @@
-# A constant-kernel system from the PIETOOLS example library (issue 9):
+# A constant-kernel system from the PIETOOLS example library:
 #   x'(t) = A1 x(t) + int_{-r}^0 A2 x(t + tau) dtau + D1 w(t),  z = C1 x.
 # Exponentially stable for every constant delay in (0.2000, 2.0413); the H-infinity
 # norm at r = 1 is 1.25082. With the paper's automatic basis (f = [1]) Theorem 1 is

@@ -1,4 +1,4 @@
-"""Fuzzing the front door: YAML text -> Problem -> Decomposition (issue 8).
+"""Fuzzing the front door: YAML text -> Problem -> Decomposition.
 
 The only acceptable outcomes are a valid Problem (and its decomposition) or the
 project's own DelaysynError with a file/field message: no other exception, no

@@ -1,4 +1,4 @@
-"""Issue 8: hostile input, numerical edge cases, solver faults, output that stays valid JSON."""
+"""Hostile input, numerical edge cases, solver faults, output that stays valid JSON."""
 
 from __future__ import annotations
 

@@ -2,7 +2,7 @@
 
 The paper used SDPT3; the required agreement is 2e-4 relative.  The lower bounds
 are the constant-delay H-infinity norms at r = r2 (a constant delay is one of the
-admissible r(t)), computed independently (issue 3): a certified gamma below them
+admissible r(t)), computed independently: a certified gamma below them
 would be an unsound certificate.
 """
 

@@ -1,4 +1,4 @@
-"""Issue 9: Legendre enrichment of f, automatic refinement, monotonicity, soundness at every degree."""
+"""Legendre enrichment of f, automatic refinement, monotonicity, soundness at every degree."""
 
 from __future__ import annotations
 

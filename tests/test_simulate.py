@@ -1,4 +1,4 @@
-"""Issue 6: the time-domain simulation (`delaysyn simulate`) and the plots.
+"""The time-domain simulation (`delaysyn simulate`) and the plots.
 
 Acceptance: Example 4.2 with the paper's data (Section 4.2) decays (|x(10)| < 1e-2),
 agrees with itself within 1e-4 between h = 1e-3 and h = 5e-4, and agrees with the

@@ -1,4 +1,4 @@
-"""Issue 7: the solver layer (delaysyn.ipm, the direct affine build, the AUTO chain and its fallback).
+"""The solver layer (delaysyn.ipm, the direct affine build, the AUTO chain and its fallback).
 
 The reference gammas are the SDPA-GMP solutions of bench/results/reference_gmp.json (an
 independent multiple-precision solver on the same conditions; `make reference`).

@@ -1,4 +1,4 @@
-"""Issue 6: constant-delay spectrum and H-infinity norm, the stability interval, `delaysyn verify`.
+"""Constant-delay spectrum and H-infinity norm, the stability interval, `delaysyn verify`.
 
 Acceptance: Example 4.1 (K = 0) is stable for constant r in [0.6083, 1.6448] (the
 paper: [0.61, 1.64]), its H-inf norm is 0.5227 at r = 1.25 and 5.572 at r = 1.59,

@@ -1,4 +1,4 @@
-"""Independent checks of a gain: the constant-delay spectrum and H-infinity norm (issue 6).
+"""Independent checks of a gain: the constant-delay spectrum and H-infinity norm.
 
 A constant delay ``r`` in ``[r1, r2]`` is one admissible ``r(.)`` of (1), so a
 Theorem 1 certificate on ``[r1, r2]`` must agree with what frequency-domain
