@@ -35,7 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from delaysyn.errors import DelaysynError
-from delaysyn.expr import Add, Cmp, Const, Expr, Func, Mul, Pow, Var
+from delaysyn.expr import Add, Cmp, Const, Expr, Func, Mul, Pow, Var, evaluate
 
 __all__ = [
     "LIBM_ULPS",
@@ -452,9 +452,11 @@ def _slope(e: Expr, x: Interval, memo: dict, strict: bool = False, values: dict 
         inner = _add(_mul(d(e.exponent), _log(b)), _mul(_mul(val(e.exponent), d(e.base)), _recip(b)))
         out = _mul(inner, val(e))
     elif isinstance(e, Func):
-        out = _mul(_dfunc(e.name, val(e.arg), strict), d(e.arg))
-    elif isinstance(e, Cmp):
-        v = val(e)
+        # a kink of abs counts only strictly inside the panel (as an indicator's jump)
+        arg = _enclose(e.arg, _interior(*x), "tau", {}) if strict and e.name == "abs" else val(e.arg)
+        out = _mul(_dfunc(e.name, arg, strict), d(e.arg))
+    elif isinstance(e, Cmp):  # a jump strictly inside the panel (a quadrature node never sits at an end)
+        v = _enclose(e, _interior(*x), "tau", {})
         jump = v[0] != v[1]
         out = (np.where(jump, -_INF, 0.0), np.where(jump, _INF, 0.0))
     else:
@@ -685,9 +687,8 @@ def resolve(
     active = [k for k, d in enumerate(degrees) if d is None or d > 15]
     funcs = [everything[k] for k in active]
     grade = math.isfinite(theta) and bool(funcs)  # grade the panels toward kinks, jumps, singular slopes
-    inner = _interior(edges[:-1], edges[1:])
-    lower, upper = _enclose_all(funcs, *inner)
-    singular = _singular(funcs, *inner) if grade else np.zeros(edges.size - 1, dtype=bool)
+    lower, upper = _enclose_all(funcs, *_interior(edges[:-1], edges[1:]))
+    singular = _singular(funcs, edges[:-1], edges[1:]) if grade else np.zeros(edges.size - 1, dtype=bool)
     while True:
         finite = np.isfinite(lower) & np.isfinite(upper)
         mag = np.where(finite, np.maximum(np.abs(lower), np.abs(upper)), 0.0)
@@ -731,10 +732,12 @@ def _final(functions: Sequence[Expr], edges: np.ndarray) -> Partition:
 
 
 def _interior(lo: np.ndarray, hi: np.ndarray) -> Interval:
-    """The panels without a sliver of 64 ulps at each end, for the resolution's tests only.
+    """The panels without a sliver of 64 ulps at each end, for the resolution's tightness test and
+    an indicator's jump only.
 
     Quadrature nodes are interior, so a jump exactly at (within rounding of) a panel's end is
-    not a feature of that panel; boundedness is proven on the closed panels (:func:`_final`).
+    not a feature of that panel; boundedness is proven on the closed panels (:func:`_final`), and
+    a singular slope at an end is graded toward on the closed panels.
     """
     delta = np.minimum(64 * _EPS * np.maximum(np.abs(lo), np.abs(hi)) + _TINY, 0.25 * (hi - lo))
     return lo + delta, hi - delta
@@ -748,8 +751,8 @@ def _switch_points(functions: Sequence[Expr], a: float, b: float) -> np.ndarray:
     def visit(e: Expr) -> None:
         arg = e.left if isinstance(e, Cmp) else e.arg if isinstance(e, Func) and e.name == "abs" else None
         if arg is not None and polynomial_degree(arg) == 1:
-            c0 = float(_enclose(arg, (np.zeros(1), np.zeros(1)), "tau", {})[0][0])
-            c1 = float(_enclose(arg, (np.ones(1), np.ones(1)), "tau", {})[0][0]) - c0
+            c0 = float(evaluate(arg, 0.0))
+            c1 = float(evaluate(arg, 1.0)) - c0
             if c1 != 0.0 and a < -c0 / c1 < b:
                 roots.add(-c0 / c1)
         for child in _parts(e):
@@ -799,7 +802,7 @@ def _bisect(
     n_upper = np.concatenate([upper[:, split], upper[:, split]], axis=1)
     if fresh.any():
         n_lower[:, fresh], n_upper[:, fresh] = _enclose_all(funcs, *_interior(c_lo[fresh], c_hi[fresh]))
-    n_sing = _singular(funcs, *_interior(c_lo, c_hi)) if grade else np.zeros(c_lo.size, dtype=bool)
+    n_sing = _singular(funcs, c_lo, c_hi) if grade else np.zeros(c_lo.size, dtype=bool)
     keep = ~split
     starts = np.concatenate([edges[:-1][keep], c_lo])
     order = np.argsort(starts, kind="stable")

@@ -240,3 +240,13 @@ def test_residual_bound_of_a_jump_weighs_only_its_width() -> None:
     r = parse("(tau > -0.5) - (tau >= -0.5)", allow_comparisons=True)  # 0 but at tau = -0.5
     bound = residual_bound(r, np.array([-1.0, 0.0]), 1e-9)
     assert bound.l2 <= 1e-5 and bound.edges.size < 200
+
+
+def test_panels_are_graded_toward_a_singular_end_and_split_at_a_kink() -> None:
+    part = resolve([parse("sqrt(-tau)")], -1.0, 0.0)
+    assert np.diff(part.edges)[-1] < 1e-9  # graded geometrically toward tau = 0
+    assert part.edges.size < 100
+    part = resolve([parse("abs(tau + 0.7)")], -1.0, 0.0)
+    assert np.min(np.abs(part.edges + 0.7)) < 1e-15 and part.edges.size < 10  # a breakpoint, no grading
+    part = resolve([parse("(tau > -0.3)*exp(tau)", allow_comparisons=True)], -1.0, 0.0)
+    assert np.min(np.abs(part.edges + 0.3)) < 1e-15 and part.edges.size < 20
