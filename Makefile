@@ -14,7 +14,7 @@ test:
 	$(BIN)/python -m pytest -q
 
 lint:
-	$(BIN)/ruff check delaysyn tests bench
+	$(BIN)/ruff check delaysyn tests bench examples
 
 bench:
 	$(BIN)/python bench/analyse.py

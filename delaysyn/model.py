@@ -102,6 +102,13 @@ class Problem:
     sweep: dict[str, Any] = field(default_factory=dict)
     file: str | None = None
 
+    @classmethod
+    def from_matrices(cls, name: str = "problem", **kwargs: Any) -> Problem:
+        """See :func:`delaysyn.problem.problem_from_matrices`."""
+        from delaysyn.problem import problem_from_matrices
+
+        return problem_from_matrices(name, **kwargs)
+
 
 @dataclass(frozen=True)
 class Segment:

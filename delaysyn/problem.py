@@ -147,6 +147,47 @@ def load_problem_text(text: str, file: str = "<string>") -> Problem:
         raise err.with_context(file=file) from None
 
 
+def problem_from_matrices(
+    name: str = "problem",
+    *,
+    r1: float,
+    r2: float,
+    supply: str | Mapping[str, Any] = "l2_gain",
+    K: Any = None,
+    **matrices: Any,
+) -> Problem:
+    """A :class:`Problem` from matrices given in Python: numpy arrays, nested lists, numbers, and
+    formula strings in ``tau`` for the kernels (e.g. ``A2=[["0.5*exp(tau)", 0], [0, -1]]``), or
+    ``{near: ..., far: ...}`` for a split kernel.
+
+    Parameters
+    ----------
+    name
+        The problem's name (used in results and file names).
+    r1, r2
+        The delay bounds, ``0 <= r1 <= r2``, ``r2 > 0``.
+    supply
+        ``"l2_gain"`` (default), ``"passivity"``, or a mapping as in a problem file (32).
+    K
+        An optional gain (p x n).
+    **matrices
+        ``A1`` (required), ``A2, B1, B2, C1, C2, B4, B5, D1, D2`` as in system (1).
+
+    Examples
+    --------
+    >>> import numpy as np, delaysyn
+    >>> pb = delaysyn.Problem.from_matrices(A1=np.array([[-2.0]]), A2=[["0.5*exp(tau)"]],
+    ...                                     D1=[[1]], C1=[[1]], r1=0.2, r2=0.6)
+    >>> pb.n, pb.r2
+    (1, 0.6)
+    """
+    data: dict[str, Any] = {"name": name, "delay": {"r1": r1, "r2": r2}, "system": dict(matrices)}
+    data["supply"] = {"type": supply} if isinstance(supply, str) else dict(supply)
+    if K is not None:
+        data["controller"] = {"K": K}
+    return build_problem(data, file=f"<{name}>")
+
+
 def build_problem(data: Any, file: str = "<string>") -> Problem:
     """Validate already-parsed YAML data (plain dicts, lists, numbers, strings).
 
@@ -363,7 +404,9 @@ def _plain_mapping(value: Any, field: str) -> dict[str, Any]:
 
 
 def _number(value: Any, field: str) -> float:
-    """A finite float from a YAML number (or a numeric string such as ``1e-6``)."""
+    """A finite float from a YAML number (or a numeric string such as ``1e-6``, or a numpy scalar)."""
+    if isinstance(value, np.integer | np.floating):
+        value = value.item()
     if isinstance(value, bool) or not isinstance(value, int | float | str):
         raise DelaysynError(f"expected a number, got {_describe(value)}", field=field)
     if isinstance(value, str):
@@ -461,7 +504,9 @@ def parse_delay(value: Any) -> tuple[float, float]:
 
 
 def _rows(value: Any, field: str) -> list[list[Any]]:
-    """Check the shape of a nested-list matrix (a plain scalar is a 1 x 1 matrix)."""
+    """Check the shape of a nested-list matrix (a plain scalar is a 1 x 1 matrix; numpy arrays too)."""
+    if isinstance(value, np.ndarray):
+        value = value.tolist() if value.ndim else value.item()
     if not isinstance(value, list):
         if isinstance(value, Mapping):
             raise DelaysynError("expected a matrix (a list of rows), got a mapping", field=field)

@@ -69,6 +69,27 @@ class AnalysisResult:
     def certified(self) -> bool:
         return self.status == "certified"
 
+    def __repr__(self) -> str:
+        gamma = "None" if self.gamma is None else f"{self.gamma:.6g}"
+        return (
+            f"AnalysisResult(problem={self.problem!r}, status={self.status!r}, gamma={gamma}, "
+            f"delay=[{self.r1:g}, {self.r2:g}])"
+        )
+
+    def summary(self) -> str:
+        """A few lines for a person: the verdict, gamma and its lower bound, the SDP, the solver."""
+        lines = [f"{self.problem}: Theorem 1 on [{self.r1:g}, {self.r2:g}] ({self.case}): {self.status}"]
+        if self.gamma is not None:
+            lines.append(f"  gamma = {self.gamma:.6g} (certified L2 gain)")
+        if self.conservatism and self.conservatism.get("gamma_lower") is not None:
+            c = self.conservatism
+            ratio = c.get("ratio") or 0.0
+            lines.append(f"  constant-delay lower bound {c['gamma_lower']:.6g}, ratio {ratio:.4g}")
+        lines.append(f"  SDP: {self.sdp.get('n_vars')} unknowns; solver {self.solver.get('name')}")
+        if self.farkas:
+            lines.append(f"  Farkas certificate verified: {self.farkas.get('verified')}")
+        return "\n".join(lines)
+
     def to_dict(self) -> dict[str, Any]:
         """The JSON view (without the decision matrices; see :meth:`save_certificate`)."""
         extra: dict[str, Any] = {}

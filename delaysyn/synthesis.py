@@ -94,6 +94,11 @@ class SynthesisResult:
     def certified(self) -> bool:
         return self.status == "certified"
 
+    def __repr__(self) -> str:
+        gamma = "None" if self.gamma is None else f"{self.gamma:.6g}"
+        K = None if self.K is None else np.round(np.asarray(self.K, float), 6).tolist()
+        return f"SynthesisResult(problem={self.problem!r}, status={self.status!r}, gamma={gamma}, K={K})"
+
     @property
     def gammas(self) -> list[float]:
         """The certified gammas of the winning run: its start, then every accepted step."""
