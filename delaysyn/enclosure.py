@@ -35,7 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from delaysyn.errors import DelaysynError
-from delaysyn.expr import Add, Cmp, Const, Expr, Func, Mul, Pow, Var, evaluate
+from delaysyn.expr import Add, Cmp, Const, Expr, Func, Mul, Pow, Var, children, evaluate
 
 __all__ = [
     "LIBM_ULPS",
@@ -755,26 +755,12 @@ def _switch_points(functions: Sequence[Expr], a: float, b: float) -> np.ndarray:
             c1 = float(evaluate(arg, 1.0)) - c0
             if c1 != 0.0 and a < -c0 / c1 < b:
                 roots.add(-c0 / c1)
-        for child in _parts(e):
+        for child in children(e):
             visit(child)
 
     for g in functions:
         visit(g)
     return np.array(sorted(roots), dtype=float)
-
-
-def _parts(e: Expr) -> tuple[Expr, ...]:
-    if isinstance(e, Add):
-        return e.terms
-    if isinstance(e, Mul):
-        return e.factors
-    if isinstance(e, Pow):
-        return (e.base, e.exponent)
-    if isinstance(e, Func):
-        return (e.arg,)
-    if isinstance(e, Cmp):
-        return (e.left, e.right)
-    return ()
 
 
 def _bisect(

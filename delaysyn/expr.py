@@ -1032,10 +1032,11 @@ def free_variables(e: Expr) -> frozenset[str]:
         return frozenset((e.name,))
     if isinstance(e, Const):
         return frozenset()
-    return frozenset().union(*(free_variables(c) for c in _children(e)))
+    return frozenset().union(*(free_variables(c) for c in children(e)))
 
 
-def _children(e: Expr) -> tuple[Expr, ...]:
+def children(e: Expr) -> tuple[Expr, ...]:
+    """The operands of a node (empty for a constant or a variable)."""
     if isinstance(e, Add):
         return e.terms
     if isinstance(e, Mul):
@@ -1060,7 +1061,7 @@ def is_differentiable(e: Expr, var: str = "tau") -> bool:
         return False
     if isinstance(e, Cmp) and not is_constant(e, var):
         return False
-    return all(is_differentiable(c, var) for c in _children(e))
+    return all(is_differentiable(c, var) for c in children(e))
 
 
 def diff(e: Expr, var: str = "tau") -> Expr:
