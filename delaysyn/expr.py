@@ -61,6 +61,7 @@ __all__ = [
     "expand",
     "is_constant",
     "free_variables",
+    "children",
     "add",
     "mul",
     "power",
