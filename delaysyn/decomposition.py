@@ -71,9 +71,6 @@ DEPENDENCE_TOL = 1e-10
 #: Relative error allowed when a function is rebuilt from fhat: max-norm on the grid (the
 #: screening test), rigorous L2 norm over sup * sqrt(length) on the segment (the final word).
 RECONSTRUCTION_TOL = 1e-8
-#: Smallest eigenvalue allowed for a unit-diagonal Gram matrix, in units of its size times eps.
-#: (Example 4.1's own basis (74) on the far segment [-1.25, -0.98] has a smallest eigenvalue 1.2e-14.)
-_PD_TOL = float(np.finfo(float).eps)
 #: Shortest segment, relative to max(1, |a|, |b|).
 _MIN_RELATIVE_LENGTH = 1e-8
 #: Largest cancellation (sum of |terms| over |value|) for which the exact atom coefficients are used.
@@ -486,23 +483,6 @@ def _unique(items: Iterable[Expr]) -> list[Expr]:
     return out
 
 
-def _positive_definite(X: np.ndarray) -> bool:
-    """Whether X > 0 to working precision (unit-diagonal scaling, eigenvalue threshold)."""
-    if X.size == 0:
-        return True
-    d = np.diag(X)
-    if not np.all(d > 0):
-        return False
-    s = 1.0 / np.sqrt(d)
-    Xs = X * np.outer(s, s)
-    Xs = 0.5 * (Xs + Xs.T)
-    try:
-        np.linalg.cholesky(Xs)
-    except np.linalg.LinAlgError:
-        return False
-    return float(np.linalg.eigvalsh(Xs)[0]) > _PD_TOL * X.shape[0]
-
-
 # ---------------------------------------------------------------------------
 # One segment
 # ---------------------------------------------------------------------------
@@ -660,7 +640,6 @@ class _Fit:
             )
         if bound.l2 > NEGLIGIBLE:
             self.worst = max(self.worst, bound.l2 / (scale * root))
-
 
     def residual(self, g: Expr, coef: np.ndarray) -> Expr:
         """``g - coef @ fhat`` expanded into atoms, so that like atoms cancel (polynomials down to
