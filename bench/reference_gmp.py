@@ -31,12 +31,12 @@ EPSILON = 1e-9  # SDPA's epsilonStar / epsilonDash
 def theorem1_data(path: Path, r1: float, r2: float, K, margin: float):
     """(c, A, b, block sizes, index of mu) of Theorem 1 in SDPAP's form ``A x - b in S+``."""
     import delaysyn
-    from delaysyn.analysis import check_gain
     from delaysyn.decomposition import decompose
     from delaysyn.lmi import affine
     from delaysyn.lmi import theorem1 as th1
     from delaysyn.lmi.closed_loop import closed_loop
     from delaysyn.lmi.supply import supply_matrices
+    from delaysyn.model import check_gain
 
     pb = delaysyn.load_problem(path)
     cl = closed_loop(pb, decompose(pb, r1, r2))

@@ -13,29 +13,8 @@ from typing import Any
 import numpy as np
 
 from delaysyn.errors import DelaysynError
-from delaysyn.model import Decomposition, Problem
+from delaysyn.model import Decomposition, Problem, check_gain
 from delaysyn.results import AnalysisResult
-
-
-def check_gain(problem: Problem, K: Any) -> np.ndarray:
-    """The gain K as a finite (p x n) array; None means the problem's own ``controller.K``.
-
-    A 0 x n gain (no input) may arrive as ``[]`` from JSON; it is accepted as such.
-    """
-    if K is None:
-        return np.asarray(problem.K, dtype=float)
-    K = np.atleast_2d(np.asarray(K, dtype=float))
-    if K.size == 0 and problem.p == 0:
-        K = np.zeros((0, problem.n))
-    if K.shape != (problem.p, problem.n):
-        raise DelaysynError(
-            f"has shape {K.shape[0]} x {K.shape[1]}, expected {problem.p} x {problem.n} (p x n)",
-            file=problem.file,
-            field="controller.K",
-        )
-    if not np.all(np.isfinite(K)):
-        raise DelaysynError("has entries that are not finite", file=problem.file, field="controller.K")
-    return K
 
 
 def analyse(
@@ -94,6 +73,7 @@ def analyse(
     """
     from delaysyn import certificate, ipm, sdp  # noqa: F401  (ipm: imported before the timing starts)
     from delaysyn.checks import POSITIVE, check_number
+    from delaysyn.conservatism import conservatism_report
     from delaysyn.decomposition import decompose
     from delaysyn.lmi import affine
     from delaysyn.lmi import theorem1 as th1
@@ -237,7 +217,7 @@ def analyse(
 
     has_kernels = all(k in problem.kernels for k in KERNEL_NAMES)  # (not for hand-built decompositions)
     if conservatism and has_kernels and gamma_out is not None and gamma_out > 0:
-        report = _conservatism(problem, r1, r2, K, gamma_out)
+        report = conservatism_report(problem, r1, r2, K, gamma_out)
 
     return AnalysisResult(
         problem=problem.name,
@@ -323,24 +303,3 @@ def _hint(problem: Problem, r1: float, r2: float) -> str:
     if not hints:
         hints.append("try --solver with another installed SDP solver, or a larger --margin")
     return "; ".join(hints)
-
-
-#: Constant delays on [r1, r2] for the conservatism report (the H-inf maximum is usually at r2).
-CONSERVATISM_POINTS = 11
-
-
-def _conservatism(problem: Problem, r1: float, r2: float, K: np.ndarray, gamma: float) -> dict[str, Any]:
-    """gamma_lower = max_r ||G_r||_inf over constant delays r in [r1, r2], and gamma / gamma_lower."""
-    from delaysyn.verify import verify
-
-    t = time.perf_counter()
-    rep = verify(problem, r1, r2, K, gamma=gamma, points=CONSERVATISM_POINTS, interval=False)
-    lower, r_at = rep.max_hinf
-    return {
-        "gamma_lower": lower,
-        "at_r": r_at,
-        "ratio": gamma / lower if lower > 0 else None,
-        "verdict": rep.verdict,
-        "points": CONSERVATISM_POINTS,
-        "time_s": time.perf_counter() - t,
-    }

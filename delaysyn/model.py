@@ -13,6 +13,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from delaysyn.errors import DelaysynError
+
 if TYPE_CHECKING:  # pragma: no cover
     from delaysyn.expr import Expr
 
@@ -20,7 +22,6 @@ if TYPE_CHECKING:  # pragma: no cover
 #: (rows, cols) sizes they must have in terms of (n, p, q, m).
 KERNEL_NAMES = ("A2", "B2", "C2", "B5")
 #: The six constant matrices of system (1).
-CONSTANT_NAMES = ("A1", "B1", "C1", "B4", "D1", "D2")
 
 ExprMatrix = tuple[tuple["Expr", ...], ...]
 
@@ -177,3 +178,24 @@ class Decomposition:
     m: int
     near: Segment | None
     far: Segment | None
+
+
+def check_gain(problem: Problem, K: Any) -> np.ndarray:
+    """The gain K as a finite (p x n) array; None means the problem's own ``controller.K``.
+
+    A 0 x n gain (no input) may arrive as ``[]`` from JSON; it is accepted as such.
+    """
+    if K is None:
+        return np.asarray(problem.K, dtype=float)
+    K = np.atleast_2d(np.asarray(K, dtype=float))
+    if K.size == 0 and problem.p == 0:
+        K = np.zeros((0, problem.n))
+    if K.shape != (problem.p, problem.n):
+        raise DelaysynError(
+            f"has shape {K.shape[0]} x {K.shape[1]}, expected {problem.p} x {problem.n} (p x n)",
+            file=problem.file,
+            field="controller.K",
+        )
+    if not np.all(np.isfinite(K)):
+        raise DelaysynError("has entries that are not finite", file=problem.file, field="controller.K")
+    return K

@@ -200,7 +200,7 @@ def tv_bound(
     -------
     BoundResult
     """
-    from delaysyn.analysis import check_gain
+    from delaysyn.model import check_gain
 
     t0 = time.perf_counter()
     r1 = problem.r1 if r1 is None else float(r1)

@@ -225,7 +225,7 @@ def verify(
     r2 = problem.r2 if r2 is None else float(r2)
     if not (0 <= r1 <= r2 and r2 > 0 and math.isfinite(r2)):
         raise DelaysynError(f"need 0 <= r1 <= r2 and r2 > 0, got r1 = {r1}, r2 = {r2}", field="delay")
-    from delaysyn.analysis import check_gain
+    from delaysyn.model import check_gain
 
     K = check_gain(problem, K)  # JSON writes a 0 x n gain as []
     t0 = time.perf_counter()
