@@ -17,39 +17,41 @@ import sys
 from pathlib import Path
 
 import delaysyn
+from delaysyn.refine import with_degree
 
 ROOT = Path(__file__).resolve().parent.parent
-TABLES = [
-    ("example_4_1", 0.0, 0.2), ("example_4_1", 0.24, 0.51), ("example_4_1", 0.98, 1.25),
-    ("example_4_1", 1.32, 1.59),
-    ("example_4_2", 0.0, 0.2), ("example_4_2", 0.24, 0.51), ("example_4_2", 0.98, 1.25),
-    ("example_4_2", 1.32, 1.59),
+TABLES = [  # Tables 1-2 of the paper: Example 4.1, Theorem 1, K = 0
+    (0.98, 1.25), (1.00, 1.23), (1.02, 1.21), (1.04, 1.19),
+    (0.80, 1.07), (1.00, 1.27), (1.20, 1.47), (1.32, 1.59),
 ]
-SYNTHESISE = ["example_4_2", "constant_delay"]
+#: (problem, basis degree): the shipped problems that need a richer basis than the paper's
+DEGREES = [("gu_constant_kernel", 1), ("pietools_constant_kernel", 2)]
+#: (problem, method) of the syntheses
+SYNTHESISE = [("example_4_2", "direct"), ("example_4_2", "algorithm1"), ("constant_delay", "direct")]
 TOL = 1e-9
 
 
-def _cases() -> list[tuple[str, str, float | None, float | None]]:
-    cases = [("analyse", name, r1, r2) for name, r1, r2 in TABLES]
-    cases += [("analyse", p.stem, None, None) for p in sorted((ROOT / "problems").glob("*.yaml"))]
-    cases += [("synthesise", name, None, None) for name in SYNTHESISE]
-    return cases
+def _analysis(pb: delaysyn.Problem, r1: float | None = None, r2: float | None = None) -> dict:
+    res = delaysyn.analyse(pb, r1, r2)
+    lower = (res.conservatism or {}).get("gamma_lower")
+    return {"status": str(res.status), "gamma": res.gamma, "gamma_lower": lower}
 
 
 def run() -> dict[str, dict]:
+    load = lambda name: delaysyn.load_problem(ROOT / "problems" / f"{name}.yaml")  # noqa: E731
     out: dict[str, dict] = {}
-    for kind, name, r1, r2 in _cases():
-        pb = delaysyn.load_problem(ROOT / "problems" / f"{name}.yaml")
-        key = f"{kind} {name} [{r1}, {r2}]"
-        if kind == "analyse":
-            res = delaysyn.analyse(pb, r1, r2)
-            lower = (res.conservatism or {}).get("gamma_lower")
-            out[key] = {"status": str(res.status), "gamma": res.gamma, "gamma_lower": lower}
-        else:
-            res = delaysyn.synthesise(pb)
-            K = None if res.K is None else [float(v) for v in res.K.ravel()]
-            out[key] = {"status": str(res.status), "gamma": res.gamma, "K": K}
-        print(key, out[key], flush=True)
+    for r1, r2 in TABLES:
+        out[f"analyse example_4_1 [{r1}, {r2}]"] = _analysis(load("example_4_1"), r1, r2)
+    for path in sorted((ROOT / "problems").glob("*.yaml")):
+        out[f"analyse {path.stem}"] = _analysis(load(path.stem))
+    for name, degree in DEGREES:
+        out[f"analyse {name} degree {degree}"] = _analysis(with_degree(load(name), degree))
+    for name, method in SYNTHESISE:
+        res = delaysyn.synthesise(load(name), method=method)
+        K = None if res.K is None else [float(v) for v in res.K.ravel()]
+        out[f"synthesise {name} {method}"] = {"status": str(res.status), "gamma": res.gamma, "K": K}
+    for key, value in out.items():
+        print(key, value)
     return out
 
 
