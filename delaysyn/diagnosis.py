@@ -1,0 +1,128 @@
+"""Why an analysis is not certified, and what to run next.
+
+Theorem 1 is sufficient only: ``infeasible`` proves that *these* LMIs have no
+solution, not that the system is unstable.  :func:`diagnose` tells the three usual
+causes apart with a check that shares nothing with the LMIs, the spectrum of the
+constant-delay closed loop at a few delays of [r1, r2] (a constant delay is one
+admissible r(t)):
+
+* ``unstable_delay``: the closed loop is unstable for some constant delay in
+  [r1, r2]; no certificate can exist for this gain, whatever the basis.
+* ``basis``: stable at every constant delay checked; the basis of f is too poor
+  for Theorem 1 (raise ``basis.degree``, ``--refine``).
+* ``solver``: the solver failed or ran out of time; the LMIs were not decided.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from delaysyn.model import Problem, check_gain
+from delaysyn.status import Status
+
+#: Constant delays checked across [r1, r2] (both ends included).
+POINTS = 5
+
+UNSTABLE_DELAY, BASIS, SOLVER, NONE = "unstable_delay", "basis", "solver", "none"
+
+
+@dataclass(frozen=True)
+class Diagnosis:
+    """The cause of a non-certified result and the next command to try.
+
+    Attributes
+    ----------
+    kind
+        ``unstable_delay``, ``basis``, ``solver`` or ``none`` (certified).
+    message
+        One line for a person.
+    next
+        The next command to run (empty when there is none).
+    abscissae
+        ``(r, spectral abscissa)`` for each constant delay checked.
+    """
+
+    kind: str
+    message: str
+    next: str = ""
+    abscissae: tuple[tuple[float, float], ...] = field(default=())
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "kind": self.kind,
+            "message": self.message,
+            "next": self.next,
+            "abscissae": [{"r": r, "abscissa": a} for r, a in self.abscissae],
+        }
+
+
+def spectral_abscissae(
+    problem: Problem, K: np.ndarray, r1: float, r2: float, points: int = POINTS
+) -> list[tuple[float, float]]:
+    """``(r, max Re s)`` of the constant-delay closed loop at ``points`` delays of [r1, r2]."""
+    from delaysyn.verify.report import delay_grid
+    from delaysyn.verify.stability import spectral_abscissa
+
+    return [(float(r), spectral_abscissa(problem, K, float(r), r1)) for r in delay_grid(r1, r2, points)]
+
+
+def diagnose(
+    problem: Problem,
+    status: str,
+    r1: float,
+    r2: float,
+    K: Any = None,
+    *,
+    file: str | None = None,
+    points: int = POINTS,
+) -> Diagnosis:
+    """The cause of ``status`` for Theorem 1 on [r1, r2] with gain ``K``.
+
+    Parameters
+    ----------
+    problem
+        The problem analysed.
+    status
+        The analysis' status (:class:`delaysyn.status.Status`).
+    r1, r2
+        The delay interval analysed.
+    K
+        The gain analysed (default the problem's).
+    file
+        The problem file, for the suggested commands.
+    points
+        Constant delays checked across [r1, r2].
+    """
+    name = file or f"{problem.name}.yaml"
+    if status == Status.CERTIFIED:
+        return Diagnosis(NONE, "certified")
+    if status == Status.TIMEOUT:
+        return Diagnosis(SOLVER, "the solver ran out of time", f"delaysyn analyse {name} --time-limit <more>")
+    if status in (Status.SOLVER_ERROR, Status.UNVERIFIED):
+        return Diagnosis(
+            SOLVER,
+            f"the solver did not decide the LMIs ({status})",
+            f"delaysyn analyse {name} --solver CLARABEL (or a larger --margin)",
+        )
+    K = check_gain(problem, K)
+    checked = tuple(spectral_abscissae(problem, K, r1, r2, points))
+    worst_r, worst = max(checked, key=lambda ra: ra[1])
+    if worst >= 0:
+        where = "every" if all(a >= 0 for _, a in checked) else "a"
+        msg = (
+            f"the closed loop is unstable at {where} constant delay in [{r1:g}, {r2:g}] "
+            f"(rightmost root {worst:.3g} at r = {worst_r:g}): no certificate can exist for this gain"
+        )
+        nxt = f"delaysyn synthesise {name}" if problem.p > 0 else ""
+        if not nxt:
+            msg += " (the system has no input to feed back)"
+        return Diagnosis(UNSTABLE_DELAY, msg, nxt, checked)
+    msg = (
+        f"stable at the {len(checked)} constant delays checked in [{r1:g}, {r2:g}] (rightmost root "
+        f"{worst:.3g} at r = {worst_r:g}): the basis of f is too poor for Theorem 1"
+    )
+    degree = problem.basis.degree
+    return Diagnosis(BASIS, msg, f"delaysyn analyse {name} --degree {degree + 1} (or --refine)", checked)
