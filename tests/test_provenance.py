@@ -1,0 +1,43 @@
+"""Provenance: results carry a hash of the system, and a result of another problem is refused."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+import delaysyn
+from delaysyn.errors import DelaysynError
+from delaysyn.provenance import check_same_problem, provenance, system_hash
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_the_hash_ignores_layout_comments_and_the_delay(tmp_path: Path) -> None:
+    text = (ROOT / "problems" / "example_4_1.yaml").read_text()
+    a = delaysyn.load_problem(ROOT / "problems" / "example_4_1.yaml")
+    other = tmp_path / "same.yaml"
+    other.write_text("# a comment\n" + text.replace("r2: 1.25", "r2: 1.3"))
+    b = delaysyn.load_problem(other)
+    assert b.r2 != a.r2
+    assert system_hash(a) == system_hash(b)
+
+
+def test_the_hash_sees_a_changed_matrix_entry(tmp_path: Path) -> None:
+    text = (ROOT / "problems" / "gu_constant_kernel.yaml").read_text()
+    a = delaysyn.load_problem(ROOT / "problems" / "gu_constant_kernel.yaml")
+    other = tmp_path / "gu2.yaml"
+    other.write_text(text.replace("[[0.2, 0], [0.2, 0.1]]", "[[0.2, 0], [0.2, 0.1000001]]"))
+    assert system_hash(delaysyn.load_problem(other)) != system_hash(a)
+
+
+def test_a_result_of_another_problem_is_refused_with_both_names() -> None:
+    gu = delaysyn.load_problem(ROOT / "problems" / "gu_constant_kernel.yaml")
+    ex = delaysyn.load_problem(ROOT / "problems" / "example_4_1.yaml")
+    result = {"problem": ex.name, "provenance": provenance(ex)}
+    check_same_problem(ex, result, "--from k.json")
+    pattern = r"--from k.json: is a result of problem .example_4_1.*gu_constant"
+    with pytest.raises(DelaysynError, match=pattern):
+        check_same_problem(gu, result, "--from k.json")
+    with pytest.raises(DelaysynError, match="is a result of problem 'example_4_1', this is"):
+        check_same_problem(gu, {"problem": ex.name}, "--from k.json")
