@@ -257,6 +257,47 @@ def _vector(value: Any, size: int, what: str) -> np.ndarray:
     return v
 
 
+def _steps(t_end: float, h: float) -> int:
+    """The number of steps ``h`` to ``t_end``: a whole number, at least 1, not absurdly many."""
+    if not (math.isfinite(h) and h > 0 and math.isfinite(t_end) and t_end > 0):
+        raise DelaysynError(f"need h > 0 and t_end > 0, got h = {h}, t_end = {t_end}", field="--h")
+    steps = int(round(t_end / h))
+    if steps < 1 or abs(steps * h - t_end) > 1e-9 * t_end:
+        raise DelaysynError(f"t_end = {t_end} is not a whole number of steps h = {h}", field="--t-end")
+    if steps > 50_000_000:
+        raise DelaysynError(f"{steps} steps is too many", field="--h")
+    return steps
+
+
+def _gain(problem: Problem, K: Any) -> np.ndarray:
+    """The gain ``K`` (p x n) as an array; None: the problem's ``controller.K``."""
+    K = problem.K if K is None else np.atleast_2d(np.asarray(K, dtype=float))
+    if K.size == 0 and problem.p == 0:
+        K = np.zeros((0, problem.n))
+    if K.shape != (problem.p, problem.n):
+        raise DelaysynError(f"has shape {K.shape}, expected {(problem.p, problem.n)} (p x n)", field="K")
+    return K
+
+
+def _delay_values(delay: Signal, t: np.ndarray) -> np.ndarray:
+    """``r(t)`` at the times ``t``: finite and non-negative, or an error."""
+    r = signal_values([parse_signal(delay, "delay")], t, "delay")[:, 0]
+    if (r < 0).any():
+        raise DelaysynError(f"is negative at t = {t[r < 0][0]:.6g}", field="delay")
+    return r
+
+
+def _disturbance_exprs(disturbance: Signal | list[Signal] | None, q: int) -> list[Expr]:
+    """One expression per component of ``w`` (none when ``disturbance`` is None)."""
+    if disturbance is None:
+        return []
+    items = disturbance if isinstance(disturbance, (list, tuple)) else [disturbance]
+    w_exprs = [parse_signal(e, f"disturbance[{i}]") for i, e in enumerate(items)]
+    if w_exprs and len(w_exprs) != q:
+        raise DelaysynError(f"has {len(w_exprs)} components, the system has q = {q}", field="disturbance")
+    return w_exprs
+
+
 def simulate(
     problem: Problem,
     delay: Signal,
@@ -290,30 +331,12 @@ def simulate(
     """
     t_start = time.perf_counter()
     n, q = problem.n, problem.q
-    if not (math.isfinite(h) and h > 0 and math.isfinite(t_end) and t_end > 0):
-        raise DelaysynError(f"need h > 0 and t_end > 0, got h = {h}, t_end = {t_end}", field="--h")
-    steps = int(round(t_end / h))
-    if steps < 1 or abs(steps * h - t_end) > 1e-9 * t_end:
-        raise DelaysynError(f"t_end = {t_end} is not a whole number of steps h = {h}", field="--t-end")
-    if steps > 50_000_000:
-        raise DelaysynError(f"{steps} steps is too many", field="--h")
-    K = problem.K if K is None else np.atleast_2d(np.asarray(K, dtype=float))
-    if K.size == 0 and problem.p == 0:
-        K = np.zeros((0, n))
-    if K.shape != (problem.p, n):
-        raise DelaysynError(f"has shape {K.shape}, expected {(problem.p, n)} (p x n)", field="K")
+    steps = _steps(t_end, h)
+    K = _gain(problem, K)
     phi = _vector(x0, n, "x0")
     t = h * np.arange(steps + 1)
-    r = signal_values([parse_signal(delay, "delay")], t, "delay")[:, 0]
-    if (r < 0).any():
-        raise DelaysynError(f"is negative at t = {t[r < 0][0]:.6g}", field="delay")
-    if disturbance is None:
-        w_exprs: list[Expr] = []
-    else:
-        items = disturbance if isinstance(disturbance, (list, tuple)) else [disturbance]
-        w_exprs = [parse_signal(e, f"disturbance[{i}]") for i, e in enumerate(items)]
-    if w_exprs and len(w_exprs) != q:
-        raise DelaysynError(f"has {len(w_exprs)} components, the system has q = {q}", field="disturbance")
+    r = _delay_values(delay, t)
+    w_exprs = _disturbance_exprs(disturbance, q)
     w = signal_values(w_exprs, t, "disturbance") if w_exprs else np.zeros((t.size, q))
     # Heun's second stage uses the left limit w(t_{k+1}^-): a jump of w on the grid (the paper's
     # w stops at t = 5) then costs no order.

@@ -165,6 +165,34 @@ def _time_varying(
     return best, log, tv, inst
 
 
+def _run_settings(settings: SearchSettings, h: float, T: float, points: int) -> dict[str, Any]:
+    """The settings of one run as the result reports them (the dwell in time units)."""
+    return {
+        "h": h,
+        "horizon": T,
+        "budget": settings.budget,
+        "screen_iterations": settings.screen_iterations,
+        "dwell": settings.dwell * h,
+        "points": points,
+        "seed": settings.seed,
+    }
+
+
+def _unstable_constant(base: dict[str, Any], const: dict[str, Any], t_constant: float) -> BoundResult:
+    """The result when a constant delay of the grid is already unstable: no time-varying search."""
+    reason = f"constant r = {const['unstable_at_r']:.6g}: spectral abscissa {const['max_abscissa']:.6g} > 0"
+    inst = {"proven": True, "reason": reason, "abscissa": const["max_abscissa"]}
+    return BoundResult(
+        **base,
+        lower=math.inf,
+        source="unstable",
+        time_varying=None,
+        instability=inst,
+        search={},
+        timing={"constant": t_constant},
+    )
+
+
 @single_thread
 def tv_bound(
     problem: Problem,
@@ -211,30 +239,10 @@ def tv_bound(
     const = constant_delays(problem, K, r1, r2, points)
     t1 = time.perf_counter()
     T = auto_horizon(r2, const["max_abscissa"], h) if horizon is None else h * math.ceil(horizon / h)
-    run = {
-        "h": h,
-        "horizon": T,
-        "budget": settings.budget,
-        "screen_iterations": settings.screen_iterations,
-        "dwell": settings.dwell * h,
-        "points": points,
-        "seed": settings.seed,
-    }
+    run = _run_settings(settings, h, T, points)
     base = dict(problem=problem.name, r1=r1, r2=r2, K=K, constant=const, settings=run)
     if "unstable_at_r" in const:
-        reason = (
-            f"constant r = {const['unstable_at_r']:.6g}: spectral abscissa {const['max_abscissa']:.6g} > 0"
-        )
-        inst = {"proven": True, "reason": reason, "abscissa": const["max_abscissa"]}
-        return BoundResult(
-            **base,
-            lower=math.inf,
-            source="unstable",
-            time_varying=None,
-            instability=inst,
-            search={},
-            timing={"constant": t1 - t0},
-        )
+        return _unstable_constant(base, const, t1 - t0)
     best, log, tv, inst = _time_varying(problem, K, r1, r2, const, h, T, settings)
     t2 = time.perf_counter()
     proven = bool(inst and inst["proven"])
