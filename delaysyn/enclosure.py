@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import functools
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -412,6 +412,20 @@ def _dfunc(name: str, u: Interval, strict: bool) -> Interval:
     return sign
 
 
+def _product_rule(
+    factors: tuple[Expr, ...], d: Callable[[Expr], Interval], val: Callable[[Expr], Interval], zero: Interval
+) -> Interval:
+    """``sum_i f_i' prod_{j != i} f_j`` on intervals, from the slopes ``d`` and the values ``val``."""
+    out = zero
+    for i, f in enumerate(factors):
+        term = d(f)
+        for j, g in enumerate(factors):
+            if j != i:
+                term = _mul(term, val(g))
+        out = _add(out, term)
+    return out
+
+
 def _slope(e: Expr, x: Interval, memo: dict, strict: bool = False, values: dict | None = None) -> Interval:
     """An enclosure of e'(tau) on x (unbounded across a jump), by the chain rule on intervals.
 
@@ -437,13 +451,7 @@ def _slope(e: Expr, x: Interval, memo: dict, strict: bool = False, values: dict 
         for t in e.terms:
             out = _add(out, d(t))
     elif isinstance(e, Mul):
-        out = (zero, zero)
-        for i, f in enumerate(e.factors):
-            term = d(f)
-            for j, g in enumerate(e.factors):
-                if j != i:
-                    term = _mul(term, val(g))
-            out = _add(out, term)
+        out = _product_rule(e.factors, d, val, (zero, zero))
     elif isinstance(e, Pow) and isinstance(e.exponent, Const):
         k = e.exponent.value
         out = _mul(_scale(k, _pow_const(val(e.base), k - 1.0)), d(e.base))

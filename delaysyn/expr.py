@@ -942,6 +942,19 @@ _NP = {
 _NP_CMP = {"<": np.less, "<=": np.less_equal, ">": np.greater, ">=": np.greater_equal}
 
 
+def _power_const(b: np.ndarray, x: float, dtype: Any) -> np.ndarray:
+    """``b ** x`` for a constant exponent, by the cheapest exact route for the common ones."""
+    if x == -1.0:
+        return 1.0 / b
+    if x == 2.0:
+        return b * b
+    if x == 0.5 and dtype is not complex:
+        return np.sqrt(b)
+    if np.iscomplexobj(b) and float(x).is_integer():
+        return b ** int(x)
+    return np.power(b, x)
+
+
 def _eval(e: Expr, env: Mapping[str, np.ndarray], shape: tuple[int, ...], dtype: Any) -> np.ndarray:
     if isinstance(e, Const):
         return np.full(shape, e.value, dtype=dtype)
@@ -962,16 +975,7 @@ def _eval(e: Expr, env: Mapping[str, np.ndarray], shape: tuple[int, ...], dtype:
     if isinstance(e, Pow):
         b = _eval(e.base, env, shape, dtype)
         if isinstance(e.exponent, Const):
-            x = e.exponent.value
-            if x == -1.0:
-                return 1.0 / b
-            if x == 2.0:
-                return b * b
-            if x == 0.5 and dtype is not complex:
-                return np.sqrt(b)
-            if np.iscomplexobj(b) and float(x).is_integer():
-                return b ** int(x)
-            return np.power(b, x)
+            return _power_const(b, e.exponent.value, dtype)
         return np.power(b, _eval(e.exponent, env, shape, dtype))
     if isinstance(e, Func):
         a = _eval(e.arg, env, shape, dtype)
