@@ -1,4 +1,8 @@
-"""Checks of single numbers: command-line options and the problem file's ``synthesis:`` values.
+"""Checks of single numbers: the problem file's numbers, command-line options and ``synthesis:`` values.
+
+:func:`parse_number` is the problem file's rule for a number (a YAML number, a
+numeric string such as ``1e-6``, a numpy scalar; finite), with the loader's
+messages (``delay.r1: expected a number, got string 'abc'``).
 
 A :class:`Bound` says what a number may be (finite, above or at a lower bound,
 below an upper bound, an integer); :func:`check_number` converts a value and
@@ -10,9 +14,12 @@ type built on it is :class:`delaysyn.commands._common.Number`.
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
+
+import numpy as np
 
 from delaysyn.errors import DelaysynError
 
@@ -77,6 +84,58 @@ SYNTHESIS_BOUNDS: dict[str, Bound] = {
 
 def _fmt(x: float) -> str:
     return f"{x:g}"
+
+
+#: A plain decimal literal (PyYAML reads ``1e-6``, without a dot, as a string).
+_NUMBER_RE = re.compile(r"[+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?")
+
+
+def written(x: float) -> str:
+    """A number as the user would write it: ``1``, ``0.5``, ``1e-06``."""
+    return f"{x:g}" if float(x).is_integer() and abs(x) < 1e15 else repr(float(x))
+
+
+def describe_value(value: Any) -> str:
+    """A short description of a YAML value for messages: ``string 'abc'``, ``a list``."""
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return f"boolean {str(value).lower()}"
+    if isinstance(value, int | float):
+        shown = repr(value)
+        return f"number {shown}" if len(shown) <= 40 else f"number {shown[:20]}... ({len(shown)} digits)"
+    if isinstance(value, str):
+        shown = value if len(value) <= 40 else value[:37] + "..."
+        return f"string {shown!r}"
+    if isinstance(value, Mapping):
+        return "a mapping"
+    if isinstance(value, list | tuple):
+        return "a list"
+    return f"a value of type {type(value).__name__}"
+
+
+def parse_number(value: Any, field: str) -> float:
+    """A finite float from a YAML number (or a numeric string such as ``1e-6``, or a numpy scalar).
+
+    Raises
+    ------
+    DelaysynError
+        ``expected a number, got <value>``, ``is too large for a floating-point number``
+        or ``expected a finite number, got inf``, with ``field``.
+    """
+    if isinstance(value, np.integer | np.floating):
+        value = value.item()
+    if isinstance(value, bool) or not isinstance(value, int | float | str):
+        raise DelaysynError(f"expected a number, got {describe_value(value)}", field=field)
+    if isinstance(value, str) and not _NUMBER_RE.fullmatch(value.strip()):
+        raise DelaysynError(f"expected a number, got {describe_value(value)}", field=field)
+    try:
+        result = float(value)
+    except (OverflowError, ValueError):
+        raise DelaysynError("is too large for a floating-point number", field=field) from None
+    if not math.isfinite(result):
+        raise DelaysynError(f"expected a finite number, got {result}", field=field)
+    return result
 
 
 def _shown(value: Any) -> str:

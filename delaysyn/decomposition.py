@@ -50,7 +50,7 @@ from delaysyn.expr import (
     power,
     to_string,
 )
-from delaysyn.model import KERNEL_NAMES, Decomposition, Kernel, Problem, Segment
+from delaysyn.model import KERNEL_NAMES, Decomposition, Kernel, Problem, Segment, check_delay_interval
 from delaysyn.resolution import composite_rule, partition_of, split_panels
 
 __all__ = [
@@ -774,22 +774,6 @@ def _segment(problem: Problem, segment: str, a: float, b: float) -> Segment:
 # ---------------------------------------------------------------------------
 
 
-def _check_delay(r1: float, r2: float) -> tuple[float, float]:
-    try:
-        r1, r2 = float(r1), float(r2)
-    except (TypeError, ValueError):
-        raise DelaysynError("r1 and r2 must be numbers", field="delay") from None
-    if not (math.isfinite(r1) and math.isfinite(r2)):
-        raise DelaysynError(f"r1 and r2 must be finite (got r1 = {r1:g}, r2 = {r2:g})", field="delay")
-    if r1 < 0:
-        raise DelaysynError(f"r1 must be >= 0 (got r1 = {r1:g})", field="delay")
-    if r2 <= 0:
-        raise DelaysynError(f"r2 must be > 0 (got r2 = {r2:g})", field="delay")
-    if r1 > r2:
-        raise DelaysynError(f"r1 must not exceed r2 (got r1 = {r1:g}, r2 = {r2:g})", field="delay")
-    return r1, r2
-
-
 def decompose(problem: Problem, r1: float | None = None, r2: float | None = None) -> Decomposition:
     """Proposition 1 for the delay interval [r1, r2] (eqs (3)-(10)).
 
@@ -816,7 +800,7 @@ def decompose(problem: Problem, r1: float | None = None, r2: float | None = None
     """
     try:
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):  # results are checked finite
-            r1, r2 = _check_delay(problem.r1 if r1 is None else r1, problem.r2 if r2 is None else r2)
+            r1, r2 = check_delay_interval(problem.r1 if r1 is None else r1, problem.r2 if r2 is None else r2)
             for key in problem.basis.user or {}:
                 if key not in ("near", "far"):
                     raise DelaysynError(f"unknown segment '{key}' (expected 'near' or 'far')", field="basis")

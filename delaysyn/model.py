@@ -8,11 +8,13 @@ expressions only; no module here does I/O or mathematics.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from delaysyn.checks import written
 from delaysyn.errors import DelaysynError
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -21,7 +23,6 @@ if TYPE_CHECKING:  # pragma: no cover
 #: The four kernel names of system (1), with the paper's symbols and the
 #: (rows, cols) sizes they must have in terms of (n, p, q, m).
 KERNEL_NAMES = ("A2", "B2", "C2", "B5")
-#: The six constant matrices of system (1).
 
 ExprMatrix = tuple[tuple["Expr", ...], ...]
 
@@ -199,3 +200,54 @@ def check_gain(problem: Problem, K: Any) -> np.ndarray:
     if not np.all(np.isfinite(K)):
         raise DelaysynError("has entries that are not finite", file=problem.file, field="controller.K")
     return K
+
+
+def check_delay_interval(
+    r1: Any, r2: Any, *, field: str = "delay", keys: bool = False
+) -> tuple[float, float]:
+    """``(r1, r2)`` as floats if ``0 <= r1 <= r2`` and ``r2 > 0``, else a :class:`DelaysynError`.
+
+    The one check of a delay interval: the problem file, Proposition 1, ``verify``.
+
+    Parameters
+    ----------
+    r1, r2
+        The bounds (numbers, or anything ``float`` accepts).
+    field
+        The field of the error: the section (``delay``) or the option that gave the interval.
+    keys
+        The bounds are keys of a problem file's section: an error on one bound names
+        ``<field>.r1`` or ``<field>.r2`` (``delay.r1: must be >= 0, got -0.1``); otherwise the
+        message names the bound (``delay: r1 must be >= 0 (got r1 = -0.1)``).
+
+    Returns
+    -------
+    tuple of float
+        ``(r1, r2)``.
+    """
+    try:
+        r1, r2 = float(r1), float(r2)
+    except (TypeError, ValueError):
+        raise DelaysynError("r1 and r2 must be numbers", field=field) from None
+    if not (math.isfinite(r1) and math.isfinite(r2)):
+        if keys:
+            bad = "r1" if not math.isfinite(r1) else "r2"
+            value = r1 if bad == "r1" else r2
+            raise DelaysynError(f"expected a finite number, got {value}", field=f"{field}.{bad}")
+        raise DelaysynError(f"r1 and r2 must be finite (got r1 = {r1:g}, r2 = {r2:g})", field=field)
+    if r1 < 0:
+        raise _bound_error("r1", ">= 0", r1, field, keys)
+    if r2 <= 0:
+        raise _bound_error("r2", "> 0", r2, field, keys)
+    if r1 > r2:
+        if keys:
+            raise DelaysynError(f"r1 = {written(r1)} is larger than r2 = {written(r2)}", field=field)
+        raise DelaysynError(f"r1 must not exceed r2 (got r1 = {r1:g}, r2 = {r2:g})", field=field)
+    return r1, r2
+
+
+def _bound_error(name: str, rule: str, value: float, field: str, keys: bool) -> DelaysynError:
+    """``<field>.r1: must be >= 0, got -0.1`` (a file key) or ``<field>: r1 must be >= 0 (got r1 = -0.1)``."""
+    if keys:
+        return DelaysynError(f"must be {rule}, got {written(value)}", field=f"{field}.{name}")
+    return DelaysynError(f"{name} must be {rule} (got {name} = {value:g})", field=field)

@@ -21,9 +21,7 @@ does I/O; the rest are pure functions of the parsed YAML data.
 from __future__ import annotations
 
 import difflib
-import math
 import os
-import re
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -32,10 +30,13 @@ import numpy as np
 import yaml
 
 from delaysyn.checks import check_synthesis
+from delaysyn.checks import describe_value as _describe
+from delaysyn.checks import parse_number as _number
+from delaysyn.checks import written as _fmt
 from delaysyn.enclosure import Unbounded
 from delaysyn.errors import DelaysynError
 from delaysyn.expr import Const, Expr, const, parse
-from delaysyn.model import KERNEL_NAMES, BasisOptions, Kernel, Problem, Supply
+from delaysyn.model import KERNEL_NAMES, BasisOptions, Kernel, Problem, Supply, check_delay_interval
 from delaysyn.resolution import partition_of
 
 __all__ = ["load_problem", "load_problem_text", "MAX_FILE_BYTES", "MAX_YAML_DEPTH"]
@@ -73,7 +74,6 @@ BASIS_SEGMENT_KEYS = ("f", "phi")
 #: mistake for kernel names; they get a hint instead of a plain "unknown key".
 _FAR_COEFF_NAMES = {"A3": "A2", "B3": "B2", "C3": "C2", "B6": "B5"}
 
-_NUMBER_RE = re.compile(r"[+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?")
 _SYMMETRY_RTOL = 1e-9
 _DEFINITE_RTOL = 1e-12
 
@@ -335,25 +335,6 @@ def _join(path: str, key: Any) -> str:
     return f"{path}.{key}" if path else str(key)
 
 
-def _describe(value: Any) -> str:
-    """A short description of a YAML value for messages: ``string 'abc'``, ``a list``."""
-    if value is None:
-        return "null"
-    if isinstance(value, bool):
-        return f"boolean {str(value).lower()}"
-    if isinstance(value, int | float):
-        shown = repr(value)
-        return f"number {shown}" if len(shown) <= 40 else f"number {shown[:20]}... ({len(shown)} digits)"
-    if isinstance(value, str):
-        shown = value if len(value) <= 40 else value[:37] + "..."
-        return f"string {shown!r}"
-    if isinstance(value, Mapping):
-        return "a mapping"
-    if isinstance(value, list | tuple):
-        return "a list"
-    return f"a value of type {type(value).__name__}"
-
-
 def _suggestion(key: Any, allowed: Sequence[str]) -> str | None:
     """The allowed key closest to ``key`` (case-insensitive first, then difflib)."""
     text = str(key)
@@ -403,35 +384,11 @@ def _plain_mapping(value: Any, field: str) -> dict[str, Any]:
     return dict(_mapping(value, field))
 
 
-def _number(value: Any, field: str) -> float:
-    """A finite float from a YAML number (or a numeric string such as ``1e-6``, or a numpy scalar)."""
-    if isinstance(value, np.integer | np.floating):
-        value = value.item()
-    if isinstance(value, bool) or not isinstance(value, int | float | str):
-        raise DelaysynError(f"expected a number, got {_describe(value)}", field=field)
-    if isinstance(value, str):
-        # PyYAML reads ``1e-6`` (no dot) as a string; accept plain decimal literals.
-        if not _NUMBER_RE.fullmatch(value.strip()):
-            raise DelaysynError(f"expected a number, got {_describe(value)}", field=field)
-    try:
-        result = float(value)
-    except (OverflowError, ValueError):
-        raise DelaysynError("is too large for a floating-point number", field=field) from None
-    if not math.isfinite(result):
-        raise DelaysynError(f"expected a finite number, got {result}", field=field)
-    return result
-
-
 def _positive(value: Any, field: str) -> float:
     result = _number(value, field)
     if result <= 0:
         raise DelaysynError(f"must be > 0, got {_fmt(result)}", field=field)
     return result
-
-
-def _fmt(x: float) -> str:
-    """A number as the user would write it: ``1``, ``0.5``, ``1e-06``."""
-    return f"{x:g}" if float(x).is_integer() and abs(x) < 1e15 else repr(float(x))
 
 
 # ---------------------------------------------------------------------------
@@ -490,13 +447,7 @@ def parse_delay(value: Any) -> tuple[float, float]:
     _check_keys(section, DELAY_KEYS, "delay")
     r1 = _number(_required(section, "r1", "delay", "write r1: <number> (0 for no lower bound)"), "delay.r1")
     r2 = _number(_required(section, "r2", "delay", "write r2: <number>"), "delay.r2")
-    if r1 < 0:
-        raise DelaysynError(f"must be >= 0, got {_fmt(r1)}", field="delay.r1")
-    if r2 <= 0:
-        raise DelaysynError(f"must be > 0, got {_fmt(r2)}", field="delay.r2")
-    if r1 > r2:
-        raise DelaysynError(f"r1 = {_fmt(r1)} is larger than r2 = {_fmt(r2)}", field="delay")
-    return r1, r2
+    return check_delay_interval(r1, r2, field="delay", keys=True)
 
 
 # ---------------------------------------------------------------------------

@@ -28,7 +28,7 @@ import numpy as np
 
 from delaysyn.blas import single_thread
 from delaysyn.errors import DelaysynError
-from delaysyn.model import Problem
+from delaysyn.model import Problem, check_delay_interval, check_gain
 from delaysyn.results import jsonable
 from delaysyn.verify.hinf import HinfResult, hinf_norm
 from delaysyn.verify.loop import ConstantDelayLoop
@@ -221,12 +221,7 @@ def verify(
     -------
     VerifyReport
     """
-    r1 = problem.r1 if r1 is None else float(r1)
-    r2 = problem.r2 if r2 is None else float(r2)
-    if not (0 <= r1 <= r2 and r2 > 0 and math.isfinite(r2)):
-        raise DelaysynError(f"need 0 <= r1 <= r2 and r2 > 0, got r1 = {r1}, r2 = {r2}", field="delay")
-    from delaysyn.model import check_gain
-
+    r1, r2 = check_delay_interval(problem.r1 if r1 is None else r1, problem.r2 if r2 is None else r2)
     K = check_gain(problem, K)  # JSON writes a 0 x n gain as []
     t0 = time.perf_counter()
     grid = [check_delay(problem, K, r, r1, degree) for r in delay_grid(r1, r2, points)]
