@@ -42,7 +42,7 @@ def supply_matrices(supply: Supply, m: int, q: int, mu: Any = None) -> SupplyMat
             return SupplyMatrices(
                 np.zeros((0, 0)), np.zeros((0, 0)), np.zeros((0, 0)), np.zeros((0, 0)), 0, 0
             )
-        J3 = mu * np.eye(q) if q > 1 or not hasattr(mu, "shape") else mu * np.eye(q)
+        J3 = mu * np.eye(q)
         return SupplyMatrices(-np.eye(m), np.eye(m), np.zeros((m, q)), J3, m, q)
     return SupplyMatrices(
         np.asarray(supply.J1, float),
