@@ -42,6 +42,6 @@ class Verdict(StrEnum):
     """The independent check of a certificate against constant delays (``delaysyn verify``)."""
 
     CONSISTENT = "consistent"
-    INCONSISTENT = "INCONSISTENT"  # a certificate contradicted: a bug, never a property of the input
+    INCONSISTENT = "inconsistent"  # a certificate contradicted: a bug, never a property of the input
     UNSTABLE = "unstable"
     NOT_CHECKED = "not_checked"

@@ -127,7 +127,7 @@ def test_switching_instability_is_proven(switching):
     assert inst["rho_h"] > 3 and inst["rho_h2"] == pytest.approx(inst["rho_h"], rel=1e-3)
     assert "not certifiable by any method" in b.verdict(1.0)
     assert b.time_varying["constant_first_order"] > 1  # switching away from a constant pays at once
-    assert b.bracket(100.0)["verdict"] == "INCONSISTENT"
+    assert b.bracket(100.0)["verdict"] == "inconsistent"
 
 
 def test_monodromy_of_a_constant_delay_is_stable(switching):

@@ -300,7 +300,7 @@ def test_cli_verify_from_result_consistent_and_inconsistent(tmp_path: Path) -> N
     bad = _fake_result(tmp_path / "bad.json", 0.5)
     res = CliRunner().invoke(main, ["verify", pb, "--from", str(bad), "--points", "3", "--no-interval"])
     assert res.exit_code == 1
-    assert "INCONSISTENT" in res.output
+    assert "inconsistent" in res.output
 
 
 def test_cli_verify_bad_input_exits_2(tmp_path: Path) -> None:

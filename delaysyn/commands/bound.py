@@ -148,4 +148,4 @@ def tv_lower(pb: Any, res: Any, path: str) -> dict[str, Any]:
 def tv_lower_ok(entry: dict[str, Any] | None) -> bool:
     """False when ``analyse --tv-bound`` found a lower bound above the certified gamma (a bug)."""
     bracket = (entry or {}).get("tv_lower", {}).get("bracket") or {}
-    return bracket.get("verdict") != "INCONSISTENT"
+    return bracket.get("verdict") != "inconsistent"

@@ -2,7 +2,7 @@
 
 No mathematics here (see :mod:`delaysyn.verify`).  Exit codes: 0 every constant
 delay of the grid is stable and the gamma check (if any) is consistent; 1 an
-unstable constant delay in [r1, r2] or an INCONSISTENT gamma; 2 bad input.
+unstable constant delay in [r1, r2] or an inconsistent gamma; 2 bad input.
 """
 
 from __future__ import annotations
@@ -154,7 +154,7 @@ def print_report(rep: Any) -> None:
         hi = _fmt(iv.upper, 7) if iv.upper is not None else "none found"
         s.add_row("stability interval", f"[{lo}, {hi}]  ({iv.lower_note}; {iv.upper_note})")
     chk = rep.check
-    colour = {"consistent": "green", "INCONSISTENT": "red"}.get(chk["verdict"], "white")
+    colour = {"consistent": "green", "inconsistent": "red"}.get(chk["verdict"], "white")
     ratio = "" if chk["ratio"] is None else f", ratio gamma / max H-inf = {chk['ratio']:.6g}"
     s.add_row("gamma check", f"[{colour}]{chk['verdict']}[/{colour}]: {chk['reason']}{ratio}")
     if rep.source:
@@ -169,5 +169,5 @@ def verify_json(report: Any) -> dict[str, Any]:
 
 
 def verify_ok(report: Any) -> bool:
-    """False when ``--verify`` found an unstable constant delay or an INCONSISTENT gamma."""
+    """False when ``--verify`` found an unstable constant delay or an inconsistent gamma."""
     return report is None or report.ok

@@ -9,10 +9,11 @@ from typing import Any
 import numpy as np
 
 from delaysyn.results import jsonable
+from delaysyn.status import Verdict
 from delaysyn.tvbound.schedule import Schedule
 
 #: Verdicts of the bracket.
-CONSISTENT, BUG, UNSTABLE = "consistent", "INCONSISTENT", "unstable"
+CONSISTENT, BUG, UNSTABLE = Verdict.CONSISTENT.value, Verdict.INCONSISTENT.value, Verdict.UNSTABLE.value
 
 
 @dataclass
@@ -86,7 +87,7 @@ class BoundResult:
         if b is None:
             return text + f" (lower bound, from a {self.source} delay)"
         if b["verdict"] == BUG:
-            return f"INCONSISTENT: lower bound {self.lower:.6g} above the certified gamma {gamma:.6g}"
+            return f"inconsistent: lower bound {self.lower:.6g} above the certified gamma {gamma:.6g}"
         return text + f" <= {gamma:.6g} (ratio {b['ratio']:.4g})"
 
     def to_dict(self, gamma: float | None = None) -> dict[str, Any]:

@@ -11,7 +11,7 @@ Both are checked here with methods that share nothing with the LMIs
 (:mod:`delaysyn.verify.spectrum`, :mod:`delaysyn.verify.hinf`), on ``points``
 constant delays across ``[r1, r2]``.  A certified gamma below
 ``max_r ||G_r||_inf`` (beyond the relative tolerance ``CHECK_RTOL``), or an
-unstable constant delay under a certificate, is reported ``INCONSISTENT``:
+unstable constant delay under a certificate, is reported ``inconsistent``:
 it means a bug or a wrong formulation, never a property of the system.
 """
 
@@ -30,6 +30,7 @@ from delaysyn.blas import single_thread
 from delaysyn.errors import DelaysynError
 from delaysyn.model import Problem, check_delay_interval, check_gain
 from delaysyn.results import jsonable
+from delaysyn.status import Verdict
 from delaysyn.verify.hinf import HinfResult, hinf_norm
 from delaysyn.verify.loop import ConstantDelayLoop
 from delaysyn.verify.spectrum import DEFAULT_DEGREE, DEFAULT_ROOTS, Spectrum, spectrum
@@ -37,11 +38,15 @@ from delaysyn.verify.stability import StabilityInterval, stability_interval
 
 #: Default number of constant delays across [r1, r2].
 DEFAULT_POINTS = 21
-#: A certified gamma may fall this far (relative) below max H-inf before it is INCONSISTENT
+#: A certified gamma may fall this far (relative) below max H-inf before it is inconsistent
 #: (the H-inf norms are accurate to ~1e-9; the grid can only under-estimate the maximum).
 CHECK_RTOL = 1e-6
 
-CONSISTENT, INCONSISTENT, NOT_CHECKED = "consistent", "INCONSISTENT", "not_checked"
+CONSISTENT, INCONSISTENT, NOT_CHECKED = (
+    Verdict.CONSISTENT.value,
+    Verdict.INCONSISTENT.value,
+    Verdict.NOT_CHECKED.value,
+)
 
 
 @dataclass(frozen=True)
@@ -94,7 +99,7 @@ def check_gamma(
     Returns
     -------
     dict
-        ``verdict`` (``consistent``, ``INCONSISTENT``, ``not_checked``), ``ratio = gamma / max_hinf``
+        ``verdict`` (``consistent``, ``inconsistent``, ``not_checked``), ``ratio = gamma / max_hinf``
         and ``reason``.
     """
     if gamma is None:
@@ -143,7 +148,7 @@ class VerifyReport:
 
     @property
     def ok(self) -> bool:
-        """Stable at every constant delay of the grid, and not INCONSISTENT."""
+        """Stable at every constant delay of the grid, and not inconsistent."""
         return self.stable_on_grid and self.verdict != INCONSISTENT
 
     def to_dict(self) -> dict[str, Any]:
