@@ -2,11 +2,10 @@
 
 The checks do many small dense eigenvalue problems (the collocation matrices are
 ``(N + 1) n`` square, typically 60-250).  For these sizes a threaded OpenBLAS is
-*slower* than one thread, and pathologically so when the cores are busy: on the
-2-core development machine under load, ``numpy.linalg.eigvals`` of a 216 x 216
-matrix took 470 ms with 2 threads and 14 ms with 1 (a stability-interval search
-went from 35 s to 1 s).  The limit is set with threadpoolctl (the library
-scikit-learn uses for this), for the duration of a call only.
+slower than one thread, by an order of magnitude when the cores are busy (the
+figure and the command that measures it: docs/benchmarks.md, "BLAS threads").
+The limit is set with threadpoolctl (the library scikit-learn uses for this),
+for the duration of a call only.
 """
 
 from __future__ import annotations
