@@ -698,24 +698,14 @@ def resolve(
     lower, upper = _enclose_all(funcs, *_interior(edges[:-1], edges[1:]))
     singular = _singular(funcs, edges[:-1], edges[1:]) if grade else np.zeros(edges.size - 1, dtype=bool)
     while True:
-        finite = np.isfinite(lower) & np.isfinite(upper)
-        mag = np.where(finite, np.maximum(np.abs(lower), np.abs(upper)), 0.0)
-        scale = np.max(mag, axis=1, initial=0.0)
-        loose = ~finite
-        if math.isfinite(theta):
-            loose |= (upper - lower) > theta * scale[:, None] + NEGLIGIBLE
-        coarse = loose.any(axis=0) if funcs else np.zeros(edges.size - 1, dtype=bool)
+        finite, coarse = _loose(lower, upper, theta, bool(funcs))
         split = coarse | singular
         try:
             _check_points_defined(funcs, edges, finite, a, b)
         except Unbounded as exc:
             raise Unbounded(active[exc.index], exc.where) from None
         narrow = np.diff(edges) <= min_width
-        stuck = ~finite.all(axis=0) & narrow if funcs else narrow & False
-        if stuck.any():
-            k = int(np.argmax(stuck))
-            g = int(np.argmax(~finite[:, k]))
-            raise Unbounded(active[g], _shortest(edges[k], edges[k + 1]))
+        _check_not_stuck(finite, narrow, edges, active, bool(funcs))
         split &= ~narrow
         if not split.any():
             return _final(everything, edges)
@@ -726,6 +716,35 @@ def resolve(
                 f"(more than {max_panels} panels on [{a:.6g}, {b:.6g}])"
             )
         edges, lower, upper, singular = _bisect(funcs, edges, lower, upper, singular, split, coarse, grade)
+
+
+def _loose(
+    lower: np.ndarray, upper: np.ndarray, theta: float, any_funcs: bool
+) -> tuple[np.ndarray, np.ndarray]:
+    """Which enclosures are finite ``(functions, panels)``, and which panels are not yet tight.
+
+    A panel is not tight when some function's enclosure on it is unbounded or wider than
+    ``theta`` times that function's bound over the whole partition (plus :data:`NEGLIGIBLE`).
+    """
+    finite = np.isfinite(lower) & np.isfinite(upper)
+    mag = np.where(finite, np.maximum(np.abs(lower), np.abs(upper)), 0.0)
+    scale = np.max(mag, axis=1, initial=0.0)
+    loose = ~finite
+    if math.isfinite(theta):
+        loose |= (upper - lower) > theta * scale[:, None] + NEGLIGIBLE
+    coarse = loose.any(axis=0) if any_funcs else np.zeros(lower.shape[-1], dtype=bool)
+    return finite, coarse
+
+
+def _check_not_stuck(
+    finite: np.ndarray, narrow: np.ndarray, edges: np.ndarray, active: list[int], any_funcs: bool
+) -> None:
+    """:class:`Unbounded` where an enclosure is still unbounded on a panel too narrow to split."""
+    stuck = ~finite.all(axis=0) & narrow if any_funcs else narrow & False
+    if stuck.any():
+        k = int(np.argmax(stuck))
+        g = int(np.argmax(~finite[:, k]))
+        raise Unbounded(active[g], _shortest(edges[k], edges[k + 1]))
 
 
 def _final(functions: Sequence[Expr], edges: np.ndarray) -> Partition:
