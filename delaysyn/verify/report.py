@@ -11,7 +11,7 @@ Both are checked here with methods that share nothing with the LMIs
 (:mod:`delaysyn.verify.spectrum`, :mod:`delaysyn.verify.hinf`), on ``points``
 constant delays across ``[r1, r2]``.  A certified gamma below
 ``max_r ||G_r||_inf`` (beyond the relative tolerance ``CHECK_RTOL``), or an
-unstable constant delay under a certificate, is reported ``INCONSISTENT``:
+unstable constant delay under a certificate, is reported ``inconsistent``:
 it means a bug or a wrong formulation, never a property of the system.
 """
 
@@ -28,8 +28,9 @@ import numpy as np
 
 from delaysyn.blas import single_thread
 from delaysyn.errors import DelaysynError
-from delaysyn.model import Problem
+from delaysyn.model import Problem, check_delay_interval, check_gain
 from delaysyn.results import jsonable
+from delaysyn.status import Verdict
 from delaysyn.verify.hinf import HinfResult, hinf_norm
 from delaysyn.verify.loop import ConstantDelayLoop
 from delaysyn.verify.spectrum import DEFAULT_DEGREE, DEFAULT_ROOTS, Spectrum, spectrum
@@ -37,11 +38,15 @@ from delaysyn.verify.stability import StabilityInterval, stability_interval
 
 #: Default number of constant delays across [r1, r2].
 DEFAULT_POINTS = 21
-#: A certified gamma may fall this far (relative) below max H-inf before it is INCONSISTENT
+#: A certified gamma may fall this far (relative) below max H-inf before it is inconsistent
 #: (the H-inf norms are accurate to ~1e-9; the grid can only under-estimate the maximum).
 CHECK_RTOL = 1e-6
 
-CONSISTENT, INCONSISTENT, NOT_CHECKED = "consistent", "INCONSISTENT", "not_checked"
+CONSISTENT, INCONSISTENT, NOT_CHECKED = (
+    Verdict.CONSISTENT.value,
+    Verdict.INCONSISTENT.value,
+    Verdict.NOT_CHECKED.value,
+)
 
 
 @dataclass(frozen=True)
@@ -94,7 +99,7 @@ def check_gamma(
     Returns
     -------
     dict
-        ``verdict`` (``consistent``, ``INCONSISTENT``, ``not_checked``), ``ratio = gamma / max_hinf``
+        ``verdict`` (``consistent``, ``inconsistent``, ``not_checked``), ``ratio = gamma / max_hinf``
         and ``reason``.
     """
     if gamma is None:
@@ -143,7 +148,7 @@ class VerifyReport:
 
     @property
     def ok(self) -> bool:
-        """Stable at every constant delay of the grid, and not INCONSISTENT."""
+        """Stable at every constant delay of the grid, and not inconsistent."""
         return self.stable_on_grid and self.verdict != INCONSISTENT
 
     def to_dict(self) -> dict[str, Any]:
@@ -221,12 +226,7 @@ def verify(
     -------
     VerifyReport
     """
-    r1 = problem.r1 if r1 is None else float(r1)
-    r2 = problem.r2 if r2 is None else float(r2)
-    if not (0 <= r1 <= r2 and r2 > 0 and math.isfinite(r2)):
-        raise DelaysynError(f"need 0 <= r1 <= r2 and r2 > 0, got r1 = {r1}, r2 = {r2}", field="delay")
-    from delaysyn.model import check_gain
-
+    r1, r2 = check_delay_interval(problem.r1 if r1 is None else r1, problem.r2 if r2 is None else r2)
     K = check_gain(problem, K)  # JSON writes a 0 x n gain as []
     t0 = time.perf_counter()
     grid = [check_delay(problem, K, r, r1, degree) for r in delay_grid(r1, r2, points)]
