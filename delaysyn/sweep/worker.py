@@ -1,0 +1,154 @@
+"""Computing one row (in a worker): :func:`run_task` and the worker's :class:`ProblemCache`."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import time
+from collections.abc import Callable
+from typing import Any
+
+from delaysyn.sweep.rows import SweepRow, base_record, error_record
+from delaysyn.sweep.tasks import Task
+
+#: How a runner is called: ``runner(task, reuse)`` -> the record.  ``reuse`` is the worker's
+#: :class:`ProblemCache`, or a bool (False: parse the problem for this row only).
+Runner = Callable[[Task, "ProblemCache | bool"], dict[str, Any]]
+
+
+class ProblemCache:
+    """The problems a worker has parsed, by ``(file, sha256)``: the reuse of :func:`run_task`.
+
+    Each worker (an executor's process, or :class:`~delaysyn.sweep.executors.InProcess`) owns
+    one; it holds at most ``size`` problems and starts again when full.
+    """
+
+    def __init__(self, size: int = 64) -> None:
+        self.size = int(size)
+        self._problems: dict[tuple[str, str], Any] = {}
+
+    def __bool__(self) -> bool:
+        return True
+
+    def problem(self, task: Task) -> Any:
+        """The parsed problem of ``task`` (parsed now if this cache does not hold it)."""
+        from delaysyn.problem import load_problem_text
+
+        key = (task.file, task.sha256)
+        if key not in self._problems:
+            if len(self._problems) >= self.size:
+                self._problems.clear()
+            self._problems[key] = load_problem_text(task.text, file=task.file)
+        return self._problems[key]
+
+
+def _problem(task: Task, reuse: ProblemCache | bool) -> Any:
+    from delaysyn.problem import load_problem_text
+
+    if isinstance(reuse, ProblemCache):
+        return reuse.problem(task)
+    return load_problem_text(task.text, file=task.file)
+
+
+def _analysis_fields(res: Any) -> dict[str, Any]:
+    solver = res.solver or {}
+    note = "; ".join(str(s) for s in (solver.get("status"), solver.get("message"), solver.get("hint")) if s)
+    return {
+        "status": res.status,
+        "gamma": res.gamma,
+        "solve_time_s": res.timing.get("solve"),
+        "n_vars": res.sdp.get("n_vars"),
+        "lmi_size": res.sdp.get("lmi_sizes", {}).get("(35)"),
+        "message": "" if res.certified else note,
+        "result": res.to_dict(),
+    }
+
+
+def _synthesis_fields(res: Any) -> dict[str, Any]:
+    final = res.final
+    solve = sum(e.get("solve_time") or 0.0 for e in res.theorem2.get("tried", []))
+    solve += sum(r.get("solve_time") or 0.0 for r in res.iterations)
+    solve += final.timing.get("solve", 0.0) if final is not None else 0.0
+    return {
+        "status": res.status,
+        "gamma": res.gamma,
+        "K": None if res.K is None else res.K.tolist(),
+        "solve_time_s": solve,
+        "n_vars": final.sdp.get("n_vars") if final is not None else None,
+        "lmi_size": final.sdp.get("lmi_sizes", {}).get("(35)") if final is not None else None,
+        "message": "" if res.certified else res.stop,
+        "result": res.to_dict(),
+    }
+
+
+def _solve(task: Task, pb: Any) -> dict[str, Any]:
+    """The fields of the analysis or the synthesis of ``task`` on the parsed problem ``pb``."""
+    import numpy as np
+
+    opts = dict(task.options)
+    if task.mode == "analyse":
+        from delaysyn.analysis import analyse
+
+        res = analyse(
+            pb,
+            task.r1,
+            task.r2,
+            solver=opts.get("solver"),
+            margin=opts.get("margin"),
+            gamma=opts.get("gamma"),
+            time_limit=opts.get("time_limit"),
+            conservatism=opts.get("conservatism", True),
+        )
+        return _analysis_fields(res)
+    from delaysyn.synthesis import synthesise
+
+    res = synthesise(
+        pb, task.r1, task.r2, solver=opts.get("solver"), margin=opts.get("margin"),
+        method=opts.get("method"), alpha_search=bool(opts.get("alpha_search")),
+        starts=opts.get("starts"), iterations=opts.get("iterations"),
+        start_gains=[np.asarray(K, float) for K in opts.get("start_gains") or []],
+        conservatism=opts.get("conservatism", True),
+    )  # fmt: skip
+    return _synthesis_fields(res)
+
+
+def run_task(task: Task, reuse: ProblemCache | bool = True) -> dict[str, Any]:
+    """Compute one row; never raises (an exception becomes a ``solver_error`` row).
+
+    Parameters
+    ----------
+    task
+        The row to compute.
+    reuse
+        The worker's :class:`ProblemCache`: the parsed problem is kept for the next rows of
+        the same file.  A bool parses the YAML for this row only.
+
+    Returns
+    -------
+    dict
+        The record (:meth:`SweepRow.to_dict`): the CSV fields (:data:`COLUMNS` and ``K``),
+        ``attempts``, ``load_s``, ``pid`` and ``result`` (the full JSON of the analysis or
+        synthesis).
+    """
+    t0 = time.perf_counter()
+    fields = base_record(task)
+    load_s = None
+    try:
+        pb = _problem(task, reuse)
+        load_s = time.perf_counter() - t0
+        fields.update(_solve(task, pb))
+    except Exception as exc:  # a failed solve is a row, and the sweep goes on
+        fields.update(error_record(task, exc))
+    row = SweepRow.from_dict(fields)
+    row = dataclasses.replace(row, load_s=load_s, total_time_s=time.perf_counter() - t0, pid=os.getpid())
+    rec = row.to_dict()
+    rec.setdefault("load_s", None)
+    return rec
+
+
+def safe_run(runner: Runner, task: Task, reuse: ProblemCache | bool) -> dict[str, Any]:
+    """``runner(task, reuse)``, or a ``solver_error`` row if it raises."""
+    try:
+        return runner(task, reuse)
+    except Exception as exc:
+        return error_record(task, exc)
