@@ -278,7 +278,7 @@ def test_a_raising_solve_is_a_row_and_the_sweep_goes_on(monkeypatch: pytest.Monk
 
     monkeypatch.setattr(delaysyn.analysis, "analyse", broken)
     recs = sw.SweepSession(sw.InProcess()).run(_tasks(R1_ZERO, [(0, 0.3), (0, 0.4), (0, 0.5)]))
-    assert [r["status"] for r in recs] == ["certified", "solver_error", "certified"]
+    assert [r["status"] for r in recs] == ["certified", "error", "certified"]
     assert recs[1]["message"] == "RuntimeError: the solver exploded" and recs[1]["gamma"] is None
 
 

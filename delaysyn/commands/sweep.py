@@ -334,7 +334,7 @@ def _row_text(rec: dict[str, Any]) -> str:
     gamma = f" gamma {_fmt(rec.get('gamma'))}" if rec.get("gamma") is not None else ""
     secs = rec.get("total_time_s")
     took = f" ({secs:.2f} s)" if isinstance(secs, float) else ""
-    failed = rec.get("status") in ("solver_error", "timeout")
+    failed = rec.get("status") in ("solver_error", "timeout", "error")
     msg = f": {rec['message'][:80]}" if failed and rec.get("message") else ""
     return f"{rec['problem']} [{rec['r1']:g}, {rec['r2']:g}] {rec['status']}{gamma}{took}{msg}"
 

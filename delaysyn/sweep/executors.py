@@ -20,6 +20,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from delaysyn.errors import DelaysynError
+from delaysyn.status import Status
 from delaysyn.sweep.rows import error_record
 from delaysyn.sweep.tasks import Task
 from delaysyn.sweep.worker import ProblemCache, Runner, run_task, safe_run
@@ -247,9 +248,8 @@ class LocalPool:
         if attempts[i] <= self.retries:
             queue.appendleft(i)
             return None
-        rec = error_record(
-            tasks[i], f"the worker process died (exit code {code}) on each of {attempts[i]} attempts"
-        )
+        died = f"the worker process died (exit code {code}) on each of {attempts[i]} attempts"
+        rec = error_record(tasks[i], died, status=Status.SOLVER_ERROR)
         rec["attempts"] = attempts[i]
         return i, rec
 
@@ -297,7 +297,7 @@ class DaskExecutor:
                 try:
                     rec = fut.result()
                 except Exception as exc:  # KilledWorker and the like
-                    rec = error_record(tasks[i], exc, "the Dask task failed: ")
+                    rec = error_record(tasks[i], exc, "the Dask task failed: ", Status.SOLVER_ERROR)
                 yield i, rec
         finally:
             self.client.cancel([f for f in futures if not f.done()])

@@ -166,14 +166,17 @@ def _is_matrix(value: Any) -> bool:
 
 
 def base_record(task: Task) -> dict[str, Any]:
-    """The fields of a row known before it is computed (status ``solver_error`` until then)."""
-    return SweepRow.for_task(task, Status.SOLVER_ERROR).to_dict()
+    """The fields of a row known before it is computed (status ``error`` until a result sets it)."""
+    return SweepRow.for_task(task, Status.ERROR).to_dict()
 
 
-def error_record(task: Task, exc: BaseException | str, prefix: str = "") -> dict[str, Any]:
-    """A ``solver_error`` row with the exception's message."""
+def error_record(
+    task: Task, exc: BaseException | str, prefix: str = "", status: Status = Status.ERROR
+) -> dict[str, Any]:
+    """A row with the exception's message: ``error`` (a bug, or input that cannot be analysed),
+    or ``status`` (``solver_error`` for a worker process that died)."""
     text = exc if isinstance(exc, str) else f"{type(exc).__name__}: {exc}"
-    return SweepRow.for_task(task, Status.SOLVER_ERROR, f"{prefix}{text}").to_dict()
+    return SweepRow.for_task(task, status, f"{prefix}{text}").to_dict()
 
 
 # ---------------------------------------------------------------------------

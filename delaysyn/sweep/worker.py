@@ -113,7 +113,8 @@ def _solve(task: Task, pb: Any) -> dict[str, Any]:
 
 
 def run_task(task: Task, reuse: ProblemCache | bool = True) -> dict[str, Any]:
-    """Compute one row; never raises (an exception becomes a ``solver_error`` row).
+    """Compute one row; never raises (an exception is a bug, or input that cannot be analysed:
+    an ``error`` row with its message).
 
     Parameters
     ----------
@@ -137,7 +138,7 @@ def run_task(task: Task, reuse: ProblemCache | bool = True) -> dict[str, Any]:
         pb = _problem(task, reuse)
         load_s = time.perf_counter() - t0
         fields.update(_solve(task, pb))
-    except Exception as exc:  # a failed solve is a row, and the sweep goes on
+    except Exception as exc:  # a bug or bad input: an error row, and the sweep goes on
         fields.update(error_record(task, exc))
     row = SweepRow.from_dict(fields)
     row = dataclasses.replace(row, load_s=load_s, total_time_s=time.perf_counter() - t0, pid=os.getpid())
@@ -147,7 +148,7 @@ def run_task(task: Task, reuse: ProblemCache | bool = True) -> dict[str, Any]:
 
 
 def safe_run(runner: Runner, task: Task, reuse: ProblemCache | bool) -> dict[str, Any]:
-    """``runner(task, reuse)``, or a ``solver_error`` row if it raises."""
+    """``runner(task, reuse)``, or an ``error`` row if it raises."""
     try:
         return runner(task, reuse)
     except Exception as exc:
