@@ -260,7 +260,7 @@ def test_rows_equal_analyse_and_files_are_written(tmp_path: Path) -> None:
     rows = _rows(tmp_path / "r.csv")
     assert list(rows[0])[:9] == list(sw.COLUMNS[:9])
     assert [float(r["gamma"]) for r in rows] == [r["gamma"] for r in recs]
-    data = json.loads((tmp_path / "r.json").read_text())
+    data = json.loads((tmp_path / "r.csv.json").read_text())
     assert data["summary"]["certified"] == 2 and len(data["rows"]) == 2
     assert data["rows"][1]["result"]["delay"] == {"r1": 0.0, "r2": 0.5, "case": "r1=0"}
     assert not (tmp_path / "r.csv.lock").exists()
@@ -327,7 +327,7 @@ def test_max_r2_synthesise_reports_the_gain_and_synthesise_agrees(tmp_path: Path
          "0.005", "--start", "1", "--step", "0.2", "--tol", "0.1", "--workers", "0", "-o", str(out)],
     )  # fmt: skip
     assert res.exit_code == 0, res.output
-    (search,) = json.loads(out.with_suffix(".json").read_text())["searches"]
+    (search,) = json.loads(out.with_name(out.name + ".json").read_text())["searches"]
     assert search["reason"] == "bracketed" and search["failed"] - search["best"] <= 0.1
     best, K = search["best"], search["K"]
     assert K is not None and search["gamma"] <= 0.005
@@ -461,7 +461,7 @@ def test_resume_after_a_cut_line_repeats_nothing_and_loses_nothing(tmp_path: Pat
     assert res.exit_code == 0, res.output
     assert "1 rows computed, 3 resumed" in res.output
     assert _values(_rows(out)) == full
-    data = json.loads(out.with_suffix(".json").read_text())
+    data = json.loads(out.with_name(out.name + ".json").read_text())
     assert len(data["rows"]) == 4 and all(r["result"] is not None for r in data["rows"])
     res = CliRunner().invoke(main, [*args, "--resume"])
     assert "0 rows computed, 4 resumed" in res.output and _values(_rows(out)) == full
@@ -527,7 +527,7 @@ def test_kill_9_at_random_points_then_resume_five_times(tmp_path: Path) -> None:
         done = subprocess.run([*cmd, "-o", str(out), "--resume"], capture_output=True, text=True)
         assert done.returncode == 0, done.stderr
         assert _values(_rows(out)) == expected, f"run {run} (killed with {killed_with_rows[-1]} rows)"
-        assert len(json.loads(out.with_suffix(".json").read_text())["rows"]) == 10
+        assert len(json.loads(out.with_name(out.name + ".json").read_text())["rows"]) == 10
     print("rows written when killed:", killed_with_rows)
     assert any(0 < k < 10 for k in killed_with_rows), killed_with_rows  # some kills were mid-sweep
 
@@ -569,7 +569,7 @@ def test_max_r2_on_a_cheap_problem_and_its_resume(tmp_path: Path) -> None:
     args += ["-o", str(out), "--workers", "0", "--no-conservatism"]
     res = CliRunner().invoke(main, args)
     assert res.exit_code == 0, res.output
-    (s,) = json.loads(out.with_suffix(".json").read_text())["searches"]
+    (s,) = json.loads(out.with_name(out.name + ".json").read_text())["searches"]
     assert s["reason"] == "bracketed" and 0 < s["failed"] - s["best"] <= 0.01
     rows = {float(r["r2"]): r for r in _rows(out)}
     best, failed = rows[s["best"]], rows[s["failed"]]
@@ -580,7 +580,7 @@ def test_max_r2_on_a_cheap_problem_and_its_resume(tmp_path: Path) -> None:
     assert f"{s['solves']} solves in {s['rounds']} rounds" in res.output
     again = CliRunner().invoke(main, [*args, "--resume"])
     assert again.exit_code == 0 and f"0 rows computed, {s['solves']} resumed" in again.output
-    assert json.loads(out.with_suffix(".json").read_text())["searches"][0]["best"] == s["best"]
+    assert json.loads(out.with_name(out.name + ".json").read_text())["searches"][0]["best"] == s["best"]
 
 
 def test_search_options_are_checked() -> None:

@@ -37,7 +37,10 @@ SYNTHESIS_OPTIONS = ("method", "alpha_search", "starts", "iterations")
 @click.command()
 @click.argument("problems", nargs=-1, required=True, type=click.Path(dir_okay=False))
 @click.option(
-    "-o", "--output", type=click.Path(dir_okay=False), help="CSV of the rows (results.json beside it)."
+    "-o",
+    "--output",
+    type=click.Path(dir_okay=False),
+    help="CSV of the rows (NAME.json, NAME.journal and NAME.lock beside it).",
 )
 @click.option("--intervals", help="Explicit intervals 'r1,r2;r1,r2' (e.g. Table 1: '0.98,1.25;1,1.23').")
 @click.option("--r1", help="r1 values: START:STOP:STEP or a list 'a,b,c' (with --width or --r2).")
@@ -230,7 +233,12 @@ def _output(path: str, plan: dict[str, Any], opts: dict[str, Any]) -> Any:
     from delaysyn.sweep import SweepOutput
 
     return SweepOutput(
-        path, plan["columns"], plan["settings"], resume=opts["resume"], overwrite=opts["overwrite"]
+        path,
+        plan["columns"],
+        plan["settings"],
+        resume=opts["resume"],
+        overwrite=opts["overwrite"],
+        inputs=[it["path"] for it in plan["items"]],
     )
 
 
@@ -254,6 +262,7 @@ def _run(plan: dict[str, Any], output: Any, executor: Any, opts: dict[str, Any])
     except DelaysynError as err:
         executor.close()
         _fail(err)
+    _report_damaged(output)
     previous = signal.signal(signal.SIGTERM, _interrupt)  # a CI timeout keeps the rows too
     searches: list[dict[str, Any]] = []
     complete = True
@@ -297,6 +306,15 @@ def _run(plan: dict[str, Any], output: Any, executor: Any, opts: dict[str, Any])
         asked = {t.key for it in plan["items"] for t in it["tasks"]}
         ok = all(r["status"] == "certified" for k, r in session.done.items() if k in asked)
     return EXIT_OK if ok else EXIT_NOT_CERTIFIED
+
+
+def _report_damaged(output: Any, most: int = 10) -> None:
+    """One stderr line per damaged line of the resumed files (their rows are computed again)."""
+    damaged = output.damaged if output is not None else []
+    for line in damaged[:most]:
+        click.echo(f"resume: skipped a damaged line (its row is computed again): {line}", err=True)
+    if len(damaged) > most:
+        click.echo(f"resume: ... and {len(damaged) - most} more damaged lines", err=True)
 
 
 def _searches(session: Any, plan: dict[str, Any], opts: dict[str, Any]) -> list[dict[str, Any]]:

@@ -17,7 +17,10 @@ A sweep runs Theorem 1 (``analyse``) or Theorem 2 + Algorithm 1 (``synthesise``)
   BLAS pinned to one thread, a dead worker retried once) and :class:`DaskExecutor`.
 * :mod:`~delaysyn.sweep.output`: :class:`SweepOutput` appends and fsyncs one CSV line (and one
   journal line) per finished row under a lock, recovers from a kill at any point and writes the
-  JSON report.
+  JSON report; no output or side file may be an input, and a side file another output wrote is
+  never replaced without ``overwrite``.
+* :mod:`~delaysyn.sweep.checkpoint`: reading an earlier run for ``--resume``: the settings and
+  the key beside every CSV row, damaged lines skipped and reported.
 * :mod:`~delaysyn.sweep.summary` (pure): :func:`summarise`.
 * :mod:`~delaysyn.sweep.session`: :class:`SweepSession` runs tasks through an executor, skips
   finished rows and reports each new row to a progress callback; :func:`run_chained` passes the
@@ -31,6 +34,7 @@ See ``docs/sweep.md`` for the file formats and the command line.
 
 from __future__ import annotations
 
+from delaysyn.sweep.checkpoint import STAMP_COLUMNS, row_key, settings_text
 from delaysyn.sweep.executors import (
     BLAS_ENV,
     DaskExecutor,
@@ -54,7 +58,7 @@ from delaysyn.sweep.grid import (
     round_delay,
     section_options,
 )
-from delaysyn.sweep.output import SweepOutput
+from delaysyn.sweep.output import SIDE_SUFFIXES, SweepOutput
 from delaysyn.sweep.rows import (
     COLUMNS,
     SweepRow,
@@ -86,6 +90,8 @@ __all__ = [
     "MAX_INTERVALS",
     "MODES",
     "SECTION_KEYS",
+    "SIDE_SUFFIXES",
+    "STAMP_COLUMNS",
     "DaskExecutor",
     "InProcess",
     "Interval",
@@ -119,11 +125,13 @@ __all__ = [
     "parse_values",
     "record_from_csv",
     "round_delay",
+    "row_key",
     "run_chained",
     "run_search",
     "run_task",
     "safe_run",
     "search_largest",
     "section_options",
+    "settings_text",
     "summarise",
 ]

@@ -1,17 +1,35 @@
-"""The files of a sweep, written so that a kill at any point loses at most the row in progress."""
+"""The files of a sweep, written so that a kill at any point loses at most the row in progress.
+
+For ``-o NAME`` the files are ``NAME`` (the CSV, the checkpoint), ``NAME.journal`` (one JSON line
+per finished row), ``NAME.json`` (the report, at the end) and ``NAME.lock`` (held while the
+sweep runs).  No output name may end with one of :data:`SIDE_SUFFIXES`, so every side file
+belongs to exactly one CSV and the CSV's lock covers it.
+"""
 
 from __future__ import annotations
 
 import contextlib
 import json
 import os
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 from delaysyn.errors import DelaysynError
-from delaysyn.sweep.rows import csv_line, key_of, parse_csv_text, record_from_csv
+from delaysyn.sweep.checkpoint import (
+    STAMP_COLUMNS,
+    check_row_settings,
+    check_settings,
+    read_csv,
+    read_journal,
+    settings_text,
+    stamped,
+)
+from delaysyn.sweep.rows import csv_line
 from delaysyn.sweep.tasks import Key
+
+#: The suffixes added to the CSV's name for its side files.
+SIDE_SUFFIXES = (".journal", ".json", ".lock", ".tmp")
 
 
 def _truncate_partial_line(path: Path) -> bytes:
@@ -27,29 +45,42 @@ def _truncate_partial_line(path: Path) -> bytes:
     return data
 
 
-class SweepOutput:
-    """The files of a sweep: ``results.csv`` (the checkpoint), ``results.jsonl``, ``results.json``.
+def _same_file(a: Path, b: Path) -> bool:
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return os.path.abspath(a) == os.path.abspath(b)
 
-    Every finished row is appended as one line to the journal (``.jsonl``: the full record) and
-    then to the CSV, each flushed and fsynced, so a kill at any point leaves at most one
-    incomplete last line (cut off on ``--resume``).  A lock (``results.csv.lock``, ``flock``)
-    makes a second sweep on the same output refuse.  :meth:`finish` rewrites the CSV in task
-    order (atomically) and writes ``results.json`` (all records and a summary).
+
+class SweepOutput:
+    """The files of a sweep: ``NAME`` (the CSV), ``NAME.journal``, ``NAME.json`` and ``NAME.lock``.
+
+    Every finished row is appended as one line to the journal (the full record) and then to the
+    CSV, each flushed and fsynced, so a kill at any point leaves at most one incomplete last line
+    (cut off on ``--resume``).  The CSV carries, beside every row, the settings and the row's key
+    (:mod:`~delaysyn.sweep.checkpoint`); a resumed sweep must have the same settings, and a line
+    that does not parse or whose key does not match is reported in :attr:`damaged` and computed
+    again.  A lock (``NAME.lock``, ``flock``) makes a second sweep on the same output refuse.
+    :meth:`finish` rewrites the CSV in task order (atomically) and writes ``NAME.json``.
 
     Parameters
     ----------
     path
         The CSV file.
     columns
-        The CSV header; a resumed CSV must have the same.
+        The row columns of the CSV (``settings`` and ``key`` follow them); a resumed CSV must
+        have the same.
     settings
-        The options that change the numbers (solver, margin, gamma); a resumed sweep must
+        The options that change the numbers (solver, margin, gamma, ...); a resumed sweep must
         have the same.
     resume
         Keep the rows of an existing CSV and skip them.
     overwrite
-        Start again even if the CSV exists (without ``resume`` or ``overwrite``, an existing
-        non-empty CSV is an error, so that nothing is lost by mistake).
+        Start again even if the CSV exists, replacing the side files whatever they hold.
+        Without ``resume`` or ``overwrite`` an existing non-empty CSV is an error, and so is a
+        side file that this output did not write, so that nothing is lost by mistake.
+    inputs
+        The problem files: none of the four files may be one of them.
     """
 
     def __init__(
@@ -60,24 +91,40 @@ class SweepOutput:
         *,
         resume: bool = False,
         overwrite: bool = False,
+        inputs: Iterable[str | os.PathLike] = (),
     ) -> None:
         self.csv = Path(path)
-        self.json = self.csv.with_suffix(".json")
-        self.journal = self.csv.with_suffix(".jsonl")
-        self.lockfile = self.csv.with_name(self.csv.name + ".lock")
-        if self.csv.suffix in (".json", ".jsonl"):
-            raise DelaysynError("must not end with .json or .jsonl (use e.g. results.csv)", field="--output")
+        self.journal, self.json, self.lockfile, self.tmp = (
+            self.csv.with_name(self.csv.name + s) for s in SIDE_SUFFIXES
+        )
+        for inp in inputs:
+            for p in (self.csv, self.journal, self.json, self.lockfile, self.tmp):
+                if _same_file(p, Path(inp)):
+                    raise DelaysynError(f"is the input problem file {inp}: choose another -o", file=str(p))
+        if self.csv.name.endswith(SIDE_SUFFIXES):
+            raise DelaysynError(
+                f"must not end with {', '.join(SIDE_SUFFIXES)} (use e.g. results.csv)", field="--output"
+            )
         self.columns, self.settings = tuple(columns), dict(settings)
+        self.header = (*self.columns, *STAMP_COLUMNS)
         self.resume, self.overwrite = resume, overwrite
+        self.damaged: list[str] = []
+        self._settings_text = settings_text(self.settings)
         self._lock_fd: int | None = None
         self._csv_fd: int | None = None
         self._journal_fd: int | None = None
 
     # -- lock -------------------------------------------------------------------
     def _acquire(self) -> None:
+        try:
+            self.csv.parent.mkdir(parents=True, exist_ok=True)
+            self._lock_fd = self._lock()
+        except OSError as exc:
+            raise DelaysynError(f"cannot lock {self.lockfile}: {exc.strerror}", file=str(self.csv)) from None
+
+    def _lock(self) -> int:
         import fcntl
 
-        self.csv.parent.mkdir(parents=True, exist_ok=True)
         while True:
             fd = os.open(self.lockfile, os.O_RDWR | os.O_CREAT, 0o644)
             try:
@@ -99,7 +146,7 @@ class SweepOutput:
             os.close(fd)
         os.ftruncate(fd, 0)
         os.write(fd, f"{os.getpid()}\n".encode())
-        self._lock_fd = fd
+        return fd
 
     def _release(self) -> None:
         if self._lock_fd is not None:
@@ -114,12 +161,17 @@ class SweepOutput:
         self._acquire()
         try:
             done = self._prepare()
+            flags = os.O_WRONLY | os.O_APPEND | os.O_CREAT
+            self._csv_fd = os.open(self.csv, flags, 0o644)
+            self._journal_fd = os.open(self.journal, flags, 0o644)
+        except OSError as exc:
+            self.close()
+            raise DelaysynError(
+                f"cannot open {exc.filename or self.csv}: {exc.strerror}", file=str(self.csv)
+            ) from None
         except BaseException:
-            self._release()
+            self.close()
             raise
-        flags = os.O_WRONLY | os.O_APPEND | os.O_CREAT
-        self._csv_fd = os.open(self.csv, flags, 0o644)
-        self._journal_fd = os.open(self.journal, flags, 0o644)
         return done
 
     def _prepare(self) -> dict[Key, dict[str, Any]]:
@@ -129,57 +181,73 @@ class SweepOutput:
                 "exists: use --resume to continue that sweep or --overwrite to start again",
                 file=str(self.csv),
             )
-        header_line = csv_line(self.columns, {c: c for c in self.columns})
-        if not (exists and self.resume):  # in this order, so that a kill in between leaves an empty CSV
-            self._write_fresh(self.csv, "")
-            self.json.unlink(missing_ok=True)
-            self._write_fresh(self.journal, json.dumps({"kind": "settings", **self.settings}) + "\n")
-            self._write_fresh(self.csv, header_line)
+        for side in (self.journal, self.json):
+            self._check_side(side)
+        if not (exists and self.resume):
+            self._start_fresh()
             return {}
-        header, rows = parse_csv_text(_truncate_partial_line(self.csv).decode("utf-8"))
-        if not header:  # killed while writing the header
-            self._write_fresh(self.csv, header_line)
-        elif tuple(header) != self.columns:
+        return self._read_earlier()
+
+    def _check_side(self, path: Path) -> None:
+        """Refuse a side file that is not a regular file, or (without ``overwrite``) not this output's."""
+        if not os.path.lexists(path):
+            return
+        if path.is_symlink() or not path.is_file():
+            raise DelaysynError("is not a regular file: remove it or choose another -o", file=str(path))
+        if not self.overwrite and not self._owned(path):
             raise DelaysynError(
-                f"has the columns {','.join(header)}, this sweep writes {','.join(self.columns)} "
+                f"exists and was not written by a sweep to {self.csv.name}: "
+                "move it away, choose another -o or use --overwrite",
+                file=str(path),
+            )
+
+    def _owned(self, path: Path) -> bool:
+        """True if ``path`` (the journal or the report) names this CSV as its own."""
+        try:
+            with open(path, "rb") as fh:
+                first = fh.readline() if path == self.journal else fh.read()
+            item = json.loads(first)
+        except (OSError, ValueError):
+            return False
+        return isinstance(item, dict) and item.get("csv") == self.csv.name
+
+    def _settings_line(self) -> str:
+        return json.dumps({"kind": "settings", "csv": self.csv.name, **self.settings}) + "\n"
+
+    def _start_fresh(self) -> None:
+        """An empty CSV first, so that a kill in between leaves no CSV that claims these side files."""
+        self._write_fresh(self.csv, "")
+        self.json.unlink(missing_ok=True)
+        self._write_fresh(self.journal, self._settings_line())
+        self._write_fresh(self.csv, csv_line(self.header, {c: c for c in self.header}))
+
+    def _read_earlier(self) -> dict[Key, dict[str, Any]]:
+        header, run = read_csv(_truncate_partial_line(self.csv), self.csv.name, self.header)
+        if header is None:  # killed while writing the header
+            self._write_fresh(self.csv, csv_line(self.header, {c: c for c in self.header}))
+        elif tuple(header) != self.header:
+            raise DelaysynError(
+                f"has the columns {','.join(header)}, this sweep writes {','.join(self.header)} "
                 "(another --mode?): use another -o or --overwrite",
                 file=str(self.csv),
             )
+        check_row_settings(run, self.settings, str(self.csv))  # before a missing journal is made again
         records = self._read_journal()
-        done = {}
-        for row in rows:
-            rec = record_from_csv(row)
-            key = key_of(rec)
-            done[key] = records.get(key, rec)
-        return done
+        self.damaged = run.damaged + self.damaged
+        return {key: records.get(key, rec) for key, rec in run.rows.items()}
 
     def _read_journal(self) -> dict[Key, dict[str, Any]]:
         if not self.journal.exists():
-            self._write_fresh(self.journal, json.dumps({"kind": "settings", **self.settings}) + "\n")
+            self._write_fresh(self.journal, self._settings_line())
             return {}
-        out: dict[Key, dict[str, Any]] = {}
-        lines = _truncate_partial_line(self.journal).decode("utf-8").splitlines()
-        for line in lines:
-            try:
-                item = json.loads(line)
-            except json.JSONDecodeError:
-                continue
-            if item.get("kind") == "settings":
-                saved = {k: v for k, v in item.items() if k != "kind"}
-                for k in sorted(set(saved) | set(self.settings)):
-                    if saved.get(k) != self.settings.get(k):
-                        raise DelaysynError(
-                            f"was written with {k} = {saved.get(k)!r}, this sweep has "
-                            f"{self.settings.get(k)!r}: "
-                            "use the same options, another -o or --overwrite",
-                            file=str(self.csv),
-                        )
-            elif item.get("kind") == "row":
-                rec = item["row"]
-                out[key_of(rec)] = rec
-        if not lines:
-            self._write_fresh(self.journal, json.dumps({"kind": "settings", **self.settings}) + "\n")
-        return out
+        data = _truncate_partial_line(self.journal)
+        settings, rows, self.damaged = read_journal(data, self.journal.name)
+        for item in settings:
+            saved = {k: v for k, v in item.items() if k not in ("kind", "csv")}
+            check_settings(saved, self.settings, "was", str(self.csv))
+        if not data:
+            self._write_fresh(self.journal, self._settings_line())
+        return rows
 
     @staticmethod
     def _write_fresh(path: Path, text: str) -> None:
@@ -203,18 +271,17 @@ class SweepOutput:
             raise RuntimeError("SweepOutput.append before open")
         line = json.dumps({"kind": "row", "row": jsonable(dict(record))}, allow_nan=False)
         self._append(self._journal_fd, line + "\n")
-        self._append(self._csv_fd, csv_line(self.columns, record))
+        self._append(self._csv_fd, csv_line(self.header, stamped(record, self._settings_text)))
 
     def finish(self, records: Sequence[Mapping[str, Any]], report: Mapping[str, Any]) -> None:
-        """Rewrite the CSV with ``records`` (in this order, atomically) and write ``results.json``."""
+        """Rewrite the CSV with ``records`` (in this order, atomically) and write ``NAME.json``."""
         from delaysyn.results import write_json
 
-        text = csv_line(self.columns, {c: c for c in self.columns})
-        text += "".join(csv_line(self.columns, r) for r in records)
-        tmp = self.csv.with_name(self.csv.name + ".tmp")
-        self._write_fresh(tmp, text)
-        os.replace(tmp, self.csv)
-        write_json(self.json, {**report, "rows": list(records)})
+        text = csv_line(self.header, {c: c for c in self.header})
+        text += "".join(csv_line(self.header, stamped(r, self._settings_text)) for r in records)
+        self._write_fresh(self.tmp, text)
+        os.replace(self.tmp, self.csv)
+        write_json(self.json, {"csv": self.csv.name, **report, "rows": list(records)})
 
     def close(self) -> None:
         """Close the files and release the lock."""

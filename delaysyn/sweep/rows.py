@@ -1,7 +1,7 @@
 """A sweep row: the typed record :class:`SweepRow`, its dict (JSON) form and its CSV line.
 
 Executors, the session and the output pass rows as dicts (:meth:`SweepRow.to_dict`, the form
-that crosses process boundaries and goes into ``results.json``); :meth:`SweepRow.from_dict`
+that crosses process boundaries and goes into the JSON report); :meth:`SweepRow.from_dict`
 and :meth:`SweepRow.from_csv` read them back and reject a malformed one with a ``ValueError``.
 """
 

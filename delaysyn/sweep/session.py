@@ -76,7 +76,7 @@ class SweepSession:
         return [self.done[k] for k in keys]
 
     def report(self, settings: Mapping[str, Any], **extra: Any) -> dict[str, Any]:
-        """The ``results.json`` content (without the rows): settings, timing and the summary."""
+        """The JSON report (``NAME.json``) (without the rows): settings, timing and the summary."""
         from delaysyn import __version__
 
         wall = time.perf_counter() - self.started
@@ -93,7 +93,7 @@ class SweepSession:
         }
 
     def finish(self, settings: Mapping[str, Any], **extra: Any) -> dict[str, Any]:
-        """Write the final CSV and ``results.json`` (if there is an output); return the report."""
+        """Write the final CSV and ``NAME.json`` (if there is an output); return the report."""
         report = self.report(settings, **extra)
         if self.output is not None:
             self.output.finish(self.records(), report)
