@@ -106,6 +106,7 @@ class Objective:
     deadline: float | None = None
     evaluations: int = 0
     seconds: float = 0.0
+    ipm_options: Any = None  # delaysyn.ipm.Options of the analyses (None: the defaults)
 
     def __call__(self, K: np.ndarray) -> Point:
         from delaysyn.analysis import analyse
@@ -116,7 +117,7 @@ class Objective:
         t = time.perf_counter()
         an = analyse(
             self.problem, self.dec.r1, self.dec.r2, K, solver=self.solver, margin=self.margin,
-            decomposition=self.dec, conservatism=False,
+            decomposition=self.dec, conservatism=False, ipm_options=self.ipm_options,
         )  # fmt: skip
         self.evaluations += 1
         point = self.point(K, an)
@@ -126,7 +127,7 @@ class Objective:
     def point(self, K: np.ndarray, an: Any) -> Point:
         """The :class:`Point` of an analysis of K, with the dual gradient when it has a dual of (35).
 
-        The dual is that of the problem solved, with the output scaled by ``s = sdp.gamma_scale``
+        The dual is that of the problem solved, with the output scaled by ``s = an.sdp['gamma_scale']``
         (delaysyn.normalise): the gradient is taken there, at the normalised optimum, and
         ``mu* = s^2 mu'*`` gives ``d mu*/dK = s^2 d mu'*/dK``.
         """

@@ -14,6 +14,7 @@ import dataclasses
 import time
 from typing import Any
 
+from delaysyn.lmi.names import LMI_35
 from delaysyn.model import Problem
 from delaysyn.results import AnalysisResult
 
@@ -70,7 +71,7 @@ def refine(
                 "status": res.status,
                 "gamma": res.gamma,
                 "n_vars": res.sdp["n_vars"],
-                "lmi_size": res.sdp["lmi_sizes"].get("(35)"),
+                "lmi_size": res.sdp["lmi_sizes"].get(LMI_35),
                 "time_s": time.perf_counter() - t,
             }
         )
@@ -91,6 +92,4 @@ def refine(
             break
     out = best if best is not None else last
     assert out is not None
-    out.refinement = steps
-    out.refinement_stop = stop
-    return out
+    return dataclasses.replace(out, refinement=steps, refinement_stop=stop)

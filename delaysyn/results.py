@@ -7,24 +7,31 @@ NaN or Infinity (they are not JSON): such numbers become ``null``.
 from __future__ import annotations
 
 import csv
+import dataclasses
+import enum
 import io
 import json
 import math
 import os
 import tempfile
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-#: The statuses of an analysis; only ``certified`` means "stable and dissipative".
-STATUSES = ("certified", "infeasible", "unverified", "solver_error", "timeout")
+from delaysyn.lmi.names import LMI_35
+from delaysyn.status import Status
 
 
 def jsonable(x: Any) -> Any:
     """Convert numpy values to JSON types; NaN and infinities become None."""
-    if isinstance(x, dict):
+    if isinstance(x, enum.Enum):
+        return jsonable(x.value)
+    if isinstance(x, _Record):
+        return jsonable(x.to_dict())
+    if isinstance(x, Mapping):
         return {str(k): jsonable(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
         return [jsonable(v) for v in x]
@@ -40,12 +47,66 @@ def jsonable(x: Any) -> Any:
     return x
 
 
+class _Record(Mapping[str, Any]):
+    """A frozen record that reads like the dict of its JSON view (``r["name"]``, ``r.get``, ``**r``)."""
+
+    def to_dict(self) -> dict[str, Any]:
+        raise NotImplementedError
+
+    def __getitem__(self, key: str) -> Any:
+        return self.to_dict()[key]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.to_dict())
+
+    def __len__(self) -> int:
+        return len(self.to_dict())
+
+
+@dataclass(frozen=True, eq=False)
+class SolverReport(_Record):
+    """What the solver chain did for an analysis (the ``solver`` section of the JSON)."""
+
+    name: str
+    status: str  # the backend's answer (a SolverStatus)
+    iterations: int | None = None
+    solve_time: float = 0.0
+    attempts: int = 1
+    solver_time: float | None = None
+    message: str = ""
+    hint: str = ""  # what to try when the status is solver_error or unverified
+    gap: float | None = None  # the solver's relative duality gap on its objective (IPM only)
+    accept_gap: float | None = None  # the fast path's gamma must be proven to this
+    fallback_used: bool = False
+    tried: tuple[dict[str, Any], ...] = ()  # one row per solve (delaysyn.solvers.chain)
+
+    def to_dict(self) -> dict[str, Any]:
+        out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        out["tried"] = [dict(row) for row in self.tried]
+        return out
+
+
+@dataclass(frozen=True, eq=False)
+class Timing(_Record):
+    """Seconds per phase of an analysis; a phase that did not run is absent from the JSON."""
+
+    load: float | None = None  # reading the problem file (the CLI)
+    scale: float | None = None  # the output scale (delaysyn.normalise)
+    decompose: float | None = None  # Proposition 1
+    build: float | None = None  # the conditions, over every solve
+    solve: float | None = None
+    verify: float | None = None  # the certificates
+
+    def to_dict(self) -> dict[str, float]:
+        return {f.name: v for f in dataclasses.fields(self) if (v := getattr(self, f.name)) is not None}
+
+
 @dataclass
 class AnalysisResult:
     """The outcome of Theorem 1 on one delay interval (see README, "Output")."""
 
     problem: str
-    status: str
+    status: Status
     gamma: float | None
     r1: float
     r2: float
@@ -55,8 +116,8 @@ class AnalysisResult:
     basis: dict[str, int]
     sdp: dict[str, Any]
     margins: dict[str, float]
-    solver: dict[str, Any]
-    timing: dict[str, float]
+    solver: SolverReport
+    timing: Timing
     values: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
     duals: dict[str, np.ndarray] = field(default_factory=dict, repr=False)  # condition -> dual Z (sdp)
     conservatism: dict[str, Any] | None = None  # gamma_lower (constant-delay H-inf) and the ratio
@@ -67,12 +128,16 @@ class AnalysisResult:
 
     @property
     def certified(self) -> bool:
-        return self.status == "certified"
+        return self.status == Status.CERTIFIED
+
+    def with_load_time(self, seconds: float) -> AnalysisResult:
+        """A copy whose timing starts with the time spent reading the problem file."""
+        return dataclasses.replace(self, timing=dataclasses.replace(self.timing, load=seconds))
 
     def __repr__(self) -> str:
         gamma = "None" if self.gamma is None else f"{self.gamma:.6g}"
         return (
-            f"AnalysisResult(problem={self.problem!r}, status={self.status!r}, gamma={gamma}, "
+            f"AnalysisResult(problem={self.problem!r}, status={str(self.status)!r}, gamma={gamma}, "
             f"delay=[{self.r1:g}, {self.r2:g}])"
         )
 
@@ -131,7 +196,7 @@ class AnalysisResult:
                 "solve_time_s": self.timing.get("solve"),
                 "total_time_s": sum(self.timing.values()),
                 "n_vars": self.sdp.get("n_vars"),
-                "lmi_size": lmi.get("(35)"),
+                "lmi_size": lmi.get(LMI_35),
                 "gamma_lower": (self.conservatism or {}).get("gamma_lower"),
             }
         )

@@ -12,6 +12,7 @@ certificate gives the reported status and gamma.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -19,28 +20,26 @@ from typing import Any
 
 import numpy as np
 
+from delaysyn import algorithm1 as alg
+from delaysyn import ipm, solvers
+from delaysyn.analysis import analyse
+from delaysyn.decomposition import decompose
+from delaysyn.errors import DelaysynError
+from delaysyn.lmi import theorem2 as th2
+from delaysyn.lmi.closed_loop import ClosedLoop, closed_loop
+from delaysyn.lmi.supply import SupplyMatrices
 from delaysyn.model import Decomposition, Problem
+from delaysyn.normalise import scale_output, scale_values
+from delaysyn.options import METHODS, SynthesisOptions
+from delaysyn.programs import SupplySetup, supply_setup, theorem2_gamma, theorem2_program
 from delaysyn.results import AnalysisResult, jsonable
+from delaysyn.solvers import SolverOptions
+from delaysyn.status import Status
+
+__all__ = ["ALPHA_GRID", "METHODS", "SynthesisResult", "solve_theorem2", "synthesise"]
 
 #: alpha_{3hat} values tried by ``alpha_search`` (Remark 7), in this order after the given one.
 ALPHA_GRID = (0.1, 0.2, 0.5, 1.0, 2.0, 5.0)
-
-#: The synthesis methods (``--method``).
-METHODS = ("direct", "algorithm1")
-
-#: Defaults of the synthesis (chosen on Example 4.2, docs/synthesis.md "Defaults").
-DEFAULTS: dict[str, Any] = {
-    "method": "direct",
-    "iterations": 20,
-    "starts": 2,
-    "time_limit": None,
-    "rho1": 1e-2,
-    "rho2": 1e-2,
-    "epsilon": 1e-4,
-    "gamma_tol": 1e-4,
-    "w_gamma": 1.0,
-}
-
 
 @dataclass
 class SynthesisResult:
@@ -73,7 +72,7 @@ class SynthesisResult:
     """
 
     problem: str
-    status: str
+    status: Status
     K: np.ndarray | None
     gamma: float | None
     r1: float
@@ -92,12 +91,16 @@ class SynthesisResult:
 
     @property
     def certified(self) -> bool:
-        return self.status == "certified"
+        return self.status == Status.CERTIFIED
+
+    def with_load_time(self, seconds: float) -> SynthesisResult:
+        """A copy whose timing starts with the time spent reading the problem file."""
+        return dataclasses.replace(self, timing={"load": seconds, **self.timing})
 
     def __repr__(self) -> str:
         gamma = "None" if self.gamma is None else f"{self.gamma:.6g}"
         K = None if self.K is None else np.round(np.asarray(self.K, float), 6).tolist()
-        return f"SynthesisResult(problem={self.problem!r}, status={self.status!r}, gamma={gamma}, K={K})"
+        return f"SynthesisResult(problem={self.problem!r}, status={str(self.status)!r}, gamma={gamma}, K={K})"
 
     @property
     def gammas(self) -> list[float]:
@@ -161,77 +164,26 @@ class SynthesisResult:
         return rows
 
 
-def _settings(problem: Problem, overrides: dict[str, Any]) -> dict[str, Any]:
-    """DEFAULTS < problem.synthesis < keyword arguments (None = not given); validated by problem.py."""
-    out = dict(DEFAULTS)
-    out["alpha"] = None
-    for key, val in (problem.synthesis or {}).items():
-        if key in out and val is not None:
-            out[key] = val
-    for key, val in overrides.items():
-        if val is not None:
-            out[key] = val
-    if out["alpha"] is not None:
-        out["alpha"] = {int(k): float(v) for k, v in dict(out["alpha"]).items()}
-    out["iterations"] = int(out["iterations"])
-    out["starts"] = int(out["starts"])
-    for key in ("rho1", "rho2", "epsilon", "gamma_tol", "w_gamma"):
-        out[key] = float(out[key])
-    if out["time_limit"] is not None:
-        out["time_limit"] = float(out["time_limit"])
-    if out["method"] not in METHODS:
-        from delaysyn.errors import DelaysynError
-
-        raise DelaysynError(f"'{out['method']}' is not one of {', '.join(METHODS)}", field="method")
-    return out
-
-
 def solve_theorem2(
-    cl: Any, J_of: Callable[[Any], Any], alpha: np.ndarray, minimise: bool, *, solver: str, margin: float
+    cl: ClosedLoop, supply: SupplySetup, alpha: np.ndarray, solver: SolverOptions
 ) -> dict[str, Any]:
     """Theorem 2 (47)-(49) at ``alpha``, verified; returns {status, K, gamma_theorem2, values, solve_time}."""
-    from delaysyn import certificate, sdp
-    from delaysyn.lmi import theorem1 as th1
-    from delaysyn.lmi import theorem2 as th2
-
     t0 = time.perf_counter()
-
-    def build(vals: dict[str, Any]) -> dict[str, tuple[Any, int]]:
-        mu_v = float(vals["mu"]) if minimise else None
-        return th2.conditions(cl, th1.variables_from(vals), vals["X"], vals.get("V"), J_of(mu_v), alpha)
-
-    def make(V: dict[str, Any]) -> tuple[dict[str, tuple[Any, int]], Any, None]:
-        mu = V.get("mu")
-        conds = th2.conditions(cl, th1.variables_from(V), V["X"], V.get("V"), J_of(mu), alpha)
-        return conds, mu, None
-
-    out, tried = sdp.solve_chain(
-        th2.variable_shapes(cl, minimise),
-        make,
-        check=lambda vals: certificate.check(build, vals).ok,
-        solver=solver,
-        margin=margin,
+    run = solvers.solve_chain(
+        theorem2_program(cl, supply, alpha), solver.backends(), margin=solver.margin, policy=solvers.STEP,
         build_start=t0,
-    )
-    res: dict[str, Any] = {
-        "status": {"infeasible": "infeasible"}.get(out.status, "solver_error"),
-        "K": None,
-        "gamma_theorem2": None,
-        "values": {},
-        "solve_time": sum(t["solve_time"] for t in tried),
-        "solver_status": out.status,
+    )  # fmt: skip
+    values = run.outcome.values
+    return {
+        "status": run.status,
+        "K": th2.gain(values, cl.problem.p) if values else None,
+        "gamma_theorem2": theorem2_gamma(values, supply) if values else None,
+        "values": values,
+        "solve_time": sum(t["solve_time"] for t in run.tried),
+        "solver_status": run.outcome.status,
+        "solver": run.outcome.solver,
+        "tried": list(run.tried),
     }
-    res["solver"] = out.solver
-    res["tried"] = tried
-    if not out.values:
-        return res
-    cert = certificate.check(build, out.values)
-    res["status"] = "certified" if cert.ok else "unverified"
-    res["values"] = out.values
-    res["K"] = th2.gain(out.values, cl.problem.p)
-    if minimise:
-        res["gamma_theorem2"] = float(np.sqrt(max(float(out.values["mu"]), 0.0)))
-    return res
 
 
 def synthesise(
@@ -257,6 +209,7 @@ def synthesise(
     callback: Callable[[dict[str, Any]], None] | None = None,
     decomposition: Decomposition | None = None,
     conservatism: bool = True,
+    ipm_options: ipm.Options | None = None,
 ) -> SynthesisResult:
     """Synthesise a state-feedback gain K for [r1, r2]: the direct method, or Theorem 2 then Algorithm 1.
 
@@ -290,7 +243,7 @@ def synthesise(
         Algorithm 1: the regularisation weights of ||H - H~||_F^2 and ||K - K~||_F^2, the
         relative-step tolerance, the relative gamma improvement below which
         the iteration stops, and the weight of mu / mu~ (L2 gain only).
-        Defaults: ``problem.synthesis``, then :data:`DEFAULTS`.
+        Defaults: ``problem.synthesis``, then :class:`delaysyn.options.SynthesisOptions`.
     solver, margin
         The SDP solver chain (default AUTO) and the margin of the strict LMIs.
     callback
@@ -300,6 +253,8 @@ def synthesise(
         A precomputed Proposition 1 decomposition for [r1, r2].
     conservatism
         Compute the final gain's constant-delay lower bound (``final.conservatism``, seconds).
+    ipm_options
+        Settings of delaysyn's interior-point method (None: :class:`delaysyn.ipm.Options`).
 
     Returns
     -------
@@ -308,71 +263,72 @@ def synthesise(
         the returned K with its own numpy certificate.  A problem for which no
         start gain is found ends with status ``infeasible`` (no exception).
     """
-    overrides = {
-        "method": method, "alpha": alpha, "iterations": iterations, "starts": starts,
-        "time_limit": time_limit, "rho1": rho1, "rho2": rho2, "epsilon": epsilon,
-        "gamma_tol": gamma_tol, "w_gamma": w_gamma,
-    }  # fmt: skip
-    cfg = _settings(problem, overrides)
-    ctx = make_context(problem, r1, r2, solver, margin, decomposition)
+    options = SynthesisOptions.resolve(
+        problem, method=method, alpha=alpha, iterations=iterations, starts=starts, time_limit=time_limit,
+        rho1=rho1, rho2=rho2, epsilon=epsilon, gamma_tol=gamma_tol, w_gamma=w_gamma,
+    )  # fmt: skip
+    ctx = make_context(problem, r1, r2, solver, margin, decomposition, ipm_options)
     ctx.conservatism = conservatism
-    if cfg["method"] == "direct":
-        from delaysyn.synthesis_direct import run_direct
+    if options.method == "direct":
+        from delaysyn.synthesis_direct import run_direct  # (it imports this module)
 
-        return run_direct(ctx, cfg, alpha3, alpha_search, start_gains or [], callback)
-    return _run_algorithm1(ctx, cfg, alpha3, alpha_search, callback)
+        return run_direct(ctx, options, alpha3, alpha_search, start_gains or [], callback)
+    return _run_algorithm1(ctx, options, alpha3, alpha_search, callback)
 
 
 @dataclass
 class Context:
-    """What every synthesis stage shares: the problem on [r1, r2], its closed loop and the solver."""
+    """What every synthesis stage shares: the problem on [r1, r2], its closed loop, supply and solver."""
 
     problem: Problem
     r1: float
     r2: float
     dec: Decomposition
-    cl: Any
-    minimise: bool
-    m_eff: int
-    fixed_mu: float | None
-    solver: str
-    margin: float
+    cl: ClosedLoop
+    supply: SupplySetup
+    solvers: SolverOptions
     timing: dict[str, float]
     t0: float
     conservatism: bool = True  # the final analysis computes the constant-delay lower bound
 
-    def J_of(self, mu: Any, fixed: float | None = None) -> Any:
-        """The supply matrices (32) at ``mu`` (minimised) or at ``fixed`` (default the problem's level)."""
-        from delaysyn.lmi.supply import supply_matrices
+    @property
+    def minimise(self) -> bool:
+        return self.supply.minimise
 
-        q = self.cl.layout.dim("w")
-        level = self.fixed_mu if fixed is None else fixed
-        return supply_matrices(self.problem.supply, self.m_eff, q, mu if self.minimise else level)
+    @property
+    def solver(self) -> str:
+        return self.solvers.solver
+
+    @property
+    def margin(self) -> float:
+        return self.solvers.margin
+
+    @property
+    def ipm_options(self) -> ipm.Options | None:
+        return self.solvers.ipm
+
+    def J_of(self, mu: Any) -> SupplyMatrices:
+        """The supply matrices (32) at ``mu`` (minimised) or at the problem's level."""
+        return self.supply.J(mu)
 
     def analyse(self, K: np.ndarray, conservatism: bool = False) -> AnalysisResult:
         """Theorem 1 at K (the constant-delay lower bound only for the reported result)."""
-        from delaysyn.analysis import analyse
-
         return analyse(
             self.problem, self.r1, self.r2, K, solver=self.solver, margin=self.margin,
-            decomposition=self.dec, conservatism=conservatism,
+            decomposition=self.dec, conservatism=conservatism, ipm_options=self.ipm_options,
         )  # fmt: skip
 
-    def settings(self, cfg: dict[str, Any], alpha_search: bool) -> dict[str, Any]:
-        out = {k: v for k, v in cfg.items() if k != "alpha"}
-        return {**out, "solver": self.solver, "margin": self.margin, "alpha_search": alpha_search}
+    def settings(self, options: SynthesisOptions, alpha_search: bool) -> dict[str, Any]:
+        """The ``settings`` section of the result."""
+        chain = {"solver": self.solver, "margin": self.margin, "alpha_search": alpha_search}
+        return {**options.settings(), **chain}
 
 
 def make_context(
     problem: Problem, r1: float | None, r2: float | None, solver: str | None, margin: float | None,
-    decomposition: Decomposition | None,
+    decomposition: Decomposition | None, ipm_options: ipm.Options | None = None,
 ) -> Context:  # fmt: skip
     """Decompose (unless given) and build the closed loop; refuse a problem without an input."""
-    from delaysyn import sdp
-    from delaysyn.decomposition import decompose
-    from delaysyn.errors import DelaysynError
-    from delaysyn.lmi.closed_loop import closed_loop
-
     t_all = time.perf_counter()
     r1 = problem.r1 if r1 is None else float(r1)
     r2 = problem.r2 if r2 is None else float(r2)
@@ -389,21 +345,16 @@ def make_context(
         cl = closed_loop(problem, dec)
     except DelaysynError as err:
         raise err.with_context(file=problem.file) from None
-    m_eff = problem.m if cl.layout.dim("w") else 0
-    fixed_gamma = problem.supply.gamma if problem.supply.kind == "l2_gain" else None
+    gamma = problem.supply.gamma if problem.supply.kind == "l2_gain" else None
     return Context(
-        problem=problem, r1=r1, r2=r2, dec=dec, cl=cl,
-        minimise=problem.supply.kind == "l2_gain" and fixed_gamma is None and m_eff > 0,
-        m_eff=m_eff, fixed_mu=None if fixed_gamma is None else float(fixed_gamma) ** 2,
-        solver=(solver or sdp.DEFAULT_SOLVER).upper(),
-        margin=sdp.DEFAULT_MARGIN if margin is None else float(margin),
-        timing=timing, t0=t_all,
+        problem=problem, r1=r1, r2=r2, dec=dec, cl=cl, supply=supply_setup(problem, cl.layout, gamma),
+        solvers=SolverOptions.of(solver, margin, ipm_options), timing=timing, t0=t_all,
     )  # fmt: skip
 
 
 def theorem2_stage(
     ctx: Context,
-    cfg: dict[str, Any],
+    options: SynthesisOptions,
     alpha3: float | None,
     grid: str,
     report: Callable[[dict[str, Any]], None] | None = None,
@@ -413,11 +364,9 @@ def theorem2_stage(
     ``grid`` is ``"never"``, ``"if_infeasible"`` (Algorithm 1's ``--alpha-search``) or ``"always"``.
     Returns (the ``theorem2`` JSON section, the certified starts as {alpha, res, analysis}, best first).
     """
-    from delaysyn.lmi import theorem2 as th2
-
     t = time.perf_counter()
     lay = ctx.cl.layout
-    a_given = th2.alpha_vector(lay, cfg["alpha"], alpha3)
+    a_given = th2.alpha_vector(lay, options.alpha, alpha3)
     i3 = th2.hat3(lay)
     candidates = [float(a_given[i3 - 1])]
     if grid == "always":
@@ -428,7 +377,7 @@ def theorem2_stage(
     while k < len(candidates):
         a = a_given.copy()
         a[i3 - 1] = candidates[k]
-        res = solve_theorem2(ctx.cl, ctx.J_of, a, ctx.minimise, solver=ctx.solver, margin=ctx.margin)
+        res = solve_theorem2(ctx.cl, ctx.supply, a, ctx.solvers)
         entry = {
             "alpha3": candidates[k], "status": res["status"], "gamma_theorem2": res["gamma_theorem2"],
             "K": res["K"], "gamma": None, "solve_time": res["solve_time"],
@@ -466,49 +415,39 @@ def infeasible_result(
     """The result when no start gain is certified (no exception)."""
     ctx.timing["total"] = time.perf_counter() - ctx.t0
     return SynthesisResult(
-        problem=ctx.problem.name, status="infeasible", K=None, gamma=None, r1=ctx.r1, r2=ctx.r2,
+        problem=ctx.problem.name, status=Status.INFEASIBLE, K=None, gamma=None, r1=ctx.r1, r2=ctx.r2,
         case=ctx.cl.layout.case, theorem2=theorem2, iterations=[], timing=ctx.timing, final=None,
         settings=settings, stop="Theorem 2 infeasible and the problem's K is not certified", **extra,
     )  # fmt: skip
 
 
+def _start_point(ctx: Context, good: list[dict[str, Any]]) -> tuple[AnalysisResult | None, str]:
+    """Algorithm 1's start: the best Theorem 2 gain, else the problem's K when certified."""
+    if good:
+        return good[0]["analysis"], "theorem2"
+    an = ctx.analyse(np.asarray(ctx.problem.K, float))
+    return (an, "problem K") if an.certified else (None, "")
+
+
 def _run_algorithm1(
-    ctx: Context, cfg: dict[str, Any], alpha3: float | None, alpha_search: bool,
+    ctx: Context, options: SynthesisOptions, alpha3: float | None, alpha_search: bool,
     callback: Callable[[dict[str, Any]], None] | None,
 ) -> SynthesisResult:  # fmt: skip
     """Theorem 2 (the start, else the problem's K), Algorithm 1 (71), the final verified analysis."""
-    from delaysyn.lmi import algorithm1 as alg
-    from delaysyn.lmi.closed_loop import closed_loop
-    from delaysyn.normalise import scale_output, scale_values
-
-    theorem2, good = theorem2_stage(ctx, cfg, alpha3, "if_infeasible" if alpha_search else "never")
-    settings = ctx.settings(cfg, alpha_search)
-    start_an: AnalysisResult | None = None
-    source = ""
-    if good:
-        start_an, source = good[0]["analysis"], "theorem2"
-    else:
-        an = ctx.analyse(np.asarray(ctx.problem.K, float))
-        if an.certified:
-            start_an, source = an, "problem K"
+    theorem2, good = theorem2_stage(ctx, options, alpha3, "if_infeasible" if alpha_search else "never")
+    settings = ctx.settings(options, alpha_search)
+    start_an, source = _start_point(ctx, good)
     if start_an is None:
         return infeasible_result(ctx, theorem2, settings, method="algorithm1")
-
     t = time.perf_counter()
     # on the start analysis's normalised problem (output z / g_s, delaysyn.normalise)
     g_s = float(start_an.sdp.get("gamma_scale", 1.0))
     cl_s = closed_loop(*scale_output(ctx.problem, ctx.dec, g_s))
     values = scale_values(start_an.values, g_s)
     start = alg.Point(K=np.asarray(start_an.K, float), values=values, gamma=start_an.gamma)
-    s = alg.Settings(
-        iterations=cfg["iterations"], rho1=cfg["rho1"], rho2=cfg["rho2"], epsilon=cfg["epsilon"],
-        gamma_tol=cfg["gamma_tol"], w_gamma=cfg["w_gamma"], margin=ctx.margin, solver=ctx.solver,
-        gamma_scale=g_s,
-    )  # fmt: skip
-    if cfg["iterations"] > 0:
-        fixed = ctx.fixed_mu
-        J_s = ctx.J_of if ctx.minimise or fixed is None else lambda mu: ctx.J_of(None, fixed / g_s**2)
-        run = alg.run(cl_s, J_s, start, s, minimise=ctx.minimise, callback=callback)
+    if options.iterations > 0:
+        supply_s = ctx.supply if ctx.minimise else ctx.supply.scaled(g_s)
+        run = alg.run(cl_s, supply_s, start, options, ctx.solvers, gamma_scale=g_s, callback=callback)
     else:
         run = alg.Run(best=start, stop="no iterations requested")
     ctx.timing["algorithm1"] = time.perf_counter() - t

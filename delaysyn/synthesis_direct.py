@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from delaysyn.direct import Descent, Objective, Point, descend
+from delaysyn.options import SynthesisOptions
 from delaysyn.synthesis import Context, SynthesisResult, final_result, infeasible_result, theorem2_stage
 
 
@@ -70,24 +71,25 @@ def _distinct(points: list[tuple[str, Point]], count: int) -> list[tuple[str, Po
 
 
 def run_direct(
-    ctx: Context, cfg: dict[str, Any], alpha3: float | None, alpha_search: bool,
+    ctx: Context, options: SynthesisOptions, alpha3: float | None, alpha_search: bool,
     start_gains: list[np.ndarray], callback: Callable[[dict[str, Any]], None] | None,
 ) -> SynthesisResult:  # fmt: skip
-    """The direct method (module docstring); ``cfg`` has iterations, starts, time_limit, gamma_tol."""
+    """The direct method (module docstring) with the options' iterations, starts and time_limit."""
     def report(row: dict[str, Any]) -> None:
         if callback:
             callback(row)
 
-    limit = cfg.get("time_limit")
+    limit = options.time_limit
+    deadline = None if limit is None else ctx.t0 + limit
     f = Objective(ctx.problem, ctx.dec, ctx.cl, ctx.J_of, ctx.solver, ctx.margin,
-                  deadline=None if limit is None else ctx.t0 + limit)  # fmt: skip
-    theorem2, good = theorem2_stage(ctx, cfg, alpha3, "always" if alpha_search else "never", report)
-    settings = ctx.settings(cfg, alpha_search)
+                  deadline=deadline, ipm_options=ctx.ipm_options)  # fmt: skip
+    theorem2, good = theorem2_stage(ctx, options, alpha3, "always" if alpha_search else "never", report)
+    settings = ctx.settings(options, alpha_search)
     t = time.perf_counter()
     points = collect_starts(ctx, f, good, start_gains, report)
     ctx.timing["starts"] = time.perf_counter() - t
     starts = [_start_row(s, p) for s, p in points]
-    chosen = _distinct(points, max(1, cfg["starts"]))
+    chosen = _distinct(points, max(1, options.starts))
     if not chosen:
         return infeasible_result(ctx, theorem2, settings, method="direct", starts=starts)
     t = time.perf_counter()
@@ -97,7 +99,7 @@ def run_direct(
         def step(row: dict[str, Any], source: str = source) -> None:
             report({"phase": "iteration", "start": source, **row})
 
-        iters = cfg["iterations"] if ctx.minimise else 0
+        iters = options.iterations if ctx.minimise else 0
         run = descend(f, p, iterations=iters, callback=step)
         if not ctx.minimise:
             run.stop = "no gamma to minimise (not a minimised L2 gain): the best certified start"

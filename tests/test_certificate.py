@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from delaysyn import analysis, sdp
+from delaysyn import analysis
+from delaysyn.solvers import cvxpy_backend, ipm_backend
 from tests.handmade import decomposition_41, problem_41
 
 
@@ -32,8 +33,10 @@ def test_handmade_basis_reproduces_table_2(solved) -> None:
     ],
     ids=["P negated", "gamma halved", "R1 indefinite", "NaN"],
 )
-@pytest.mark.parametrize("path, solver", [("solve", "CLARABEL"), ("solve_affine", "IPM")])
-def test_corrupted_solution_is_unverified(solved, monkeypatch, corrupt, path, solver) -> None:
+@pytest.mark.parametrize(
+    "sdp, path, solver", [(cvxpy_backend, "solve", "CLARABEL"), (ipm_backend, "solve_affine", "IPM")]
+)
+def test_corrupted_solution_is_unverified(solved, monkeypatch, corrupt, sdp, path, solver) -> None:
     pb, dec, good = solved
     real = getattr(sdp, path)
 

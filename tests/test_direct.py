@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from delaysyn import ipm, sdp
+from delaysyn import ipm
 from delaysyn.decomposition import decompose
 from delaysyn.direct import Objective
 from delaysyn.problem import load_problem
@@ -27,10 +27,10 @@ THREE = PROBLEMS / "three_state_two_input.yaml"
 D2_FLOOR = float(np.hypot(0.1, 0.2))  # ||D2|| = 0.2236068 of Example 4.2 as printed
 
 
-def _objective(path: Path) -> Objective:
+def _objective(path: Path, ipm_options: ipm.Options | None = None) -> Objective:
     pb = load_problem(path)
     ctx = make_context(pb, None, None, None, None, decompose(pb, pb.r1, pb.r2))
-    return Objective(pb, ctx.dec, ctx.cl, ctx.J_of, ctx.solver, ctx.margin)
+    return Objective(pb, ctx.dec, ctx.cl, ctx.J_of, ctx.solver, ctx.margin, ipm_options=ipm_options)
 
 
 @pytest.mark.parametrize(
@@ -44,8 +44,7 @@ def test_dual_gradient_matches_central_differences(path: Path, K: list, monkeypa
     The solves are tightened (tol_gap 1e-10) so that the differences are not
     dominated by the solver's accuracy (h = 1e-3); the relative error is ||fd - grad|| / ||grad||.
     """
-    monkeypatch.setattr(sdp, "IPM_OPTIONS", ipm.Options(tol_gap=1e-10, stall=10, max_iter=120))
-    f = _objective(path)
+    f = _objective(path, ipm.Options(tol_gap=1e-10, stall=10, max_iter=120))
     K0 = np.array(K)
     p0 = f(K0)
     assert p0.certified and p0.grad is not None

@@ -16,7 +16,8 @@ import numpy as np
 import pytest
 
 import delaysyn
-from delaysyn import certificate, ipm, sdp
+from delaysyn import certificate, ipm
+from delaysyn import solvers as sdp
 from delaysyn.commands.schema import schema_text
 from delaysyn.decomposition import decompose
 from delaysyn.lmi import affine

@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 import delaysyn
-from delaysyn import sdp
 from delaysyn.commands.schema import schema_text
 from delaysyn.problem import load_problem_text
+from delaysyn.solvers import cvxpy_backend as sdp
 from tests.fuzz_front_door import check_one, make_test
 
 PACKAGE = Path(delaysyn.__file__).parent

@@ -14,12 +14,14 @@ import numpy as np
 import pytest
 
 import delaysyn
-from delaysyn import ipm, sdp
+from delaysyn import ipm
+from delaysyn import solvers as sdp
 from delaysyn.decomposition import decompose
 from delaysyn.lmi import affine
 from delaysyn.lmi import theorem1 as th1
 from delaysyn.lmi.closed_loop import closed_loop
 from delaysyn.lmi.supply import supply_matrices
+from delaysyn.solvers import ipm_backend
 
 ROOT = Path(__file__).resolve().parents[1]
 REFERENCE = {
@@ -168,8 +170,7 @@ def test_infeasibility_is_a_verified_farkas_certificate_and_final(ex41, r1, r2) 
 
 
 def test_mistuned_fast_solver_falls_back_to_clarabel(ex41, monkeypatch) -> None:
-    monkeypatch.setattr(sdp, "IPM_OPTIONS", ipm.Options(max_iter=3))
-    res = delaysyn.analyse(ex41, 1.0, 1.23, conservatism=False)
+    res = delaysyn.analyse(ex41, 1.0, 1.23, conservatism=False, ipm_options=ipm.Options(max_iter=3))
     assert res.status == "certified" and res.solver["name"] == "CLARABEL"
     assert res.solver["fallback_used"] is True
     assert res.solver["tried"][0]["name"] == "IPM" and res.solver["tried"][0]["verdict"] != "certified"
@@ -177,7 +178,7 @@ def test_mistuned_fast_solver_falls_back_to_clarabel(ex41, monkeypatch) -> None:
 
 
 def _lying(transform):
-    real = sdp.solve_affine
+    real = ipm_backend.solve_affine
 
     def fake(*args, **kwargs):
         out = real(*args, **kwargs)
@@ -189,7 +190,7 @@ def _lying(transform):
 
 
 def test_a_fast_solve_with_a_violated_lmi_is_re_solved(ex41, monkeypatch) -> None:
-    monkeypatch.setattr(sdp, "solve_affine", _lying(lambda v: {**v, "mu": v["mu"] * 0.9}))
+    monkeypatch.setattr(ipm_backend, "solve_affine", _lying(lambda v: {**v, "mu": v["mu"] * 0.9}))
     res = delaysyn.analyse(ex41, 1.0, 1.23, conservatism=False)
     assert [t["verdict"] for t in res.solver["tried"]][:2] == ["unverified", "unverified"]
     assert res.status == "certified" and res.solver["name"] == "CLARABEL"
@@ -199,14 +200,14 @@ def test_a_fast_solve_with_a_violated_lmi_is_re_solved(ex41, monkeypatch) -> Non
 
 
 def test_an_inaccurate_fast_result_is_replaced_but_kept_if_the_robust_path_fails(ex41, monkeypatch) -> None:
-    real = sdp.solve_affine
+    real = ipm_backend.solve_affine
 
     def inaccurate(*args, **kwargs):
         out = real(*args, **kwargs)
         out.gap = 1e-3
         return out
 
-    monkeypatch.setattr(sdp, "solve_affine", inaccurate)
+    monkeypatch.setattr(ipm_backend, "solve_affine", inaccurate)
     res = delaysyn.analyse(ex41, 1.0, 1.23, conservatism=False)
     assert res.solver["name"] == "CLARABEL" and res.solver["tried"][0]["verdict"] == "certified_inaccurate"
 

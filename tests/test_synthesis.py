@@ -24,6 +24,8 @@ from delaysyn.lmi.closed_loop import closed_loop
 from delaysyn.lmi.supply import SupplyMatrices, supply_matrices
 from delaysyn.model import Problem, Supply
 from delaysyn.problem import load_problem
+from delaysyn.programs import supply_setup
+from delaysyn.solvers import SolverOptions
 from delaysyn.synthesis import solve_theorem2, synthesise
 from tests.handmade import decomposition_41
 
@@ -74,7 +76,7 @@ def test_theorem2_point_satisfies_theorem1(which: str, tmp_path: Path) -> None:
     One problem per delay case: general, r1 = 0, r1 = r2."""
     import cvxpy as cp
 
-    from delaysyn import sdp
+    from delaysyn.solvers import cvxpy_backend as sdp
 
     if which == "r1_zero":
         path = tmp_path / "r1_zero.yaml"
@@ -243,10 +245,12 @@ def test_unreachable_unstable_mode_is_infeasible(tmp_path: Path) -> None:
 
 
 def test_settings_from_problem_and_keywords(ex42) -> None:
-    from delaysyn.synthesis import DEFAULTS, _settings
+    from dataclasses import asdict
+
+    from delaysyn.options import DEFAULTS, SynthesisOptions
 
     pb, _ = ex42
-    s = _settings(pb, {"rho1": 0.5})
+    s = asdict(SynthesisOptions.resolve(pb, rho1=0.5))
     assert s["alpha"] == {3: 0.5} and s["rho1"] == 0.5 and s["rho2"] == DEFAULTS["rho2"]
 
 
@@ -254,8 +258,7 @@ def test_solve_theorem2_reports_infeasible_without_exception(tmp_path: Path) -> 
     (tmp_path / "u.yaml").write_text(UNREACHABLE)
     pb = load_problem(tmp_path / "u.yaml")
     cl = closed_loop(pb, decompose(pb, pb.r1, pb.r2))
-    res = solve_theorem2(
-        cl, lambda mu: supply_matrices(pb.supply, pb.m, pb.q, mu), th2.alpha_vector(cl.layout), True,
-        solver="CLARABEL", margin=1e-7,
-    )  # fmt: skip
+    supply = supply_setup(pb, cl.layout)
+    assert supply.minimise and (supply.m_eff, supply.q) == (pb.m, pb.q)  # the set-up of this test
+    res = solve_theorem2(cl, supply, th2.alpha_vector(cl.layout), SolverOptions("CLARABEL", 1e-7))
     assert res["status"] != "certified"

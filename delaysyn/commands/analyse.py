@@ -24,6 +24,7 @@ from delaysyn.commands._common import (
 from delaysyn.commands.bound import tv_lower, tv_lower_ok
 from delaysyn.commands.verify import verify_json, verify_ok, verify_result
 from delaysyn.errors import DelaysynError
+from delaysyn.lmi.names import LMI_35
 
 
 @click.command()
@@ -114,7 +115,7 @@ def analyse(
                 )
             else:
                 res = run(pb, r1, r2, K, solver=solver, margin=margin, gamma=gamma, time_limit=time_limit)
-            res.timing = {"load": t_load, **res.timing}
+            res = res.with_load_time(t_load)
         except DelaysynError as err:
             _fail(err.with_context(file=path))
         results.append((path, res))
@@ -172,7 +173,7 @@ def _print_analysis(res: Any) -> None:
     t.add_row("delay", f"[{res.r1:g}, {res.r2:g}] ({res.case})")
     b = res.basis
     t.add_row("basis", f"d1={b['d1']} delta1={b['delta1']} d2={b['d2']} delta2={b['delta2']}")
-    t.add_row("SDP", f"{res.sdp['n_vars']} variables, LMI (35) of size {res.sdp['lmi_sizes'].get('(35)')}")
+    t.add_row("SDP", f"{res.sdp['n_vars']} variables, LMI (35) of size {res.sdp['lmi_sizes'].get(LMI_35)}")
     if res.conservatism:
         c = res.conservatism
         t.add_row(

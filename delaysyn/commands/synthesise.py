@@ -23,6 +23,7 @@ from delaysyn.commands._common import (
 )
 from delaysyn.commands.verify import verify_json, verify_ok, verify_result
 from delaysyn.errors import DelaysynError
+from delaysyn.options import DEFAULTS, SynthesisOptions
 
 
 @click.command()
@@ -39,9 +40,14 @@ from delaysyn.errors import DelaysynError
 @click.option(
     "--iterations",
     type=COUNT_NUMBER,
-    help="Maximum number of steps (direct: per start; 0: the starts only). Default 20.",
+    help="Maximum number of steps (direct: per start; 0: the starts only). "
+    f"Default {DEFAULTS['iterations']}.",
 )
-@click.option("--starts", type=AT_LEAST_ONE_NUMBER, help="Direct: descend from the N best starts (def. 2).")
+@click.option(
+    "--starts",
+    type=AT_LEAST_ONE_NUMBER,
+    help=f"Direct: descend from the N best starts (def. {DEFAULTS['starts']}).",
+)
 @click.option("--time-limit", type=POSITIVE_NUMBER, help="Direct: seconds for the synthesis.")
 @click.option("--alpha3", type=FINITE_NUMBER, help="alpha_{3hat} of Theorem 2 (Remark 7; default 0.5).")
 @click.option(
@@ -87,11 +93,8 @@ def synthesise(
         t0 = time.perf_counter()
         pb = _load(problem)
         t_load = time.perf_counter() - t0
-        from delaysyn.synthesis import _settings
-
-        cfg = _settings(pb, {"method": method, "iterations": iterations, "starts": starts})
-        total = cfg["iterations"] * (cfg["starts"] if cfg["method"] == "direct" else 1)
-        with _progress(con, total) as progress:
+        planned = SynthesisOptions.resolve(pb, method=method, iterations=iterations, starts=starts)
+        with _progress(con, planned.planned_steps()) as progress:
             res = run(
                 pb,
                 r1,
@@ -109,7 +112,7 @@ def synthesise(
                 margin=margin,
                 callback=progress,
             )
-        res.timing = {"load": t_load, **res.timing}
+        res = res.with_load_time(t_load)
     except DelaysynError as err:
         _fail(err.with_context(file=problem))
     _print(res)

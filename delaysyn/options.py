@@ -1,0 +1,76 @@
+"""The typed options of a synthesis, with their defaults in one place.
+
+:class:`SynthesisOptions` holds the constants of a synthesis (docs/synthesis.md, "Defaults");
+:meth:`SynthesisOptions.resolve` layers them: the defaults < the problem file's ``synthesis:``
+section < keyword arguments.  (The solver's options: :class:`delaysyn.solvers.SolverOptions`.)
+Light to import: the command line reads its defaults from here.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from types import MappingProxyType
+from typing import TYPE_CHECKING, Any
+
+from delaysyn.errors import DelaysynError
+
+if TYPE_CHECKING:
+    from delaysyn.model import Problem
+
+#: The synthesis methods (``--method``).
+METHODS = ("direct", "algorithm1")
+
+
+@dataclass(frozen=True)
+class SynthesisOptions:
+    """The constants of a synthesis (chosen on Example 4.2, docs/synthesis.md "Defaults").
+
+    ``iterations``: the largest number of steps (of Algorithm 1; of the direct method, per
+    start); ``starts``: the direct method's number of starts; ``time_limit``: seconds for a
+    direct synthesis; ``rho1``, ``rho2``, ``epsilon``, ``gamma_tol``, ``w_gamma``: Algorithm 1's
+    regularisation weights, relative-step tolerance, gamma tolerance and weight of mu / mu~;
+    ``alpha``: 1-based index -> alpha_i of (56) (None: Remark 7's default).
+    """
+
+    method: str = "direct"
+    iterations: int = 20
+    starts: int = 2
+    time_limit: float | None = None
+    rho1: float = 1e-2
+    rho2: float = 1e-2
+    epsilon: float = 1e-4
+    gamma_tol: float = 1e-4
+    w_gamma: float = 1.0
+    alpha: dict[int, float] | None = None
+
+    @classmethod
+    def resolve(cls, problem: Problem, **overrides: Any) -> SynthesisOptions:
+        """The defaults < ``problem.synthesis`` < ``overrides`` (None: not given); validated by problem.py."""
+        names = {f.name for f in dataclasses.fields(cls)}
+        given = {k: v for k, v in (problem.synthesis or {}).items() if k in names and v is not None}
+        given.update({k: v for k, v in overrides.items() if v is not None})
+        unknown = set(given) - names
+        if unknown:
+            raise TypeError(f"unknown synthesis options: {', '.join(sorted(unknown))}")
+        out = dataclasses.replace(cls(), **given)
+        if out.method not in METHODS:
+            raise DelaysynError(f"'{out.method}' is not one of {', '.join(METHODS)}", field="method")
+        alpha = None if out.alpha is None else {int(k): float(v) for k, v in dict(out.alpha).items()}
+        return dataclasses.replace(
+            out, iterations=int(out.iterations), starts=int(out.starts), alpha=alpha,
+            time_limit=None if out.time_limit is None else float(out.time_limit),
+            **{k: float(getattr(out, k)) for k in ("rho1", "rho2", "epsilon", "gamma_tol", "w_gamma")},
+        )  # fmt: skip
+
+    def settings(self) -> dict[str, Any]:
+        """The JSON view (without ``alpha``, which the ``theorem2`` section reports)."""
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "alpha"}
+
+    def planned_steps(self) -> int:
+        """The largest number of steps of the whole synthesis (a progress bar's length)."""
+        return self.iterations * (self.starts if self.method == "direct" else 1)
+
+
+#: The defaults, read-only (every key but ``alpha``).
+DEFAULTS = MappingProxyType(SynthesisOptions().settings())

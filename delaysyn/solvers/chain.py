@@ -1,0 +1,256 @@
+"""The solver chain: the one policy that turns backends' answers into a :class:`delaysyn.status.Status`.
+
+With ``AUTO``, delaysyn's own IPM first (:mod:`delaysyn.solvers.ipm_backend`), then MOSEK
+when its Python package is installed, then Clarabel (:mod:`delaysyn.solvers.cvxpy_backend`).
+For each backend in turn:
+
+* its answer is re-checked by the program's certificate (``program.certify``): a point whose
+  certificate holds is ``certified``, otherwise ``unverified``;
+* a backend whose gap bounds the objective (``proves_gap``) is accepted only when that gap
+  is at most ``policy.accept_gap`` (on gamma = sqrt(mu) when ``policy.gap_on_gamma``); a
+  certified but inaccurate answer is ``certified_inaccurate`` in the log and the next backend runs;
+* an ``unverified`` point is solved again with the margin ``policy.margin_factor`` times
+  larger, ``policy.margin_retries`` times (not under a time limit);
+* ``infeasible`` (a verified Farkas certificate) and ``timeout`` are final;
+* with ``policy.keep_inaccurate``, a certified but inaccurate answer is the result when no
+  later backend certifies.
+
+Status translation (:func:`status_of`): a point -> certified / unverified; ``infeasible`` ->
+infeasible; ``user_limit`` under a time limit -> timeout; anything else -> solver_error (an
+unverified infeasibility claim too).  Every solve is one row of ``ChainResult.tried``:
+``{name, status, verdict, margin, gap, iterations, solve_time}``.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from delaysyn.solvers.base import (
+    ACCEPT_GAP,
+    ACCEPT_GAP_STEP,
+    DEFAULT_MARGIN,
+    DEFAULT_SOLVER,
+    IPM,
+    ROBUST_SOLVER,
+    Backend,
+    Program,
+    SolveOutcome,
+    SolverFailure,
+    gamma_gap,
+)
+from delaysyn.solvers.cvxpy_backend import CvxpyBackend
+from delaysyn.solvers.ipm_backend import IPMBackend
+from delaysyn.status import SolverStatus, Status
+
+#: What a backend may raise that is a failure to solve, not a bug: a ``solver_error`` row.
+SOLVER_FAULTS = (SolverFailure, np.linalg.LinAlgError, FloatingPointError)
+#: The log's word for a certified answer whose gap is too large.
+CERTIFIED_INACCURATE = "certified_inaccurate"
+
+
+@dataclass(frozen=True)
+class Policy:
+    """How the chain accepts an answer (module docstring)."""
+
+    accept_gap: float = ACCEPT_GAP
+    gap_on_gamma: bool = True  # the objective is mu = gamma^2 and the gap is judged on gamma
+    margin_retries: int = 1
+    margin_factor: float = 100.0
+    keep_inaccurate: bool = True
+    time_limit: float | None = None  # seconds for the whole chain; then the status is timeout
+
+
+#: Theorem 1 (an analysis): gamma to ACCEPT_GAP, one retry with a 100x margin, the inaccurate kept.
+ANALYSIS = Policy()
+#: A step of a synthesis (Theorem 2, Algorithm 1): the objective to ACCEPT_GAP_STEP, no retry.
+STEP = Policy(accept_gap=ACCEPT_GAP_STEP, gap_on_gamma=False, margin_retries=0, keep_inaccurate=False)
+
+
+@dataclass(frozen=True)
+class ChainResult:
+    """The chain's answer: the status, the outcome and certificate behind it, the log."""
+
+    status: Status
+    outcome: SolveOutcome
+    certificate: Any  # delaysyn.certificate.Certificate of the outcome's values, or None
+    margin: float  # the margin of the solve behind the outcome
+    accurate: bool
+    tried: tuple[dict[str, Any], ...] = ()
+    first: str = ""  # the first backend's name
+    build_time: float | None = None  # totals over every solve (None: no solve ran)
+    solve_time: float | None = None
+    verify_time: float | None = None
+
+    @property
+    def accepted(self) -> bool:
+        return self.status == Status.CERTIFIED and self.accurate
+
+    @property
+    def fallback_used(self) -> bool:
+        return self.outcome.solver != self.first
+
+
+def solver_chain(name: str | None) -> list[str]:
+    """The solvers tried in turn for ``--solver name``.
+
+    ``AUTO`` (the default) is ``[IPM, MOSEK, CLARABEL]``, MOSEK only when its
+    Python package is installed (a MOSEK without a licence fails and the chain
+    goes on).  Any other name forces that one solver.
+    """
+    name = (name or DEFAULT_SOLVER).upper()
+    if name != "AUTO":
+        return [name]
+    chain = [IPM]
+    if importlib.util.find_spec("mosek") is not None:  # without importing cvxpy (0.7 s)
+        chain.append("MOSEK")
+    return [*chain, ROBUST_SOLVER]
+
+
+def backends(name: str | None, ipm_options: Any = None) -> list[Backend]:
+    """The backends of :func:`solver_chain` (``ipm_options``: :class:`delaysyn.ipm.Options` of the IPM)."""
+    return [IPMBackend(ipm_options) if n == IPM else CvxpyBackend(n) for n in solver_chain(name)]
+
+
+def status_of(outcome: SolveOutcome, certificate: Any, time_limit: float | None) -> Status:
+    """The one status translation (module docstring)."""
+    if certificate is not None:
+        return Status.CERTIFIED if certificate.ok else Status.UNVERIFIED
+    if outcome.status == SolverStatus.INFEASIBLE:
+        return Status.INFEASIBLE
+    if outcome.status == SolverStatus.USER_LIMIT and time_limit is not None:
+        return Status.TIMEOUT
+    return Status.SOLVER_ERROR
+
+
+def _gap_ok(outcome: SolveOutcome, policy: Policy) -> bool:
+    if outcome.gap is None:
+        return False
+    gap = gamma_gap(outcome.gap) if policy.gap_on_gamma else outcome.gap
+    return gap <= policy.accept_gap
+
+
+@dataclass
+class _Log:
+    """The rows and the time totals of a run of the chain."""
+
+    rows: list[dict[str, Any]] = field(default_factory=list)
+    build: float | None = None
+    solve: float | None = None
+    verify: float | None = None
+
+    def add(self, outcome: SolveOutcome, verdict: str, margin: float, verify: float) -> None:
+        self.build = (self.build or 0.0) + outcome.build_time
+        self.solve = (self.solve or 0.0) + outcome.solve_time
+        self.verify = (self.verify or 0.0) + verify
+        self.rows.append({
+            "name": outcome.solver, "status": outcome.status, "verdict": verdict, "margin": margin,
+            "gap": outcome.gap, "iterations": outcome.iterations, "solve_time": outcome.solve_time,
+        })  # fmt: skip
+
+
+def _solve_once(
+    backend: Backend, program: Program, margin: float, limit: float | None, build_start: float | None
+) -> SolveOutcome:
+    """One solve; a solver fault (:data:`SOLVER_FAULTS`) becomes a ``solver_error`` outcome."""
+    t = time.perf_counter()
+    try:
+        return backend.solve(program, margin=margin, time_limit=limit, build_start=build_start)
+    except SOLVER_FAULTS as exc:
+        message = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        return SolveOutcome(
+            solver=backend.name, status=SolverStatus.SOLVER_ERROR, message=message,
+            solve_time=time.perf_counter() - t,
+        )  # fmt: skip
+
+
+def _run_backend(
+    program: Program, backend: Backend, policy: Policy, margin: float, deadline: float | None,
+    build_start: float | None, log: _Log,
+) -> ChainResult:  # fmt: skip
+    """One backend with its margin retries (module docstring)."""
+    outcome = SolveOutcome(solver=backend.name, status=SolverStatus.USER_LIMIT, message="no time left")
+    result = ChainResult(Status.TIMEOUT, outcome, None, margin, False)
+    used = margin
+    for _ in range(policy.margin_retries + 1):
+        limit = None if deadline is None else deadline - time.perf_counter()
+        if limit is not None and limit <= 0:
+            break
+        outcome = _solve_once(backend, program, used, limit, build_start)
+        build_start = None
+        t = time.perf_counter()
+        cert = program.certify(outcome.values) if outcome.values else None
+        status = status_of(outcome, cert, policy.time_limit)
+        accurate = not (program.has_objective and backend.proves_gap) or _gap_ok(outcome, policy)
+        verdict = CERTIFIED_INACCURATE if status == Status.CERTIFIED and not accurate else str(status)
+        log.add(outcome, verdict, used, time.perf_counter() - t)
+        result = ChainResult(status, outcome, cert, used, accurate)
+        if status != Status.UNVERIFIED or policy.time_limit is not None:
+            break
+        used = used * policy.margin_factor
+    return result
+
+
+def solve_chain(
+    program: Program,
+    chain: Sequence[Backend],
+    *,
+    margin: float,
+    policy: Policy = ANALYSIS,
+    build_start: float | None = None,
+) -> ChainResult:
+    """Solve ``program`` along ``chain`` under ``policy``: the accepted answer, or the best there is.
+
+    ``build_start`` (a ``time.perf_counter`` value) is when the first build began.
+    """
+    t_start = time.perf_counter()
+    deadline = None if policy.time_limit is None else t_start + policy.time_limit
+    log = _Log()
+    result: ChainResult | None = None
+    kept: ChainResult | None = None
+    for backend in chain:
+        result = _run_backend(program, backend, policy, margin, deadline, build_start, log)
+        build_start = None
+        if (
+            policy.keep_inaccurate
+            and kept is None
+            and result.status == Status.CERTIFIED
+            and not result.accurate
+        ):
+            kept = result
+        if result.accepted or result.status in (Status.INFEASIBLE, Status.TIMEOUT):
+            break
+    assert result is not None, "an empty solver chain"
+    if result.status != Status.CERTIFIED and kept is not None:
+        result = kept  # a valid certificate beats a failed robust solve
+    return ChainResult(
+        result.status, result.outcome, result.certificate, result.margin, result.accurate, tuple(log.rows),
+        first=chain[0].name, build_time=log.build, solve_time=log.solve, verify_time=log.verify,
+    )  # fmt: skip
+
+
+@dataclass(frozen=True)
+class SolverOptions:
+    """The solver chain (``AUTO`` or one solver's name), the margin of the strict LMIs, the IPM's settings."""
+
+    solver: str = DEFAULT_SOLVER
+    margin: float = DEFAULT_MARGIN
+    ipm: Any = None  # delaysyn.ipm.Options (None: the defaults)
+
+    @classmethod
+    def of(cls, solver: str | None, margin: float | None, ipm_options: Any = None) -> SolverOptions:
+        """From keyword arguments where None means the default."""
+        return cls(
+            solver=(solver or DEFAULT_SOLVER).upper(),
+            margin=DEFAULT_MARGIN if margin is None else float(margin),
+            ipm=ipm_options,
+        )
+
+    def backends(self) -> list[Backend]:
+        """The backends of the chain."""
+        return backends(self.solver, self.ipm)
