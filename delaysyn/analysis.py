@@ -63,10 +63,9 @@ def analyse(
     time_limit
         Seconds for the SDP solve; when they run out the status is ``timeout``.
     conservatism
-        For a certified L2 gain, also compute ``gamma_lower``, the largest
-        constant-delay H-infinity norm on a grid of [r1, r2] (a constant delay is
-        one admissible r(t), so gamma >= gamma_lower), and the ratio
-        gamma / gamma_lower (near 1: the certificate is nearly tight).
+        For a certified L2 gain, also compute ``gamma_lower``, the largest constant-delay
+        H-infinity norm on a grid of [r1, r2] (a constant delay is one admissible r(t), so
+        gamma >= gamma_lower), and gamma / gamma_lower (near 1: the certificate is nearly tight).
     ipm_options
         Settings of delaysyn's interior-point method (None: :class:`delaysyn.ipm.Options`).
 
@@ -83,14 +82,8 @@ def analyse(
     >>> res.status, round(res.gamma, 4)       # doctest: +SKIP
     ('certified', 0.5511)
     """
-    r1 = problem.r1 if r1 is None else float(r1)
-    r2 = problem.r2 if r2 is None else float(r2)
-    K = check_gain(problem, K)
+    r1, r2, K, gamma = _arguments(problem, r1, r2, K, gamma)
     margin = solvers.DEFAULT_MARGIN if margin is None else float(margin)
-    if gamma is None and problem.supply.kind == "l2_gain":
-        gamma = problem.supply.gamma
-    if gamma is not None:
-        gamma = check_number(gamma, POSITIVE, "gamma")
     # the output z is divided by s (gamma's scale), so the margin is relative to it (delaysyn.normalise)
     t = time.perf_counter()
     scale = gamma_scale(problem, K, r1, r2, gamma)
@@ -99,44 +92,69 @@ def analyse(
     dec = decomposition if decomposition is not None else decompose(problem, r1, r2)
     t_decompose = time.perf_counter() - t
     t = time.perf_counter()
-    try:
-        cl = closed_loop(*scale_output(problem, dec, scale.value))
-    except DelaysynError as err:
-        raise err.with_context(file=problem.file) from None
+    cl = _closed_loop(problem, dec, scale.value)
     program = Theorem1Program(cl, K, supply_setup(problem, cl.layout, gamma, scale.value), scale.value)
-    policy = solvers.Policy(time_limit=time_limit)
-    run = solvers.solve_chain(
-        program, solvers.backends(solver, ipm_options), margin=margin, policy=policy, build_start=t
-    )
+    chain, policy = solvers.backends(solver, ipm_options), solvers.Policy(time_limit=time_limit)
+    run = solvers.solve_chain(program, chain, margin=margin, policy=policy, build_start=t)
     gamma_out = program.gamma(run.outcome.values) if run.status == Status.CERTIFIED else None
-    report = None
     has_kernels = all(k in problem.kernels for k in KERNEL_NAMES)  # (not for hand-built decompositions)
+    report = None
     if conservatism and has_kernels and gamma_out is not None and gamma_out > 0:
         report = conservatism_report(problem, r1, r2, K, gamma_out)
     timing = Timing(
         scale=t_scale, decompose=t_decompose,
         build=run.build_time, solve=run.solve_time, verify=run.verify_time,
     )  # fmt: skip
+    return _result(problem, program, dec, scale, run, (r1, r2), gamma_out, report, timing)
+
+
+def _result(
+    problem: Problem, program: Theorem1Program, dec: Decomposition, scale: Any, run: ChainResult,
+    delay: tuple[float, float], gamma: float | None, report: dict[str, Any] | None, timing: Timing,
+) -> AnalysisResult:  # fmt: skip
+    """The :class:`AnalysisResult` of the chain's answer (values unscaled: ``delaysyn.normalise``)."""
+    certified = run.status == Status.CERTIFIED
     return AnalysisResult(
         problem=problem.name,
         status=run.status,
-        gamma=gamma_out,
-        r1=r1,
-        r2=r2,
-        K=K,
+        gamma=gamma,
+        r1=delay[0],
+        r2=delay[1],
+        K=program.K,
         supply=problem.supply.kind,
-        case=cl.layout.case,
+        case=program.cl.layout.case,
         basis=_basis(problem, dec),
         decomposition=_decomposition_quality(dec),
-        sdp=_sdp_section(run, cl, scale),
+        sdp=_sdp_section(run, program.cl, scale),
         margins=dict(run.certificate.margins) if run.certificate else {},
-        solver=_solver_report(run, _hint(problem, r1, r2) if run.status in _HINTED else ""),
+        solver=_solver_report(run, _hint(problem, *delay) if run.status in _HINTED else ""),
         timing=timing,
         values=unscale_values(run.outcome.values, scale.value),
-        duals=run.outcome.duals if run.status == Status.CERTIFIED else {},  # of the problem solved (z / s)
+        duals=run.outcome.duals if certified else {},  # of the problem solved (z / s)
         conservatism=report,
         farkas=run.outcome.farkas,
     )
+
+
+def _arguments(
+    problem: Problem, r1: float | None, r2: float | None, K: Any, gamma: float | None
+) -> tuple[float, float, Any, float | None]:
+    """The delay bounds, the gain and the L2-gain level to check, from the problem where not given."""
+    r1 = problem.r1 if r1 is None else float(r1)
+    r2 = problem.r2 if r2 is None else float(r2)
+    if gamma is None and problem.supply.kind == "l2_gain":
+        gamma = problem.supply.gamma
+    if gamma is not None:
+        gamma = check_number(gamma, POSITIVE, "gamma")
+    return r1, r2, check_gain(problem, K), gamma
+
+
+def _closed_loop(problem: Problem, dec: Decomposition, s: float) -> Any:
+    """The closed loop of ``problem`` with its output divided by ``s``."""
+    try:
+        return closed_loop(*scale_output(problem, dec, s))
+    except DelaysynError as err:
+        raise err.with_context(file=problem.file) from None
 
 
 #: The statuses that come with a hint of what to try.

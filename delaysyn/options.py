@@ -26,11 +26,23 @@ METHODS = ("direct", "algorithm1")
 class SynthesisOptions:
     """The constants of a synthesis (chosen on Example 4.2, docs/synthesis.md "Defaults").
 
-    ``iterations``: the largest number of steps (of Algorithm 1; of the direct method, per
-    start); ``starts``: the direct method's number of starts; ``time_limit``: seconds for a
-    direct synthesis; ``rho1``, ``rho2``, ``epsilon``, ``gamma_tol``, ``w_gamma``: Algorithm 1's
-    regularisation weights, relative-step tolerance, gamma tolerance and weight of mu / mu~;
-    ``alpha``: 1-based index -> alpha_i of (56) (None: Remark 7's default).
+    Attributes
+    ----------
+    method
+        ``direct`` (quasi-Newton descent on Theorem 1's gamma*(K) from several starts) or
+        ``algorithm1`` (the paper's (64)-(71)).
+    iterations
+        The largest number of steps (of Algorithm 1; of the direct method, per start); 0 = the starts only.
+    starts
+        Direct method: the number of starts (the best by gamma) the descent runs from.
+    time_limit
+        Direct method: seconds for the whole synthesis; the descent stops when they run out.
+    rho1, rho2, epsilon, gamma_tol, w_gamma
+        Algorithm 1: the regularisation weights of ||H - H~||_F^2 and ||K - K~||_F^2, the
+        relative-step tolerance, the relative gamma improvement below which the iteration
+        stops, and the weight of mu / mu~ (L2 gain only).
+    alpha
+        1-based index -> alpha_i of (56) (None: every alpha_i = 0 except alpha_{3hat} = 0.5, Remark 7).
     """
 
     method: str = "direct"

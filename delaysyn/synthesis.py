@@ -12,178 +12,40 @@ certificate gives the reported status and gamma.
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from delaysyn import algorithm1 as alg
-from delaysyn import ipm, solvers
-from delaysyn.analysis import analyse
-from delaysyn.decomposition import decompose
-from delaysyn.errors import DelaysynError
-from delaysyn.lmi import theorem2 as th2
-from delaysyn.lmi.closed_loop import ClosedLoop, closed_loop
-from delaysyn.lmi.supply import SupplyMatrices
+from delaysyn import ipm
+from delaysyn.lmi.closed_loop import closed_loop
 from delaysyn.model import Decomposition, Problem
 from delaysyn.normalise import scale_output, scale_values
 from delaysyn.options import METHODS, SynthesisOptions
-from delaysyn.programs import SupplySetup, supply_setup, theorem2_gamma, theorem2_program
-from delaysyn.results import AnalysisResult, jsonable
-from delaysyn.solvers import SolverOptions
-from delaysyn.status import Status
+from delaysyn.results import AnalysisResult
+from delaysyn.synthesis_direct import run_direct
+from delaysyn.synthesis_stages import (
+    ALPHA_GRID,
+    Context,
+    SynthesisResult,
+    final_result,
+    infeasible_result,
+    make_context,
+    solve_theorem2,
+    theorem2_stage,
+)
 
-__all__ = ["ALPHA_GRID", "METHODS", "SynthesisResult", "solve_theorem2", "synthesise"]
-
-#: alpha_{3hat} values tried by ``alpha_search`` (Remark 7), in this order after the given one.
-ALPHA_GRID = (0.1, 0.2, 0.5, 1.0, 2.0, 5.0)
-
-@dataclass
-class SynthesisResult:
-    """The outcome of :func:`synthesise`.
-
-    Attributes
-    ----------
-    status
-        The status of the final analysis (``certified``, ``infeasible``,
-        ``unverified``, ``solver_error``); ``infeasible`` without a final
-        analysis when no start gain was found.
-    K
-        The synthesised gain (the best certified iterate), or None.
-    gamma
-        The L2 gain of the final analysis of K (Theorem 1, verified), or None.
-    theorem2
-        {alpha, K, gamma_theorem2 (Theorem 2's own bound), gamma (Theorem 1 at its K),
-        status, tried (one entry per alpha_{3hat} tried)}.
-    iterations
-        One row per step: of Algorithm 1 (see :func:`delaysyn.lmi.algorithm1.run`), or of
-        the direct method's descent from each start (the row's ``start`` says which).
-    final
-        The final :class:`AnalysisResult` (with the constant-delay lower bound ``conservatism``).
-    method
-        ``direct`` or ``algorithm1``.
-    start
-        The start of the winning run: {source, K, gamma}.
-    starts
-        Direct method: every start tried, {source, K, gamma, status, descended, best_gamma}.
-    """
-
-    problem: str
-    status: Status
-    K: np.ndarray | None
-    gamma: float | None
-    r1: float
-    r2: float
-    case: str
-    theorem2: dict[str, Any]
-    iterations: list[dict[str, Any]]
-    timing: dict[str, float]
-    final: AnalysisResult | None
-    settings: dict[str, Any] = field(default_factory=dict)
-    start: dict[str, Any] = field(default_factory=dict)
-    stop: str = ""
-    method: str = "algorithm1"
-    starts: list[dict[str, Any]] = field(default_factory=list)
-    evaluations: int = 0  # direct method: Theorem 1 analyses of the descent and the starts
-
-    @property
-    def certified(self) -> bool:
-        return self.status == Status.CERTIFIED
-
-    def with_load_time(self, seconds: float) -> SynthesisResult:
-        """A copy whose timing starts with the time spent reading the problem file."""
-        return dataclasses.replace(self, timing={"load": seconds, **self.timing})
-
-    def __repr__(self) -> str:
-        gamma = "None" if self.gamma is None else f"{self.gamma:.6g}"
-        K = None if self.K is None else np.round(np.asarray(self.K, float), 6).tolist()
-        return f"SynthesisResult(problem={self.problem!r}, status={str(self.status)!r}, gamma={gamma}, K={K})"
-
-    @property
-    def gammas(self) -> list[float]:
-        """The certified gammas of the winning run: its start, then every accepted step."""
-        src = self.start.get("source")
-        rows = [r for r in self.iterations if r.get("certified") and r.get("start", src) == src]
-        return [g for g in [self.start.get("gamma"), *(r.get("gamma") for r in rows)] if g is not None]
-
-    def to_dict(self) -> dict[str, Any]:
-        """The JSON view (numpy -> lists, NaN -> None)."""
-        return jsonable(
-            {
-                "problem": self.problem,
-                "status": self.status,
-                "gamma": self.gamma,
-                "K": self.K,
-                "method": self.method,
-                "gammas": self.gammas,
-                "delay": {"r1": self.r1, "r2": self.r2, "case": self.case},
-                "theorem2": self.theorem2,
-                "start": self.start,
-                "starts": self.starts,
-                "evaluations": self.evaluations,
-                "iterations": self.iterations,
-                "stop": self.stop,
-                "settings": self.settings,
-                "timing": self.timing,
-                "final": self.final.to_dict() if self.final is not None else None,
-            }
-        )
-
-    def iteration_rows(self) -> list[dict[str, Any]]:
-        """The CSV view: one flat row per iteration (iteration 0 = a start), K entries as K_i_j.
-
-        ``start`` names the start a row descends from and ``won`` marks the winning start's rows.
-        """
-        rows = []
-        won = self.start.get("source")
-        src: list[dict[str, Any]] = []
-        for st in self.starts or ([self.start] if self.start.get("K") is not None else []):
-            src.append({"iteration": 0, "certified": True, "status": "start", **st, "start": st["source"]})
-        src += [{"start": won, **r} for r in self.iterations]
-        for r in src:
-            row = {
-                "iteration": r.get("iteration"),
-                "gamma": r.get("gamma"),
-                "step": r.get("step"),
-                "relative_improvement": r.get("relative_improvement"),
-                "certified": r.get("certified"),
-                "status": r.get("status"),
-                "solve_time_s": r.get("solve_time"),
-                "start": r.get("start"),
-                "won": r.get("start") == won,
-            }
-            K = r.get("K")
-            if K is not None:
-                K = np.atleast_2d(np.asarray(K, float))
-                for (i, j), val in np.ndenumerate(K):
-                    row[f"K_{i}_{j}"] = val
-            rows.append(jsonable(row))
-        return rows
-
-
-def solve_theorem2(
-    cl: ClosedLoop, supply: SupplySetup, alpha: np.ndarray, solver: SolverOptions
-) -> dict[str, Any]:
-    """Theorem 2 (47)-(49) at ``alpha``, verified; returns {status, K, gamma_theorem2, values, solve_time}."""
-    t0 = time.perf_counter()
-    run = solvers.solve_chain(
-        theorem2_program(cl, supply, alpha), solver.backends(), margin=solver.margin, policy=solvers.STEP,
-        build_start=t0,
-    )  # fmt: skip
-    values = run.outcome.values
-    return {
-        "status": run.status,
-        "K": th2.gain(values, cl.problem.p) if values else None,
-        "gamma_theorem2": theorem2_gamma(values, supply) if values else None,
-        "values": values,
-        "solve_time": sum(t["solve_time"] for t in run.tried),
-        "solver_status": run.outcome.status,
-        "solver": run.outcome.solver,
-        "tried": list(run.tried),
-    }
+__all__ = [
+    "ALPHA_GRID",
+    "METHODS",
+    "Context",
+    "SynthesisResult",
+    "make_context",
+    "solve_theorem2",
+    "synthesise",
+]
 
 
 def synthesise(
@@ -231,19 +93,11 @@ def synthesise(
         Algorithm 1: when Theorem 2 is infeasible at the given alpha, try alpha_{3hat} in
         :data:`ALPHA_GRID` and keep the one with the smallest Theorem 1 gamma.  Direct
         method: Theorem 2 at every alpha_{3hat} of the grid, each gain a start.
-    iterations
-        The largest number of steps (of Algorithm 1; of the direct method, per start); 0 = the start only.
-    starts
-        Direct method: the number of starts (the best by gamma) the descent runs from.
-    time_limit
-        Direct method: seconds for the whole synthesis; the descent stops when they run out.
+    iterations, starts, time_limit, rho1, rho2, epsilon, gamma_tol, w_gamma
+        The constants of the synthesis (:class:`delaysyn.options.SynthesisOptions`, which has
+        the defaults); None: ``problem.synthesis``, then the default.
     start_gains
         Direct method: further start gains (e.g. a gain found for a neighbouring interval).
-    rho1, rho2, epsilon, gamma_tol, w_gamma
-        Algorithm 1: the regularisation weights of ||H - H~||_F^2 and ||K - K~||_F^2, the
-        relative-step tolerance, the relative gamma improvement below which
-        the iteration stops, and the weight of mu / mu~ (L2 gain only).
-        Defaults: ``problem.synthesis``, then :class:`delaysyn.options.SynthesisOptions`.
     solver, margin
         The SDP solver chain (default AUTO) and the margin of the strict LMIs.
     callback
@@ -270,155 +124,8 @@ def synthesise(
     ctx = make_context(problem, r1, r2, solver, margin, decomposition, ipm_options)
     ctx.conservatism = conservatism
     if options.method == "direct":
-        from delaysyn.synthesis_direct import run_direct  # (it imports this module)
-
         return run_direct(ctx, options, alpha3, alpha_search, start_gains or [], callback)
     return _run_algorithm1(ctx, options, alpha3, alpha_search, callback)
-
-
-@dataclass
-class Context:
-    """What every synthesis stage shares: the problem on [r1, r2], its closed loop, supply and solver."""
-
-    problem: Problem
-    r1: float
-    r2: float
-    dec: Decomposition
-    cl: ClosedLoop
-    supply: SupplySetup
-    solvers: SolverOptions
-    timing: dict[str, float]
-    t0: float
-    conservatism: bool = True  # the final analysis computes the constant-delay lower bound
-
-    @property
-    def minimise(self) -> bool:
-        return self.supply.minimise
-
-    @property
-    def solver(self) -> str:
-        return self.solvers.solver
-
-    @property
-    def margin(self) -> float:
-        return self.solvers.margin
-
-    @property
-    def ipm_options(self) -> ipm.Options | None:
-        return self.solvers.ipm
-
-    def J_of(self, mu: Any) -> SupplyMatrices:
-        """The supply matrices (32) at ``mu`` (minimised) or at the problem's level."""
-        return self.supply.J(mu)
-
-    def analyse(self, K: np.ndarray, conservatism: bool = False) -> AnalysisResult:
-        """Theorem 1 at K (the constant-delay lower bound only for the reported result)."""
-        return analyse(
-            self.problem, self.r1, self.r2, K, solver=self.solver, margin=self.margin,
-            decomposition=self.dec, conservatism=conservatism, ipm_options=self.ipm_options,
-        )  # fmt: skip
-
-    def settings(self, options: SynthesisOptions, alpha_search: bool) -> dict[str, Any]:
-        """The ``settings`` section of the result."""
-        chain = {"solver": self.solver, "margin": self.margin, "alpha_search": alpha_search}
-        return {**options.settings(), **chain}
-
-
-def make_context(
-    problem: Problem, r1: float | None, r2: float | None, solver: str | None, margin: float | None,
-    decomposition: Decomposition | None, ipm_options: ipm.Options | None = None,
-) -> Context:  # fmt: skip
-    """Decompose (unless given) and build the closed loop; refuse a problem without an input."""
-    t_all = time.perf_counter()
-    r1 = problem.r1 if r1 is None else float(r1)
-    r2 = problem.r2 if r2 is None else float(r2)
-    if problem.p == 0:
-        raise DelaysynError(
-            "has no input (B1, B2, B4, B5 are zero, p = 0): use 'analyse' (Remark 6)",
-            file=problem.file,
-            field="system",
-        )
-    t = time.perf_counter()
-    dec = decomposition if decomposition is not None else decompose(problem, r1, r2)
-    timing = {"decompose": time.perf_counter() - t}
-    try:
-        cl = closed_loop(problem, dec)
-    except DelaysynError as err:
-        raise err.with_context(file=problem.file) from None
-    gamma = problem.supply.gamma if problem.supply.kind == "l2_gain" else None
-    return Context(
-        problem=problem, r1=r1, r2=r2, dec=dec, cl=cl, supply=supply_setup(problem, cl.layout, gamma),
-        solvers=SolverOptions.of(solver, margin, ipm_options), timing=timing, t0=t_all,
-    )  # fmt: skip
-
-
-def theorem2_stage(
-    ctx: Context,
-    options: SynthesisOptions,
-    alpha3: float | None,
-    grid: str,
-    report: Callable[[dict[str, Any]], None] | None = None,
-) -> tuple[dict[str, Any], list[dict[str, Any]]]:
-    """Theorem 2 at the given alpha, then (``grid``) at the other alpha_{3hat} of :data:`ALPHA_GRID`.
-
-    ``grid`` is ``"never"``, ``"if_infeasible"`` (Algorithm 1's ``--alpha-search``) or ``"always"``.
-    Returns (the ``theorem2`` JSON section, the certified starts as {alpha, res, analysis}, best first).
-    """
-    t = time.perf_counter()
-    lay = ctx.cl.layout
-    a_given = th2.alpha_vector(lay, options.alpha, alpha3)
-    i3 = th2.hat3(lay)
-    candidates = [float(a_given[i3 - 1])]
-    if grid == "always":
-        candidates += [g for g in ALPHA_GRID if not np.isclose(g, candidates[0])]
-    tried: list[dict[str, Any]] = []
-    good: list[dict[str, Any]] = []
-    k = 0
-    while k < len(candidates):
-        a = a_given.copy()
-        a[i3 - 1] = candidates[k]
-        res = solve_theorem2(ctx.cl, ctx.supply, a, ctx.solvers)
-        entry = {
-            "alpha3": candidates[k], "status": res["status"], "gamma_theorem2": res["gamma_theorem2"],
-            "K": res["K"], "gamma": None, "solve_time": res["solve_time"],
-        }  # fmt: skip
-        if res["status"] == "certified":
-            an = ctx.analyse(res["K"])
-            entry.update(gamma=an.gamma, analysis_status=an.status)
-            if an.certified:
-                good.append({"alpha": a, "alpha3": candidates[k], "res": res, "analysis": an})
-        tried.append(entry)
-        if report:
-            report({"phase": "theorem2", **entry})
-        if k == 0 and not good and grid == "if_infeasible":
-            candidates += [g for g in ALPHA_GRID if not np.isclose(g, candidates[0])]
-        k += 1
-    ctx.timing["theorem2"] = time.perf_counter() - t
-    good.sort(key=lambda c: np.inf if c["analysis"].gamma is None else c["analysis"].gamma)
-    theorem2: dict[str, Any] = {
-        "alpha": {i + 1: float(x) for i, x in enumerate(a_given)}, "hat3": i3,
-        "status": tried[0]["status"], "K": tried[0]["K"], "gamma_theorem2": tried[0]["gamma_theorem2"],
-        "gamma": tried[0]["gamma"], "tried": tried,
-    }  # fmt: skip
-    if good:
-        best = good[0]
-        theorem2.update(
-            alpha={i + 1: float(x) for i, x in enumerate(best["alpha"])}, status=best["res"]["status"],
-            K=best["res"]["K"], gamma_theorem2=best["res"]["gamma_theorem2"], gamma=best["analysis"].gamma,
-        )  # fmt: skip
-    return theorem2, good
-
-
-def infeasible_result(
-    ctx: Context, theorem2: dict[str, Any], settings: dict[str, Any], **extra: Any
-) -> SynthesisResult:
-    """The result when no start gain is certified (no exception)."""
-    ctx.timing["total"] = time.perf_counter() - ctx.t0
-    return SynthesisResult(
-        problem=ctx.problem.name, status=Status.INFEASIBLE, K=None, gamma=None, r1=ctx.r1, r2=ctx.r2,
-        case=ctx.cl.layout.case, theorem2=theorem2, iterations=[], timing=ctx.timing, final=None,
-        settings=settings, stop="Theorem 2 infeasible and the problem's K is not certified", **extra,
-    )  # fmt: skip
 
 
 def _start_point(ctx: Context, good: list[dict[str, Any]]) -> tuple[AnalysisResult | None, str]:
@@ -455,16 +162,3 @@ def _run_algorithm1(
         ctx, run.best.K, theorem2=theorem2, iterations=run.rows, settings=settings,
         start={"source": source, "K": start.K, "gamma": start.gamma}, stop=run.stop, method="algorithm1",
     )  # fmt: skip
-
-
-def final_result(ctx: Context, K: np.ndarray, **fields: Any) -> SynthesisResult:
-    """The final, fresh analysis of the best gain (with the constant-delay lower bound) as the result."""
-    t = time.perf_counter()
-    final = ctx.analyse(K, conservatism=ctx.conservatism)
-    ctx.timing["final"] = time.perf_counter() - t
-    ctx.timing["total"] = time.perf_counter() - ctx.t0
-    return SynthesisResult(
-        problem=ctx.problem.name, status=final.status, K=K, gamma=final.gamma, r1=ctx.r1, r2=ctx.r2,
-        case=ctx.cl.layout.case, timing=ctx.timing, final=final, **fields,
-    )  # fmt: skip
-

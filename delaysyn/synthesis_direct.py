@@ -3,7 +3,7 @@
 The starts (each certified by Theorem 1 at its gain before it counts):
 
 * Theorem 2 (47)-(49) at the given alpha, and with ``alpha_search`` at every alpha_{3hat}
-  of :data:`delaysyn.synthesis.ALPHA_GRID` (the gain ``K = V X^-1``);
+  of :data:`delaysyn.synthesis_stages.ALPHA_GRID` (the gain ``K = V X^-1``);
 * the problem's ``controller.K`` (when the file gives one) and any ``start_gains`` (a sweep's
   gain of the neighbouring interval);
 * :func:`delaysyn.hinf_start.hinf_gain`: the gain with the smallest worst constant-delay
@@ -23,7 +23,13 @@ import numpy as np
 
 from delaysyn.direct import Descent, Objective, Point, descend
 from delaysyn.options import SynthesisOptions
-from delaysyn.synthesis import Context, SynthesisResult, final_result, infeasible_result, theorem2_stage
+from delaysyn.synthesis_stages import (
+    Context,
+    SynthesisResult,
+    final_result,
+    infeasible_result,
+    theorem2_stage,
+)
 
 
 def collect_starts(
