@@ -61,7 +61,7 @@ def main() -> None:
     import sdpap
     from scipy import sparse
 
-    from delaysyn.sdp import DEFAULT_MARGIN
+    from delaysyn.solvers import DEFAULT_MARGIN
 
     if not sdpap.sdpacall.sdpacall.get_backend_info().get("gmp"):
         sys.exit("reference_gmp.py needs sdpa-multiprecision (make reference), not sdpa-python")
