@@ -14,224 +14,38 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+from delaysyn import algorithm1 as alg
+from delaysyn import ipm
+from delaysyn.lmi.closed_loop import closed_loop
 from delaysyn.model import Decomposition, Problem
-from delaysyn.results import AnalysisResult, jsonable
+from delaysyn.normalise import scale_output, scale_values
+from delaysyn.options import METHODS, SynthesisOptions
+from delaysyn.results import AnalysisResult
+from delaysyn.synthesis_direct import run_direct
+from delaysyn.synthesis_stages import (
+    ALPHA_GRID,
+    Context,
+    SynthesisResult,
+    final_result,
+    infeasible_result,
+    make_context,
+    solve_theorem2,
+    theorem2_stage,
+)
 
-#: alpha_{3hat} values tried by ``alpha_search`` (Remark 7), in this order after the given one.
-ALPHA_GRID = (0.1, 0.2, 0.5, 1.0, 2.0, 5.0)
-
-#: The synthesis methods (``--method``).
-METHODS = ("direct", "algorithm1")
-
-#: Defaults of the synthesis (chosen on Example 4.2, docs/synthesis.md "Defaults").
-DEFAULTS: dict[str, Any] = {
-    "method": "direct",
-    "iterations": 20,
-    "starts": 2,
-    "time_limit": None,
-    "rho1": 1e-2,
-    "rho2": 1e-2,
-    "epsilon": 1e-4,
-    "gamma_tol": 1e-4,
-    "w_gamma": 1.0,
-}
-
-
-@dataclass
-class SynthesisResult:
-    """The outcome of :func:`synthesise`.
-
-    Attributes
-    ----------
-    status
-        The status of the final analysis (``certified``, ``infeasible``,
-        ``unverified``, ``solver_error``); ``infeasible`` without a final
-        analysis when no start gain was found.
-    K
-        The synthesised gain (the best certified iterate), or None.
-    gamma
-        The L2 gain of the final analysis of K (Theorem 1, verified), or None.
-    theorem2
-        {alpha, K, gamma_theorem2 (Theorem 2's own bound), gamma (Theorem 1 at its K),
-        status, tried (one entry per alpha_{3hat} tried)}.
-    iterations
-        One row per step: of Algorithm 1 (see :func:`delaysyn.lmi.algorithm1.run`), or of
-        the direct method's descent from each start (the row's ``start`` says which).
-    final
-        The final :class:`AnalysisResult` (with the constant-delay lower bound ``conservatism``).
-    method
-        ``direct`` or ``algorithm1``.
-    start
-        The start of the winning run: {source, K, gamma}.
-    starts
-        Direct method: every start tried, {source, K, gamma, status, descended, best_gamma}.
-    """
-
-    problem: str
-    status: str
-    K: np.ndarray | None
-    gamma: float | None
-    r1: float
-    r2: float
-    case: str
-    theorem2: dict[str, Any]
-    iterations: list[dict[str, Any]]
-    timing: dict[str, float]
-    final: AnalysisResult | None
-    settings: dict[str, Any] = field(default_factory=dict)
-    start: dict[str, Any] = field(default_factory=dict)
-    stop: str = ""
-    method: str = "algorithm1"
-    starts: list[dict[str, Any]] = field(default_factory=list)
-    evaluations: int = 0  # direct method: Theorem 1 analyses of the descent and the starts
-
-    @property
-    def certified(self) -> bool:
-        return self.status == "certified"
-
-    def __repr__(self) -> str:
-        gamma = "None" if self.gamma is None else f"{self.gamma:.6g}"
-        K = None if self.K is None else np.round(np.asarray(self.K, float), 6).tolist()
-        return f"SynthesisResult(problem={self.problem!r}, status={self.status!r}, gamma={gamma}, K={K})"
-
-    @property
-    def gammas(self) -> list[float]:
-        """The certified gammas of the winning run: its start, then every accepted step."""
-        src = self.start.get("source")
-        rows = [r for r in self.iterations if r.get("certified") and r.get("start", src) == src]
-        return [g for g in [self.start.get("gamma"), *(r.get("gamma") for r in rows)] if g is not None]
-
-    def to_dict(self) -> dict[str, Any]:
-        """The JSON view (numpy -> lists, NaN -> None)."""
-        return jsonable(
-            {
-                "problem": self.problem,
-                "status": self.status,
-                "gamma": self.gamma,
-                "K": self.K,
-                "method": self.method,
-                "gammas": self.gammas,
-                "delay": {"r1": self.r1, "r2": self.r2, "case": self.case},
-                "theorem2": self.theorem2,
-                "start": self.start,
-                "starts": self.starts,
-                "evaluations": self.evaluations,
-                "iterations": self.iterations,
-                "stop": self.stop,
-                "settings": self.settings,
-                "timing": self.timing,
-                "final": self.final.to_dict() if self.final is not None else None,
-            }
-        )
-
-    def iteration_rows(self) -> list[dict[str, Any]]:
-        """The CSV view: one flat row per iteration (iteration 0 = a start), K entries as K_i_j.
-
-        ``start`` names the start a row descends from and ``won`` marks the winning start's rows.
-        """
-        rows = []
-        won = self.start.get("source")
-        src: list[dict[str, Any]] = []
-        for st in self.starts or ([self.start] if self.start.get("K") is not None else []):
-            src.append({"iteration": 0, "certified": True, "status": "start", **st, "start": st["source"]})
-        src += [{"start": won, **r} for r in self.iterations]
-        for r in src:
-            row = {
-                "iteration": r.get("iteration"),
-                "gamma": r.get("gamma"),
-                "step": r.get("step"),
-                "relative_improvement": r.get("relative_improvement"),
-                "certified": r.get("certified"),
-                "status": r.get("status"),
-                "solve_time_s": r.get("solve_time"),
-                "start": r.get("start"),
-                "won": r.get("start") == won,
-            }
-            K = r.get("K")
-            if K is not None:
-                K = np.atleast_2d(np.asarray(K, float))
-                for (i, j), val in np.ndenumerate(K):
-                    row[f"K_{i}_{j}"] = val
-            rows.append(jsonable(row))
-        return rows
-
-
-def _settings(problem: Problem, overrides: dict[str, Any]) -> dict[str, Any]:
-    """DEFAULTS < problem.synthesis < keyword arguments (None = not given); validated by problem.py."""
-    out = dict(DEFAULTS)
-    out["alpha"] = None
-    for key, val in (problem.synthesis or {}).items():
-        if key in out and val is not None:
-            out[key] = val
-    for key, val in overrides.items():
-        if val is not None:
-            out[key] = val
-    if out["alpha"] is not None:
-        out["alpha"] = {int(k): float(v) for k, v in dict(out["alpha"]).items()}
-    out["iterations"] = int(out["iterations"])
-    out["starts"] = int(out["starts"])
-    for key in ("rho1", "rho2", "epsilon", "gamma_tol", "w_gamma"):
-        out[key] = float(out[key])
-    if out["time_limit"] is not None:
-        out["time_limit"] = float(out["time_limit"])
-    if out["method"] not in METHODS:
-        from delaysyn.errors import DelaysynError
-
-        raise DelaysynError(f"'{out['method']}' is not one of {', '.join(METHODS)}", field="method")
-    return out
-
-
-def solve_theorem2(
-    cl: Any, J_of: Callable[[Any], Any], alpha: np.ndarray, minimise: bool, *, solver: str, margin: float
-) -> dict[str, Any]:
-    """Theorem 2 (47)-(49) at ``alpha``, verified; returns {status, K, gamma_theorem2, values, solve_time}."""
-    from delaysyn import certificate, sdp
-    from delaysyn.lmi import theorem1 as th1
-    from delaysyn.lmi import theorem2 as th2
-
-    t0 = time.perf_counter()
-
-    def build(vals: dict[str, Any]) -> dict[str, tuple[Any, int]]:
-        mu_v = float(vals["mu"]) if minimise else None
-        return th2.conditions(cl, th1.variables_from(vals), vals["X"], vals.get("V"), J_of(mu_v), alpha)
-
-    def make(V: dict[str, Any]) -> tuple[dict[str, tuple[Any, int]], Any, None]:
-        mu = V.get("mu")
-        conds = th2.conditions(cl, th1.variables_from(V), V["X"], V.get("V"), J_of(mu), alpha)
-        return conds, mu, None
-
-    out, tried = sdp.solve_chain(
-        th2.variable_shapes(cl, minimise),
-        make,
-        check=lambda vals: certificate.check(build, vals).ok,
-        solver=solver,
-        margin=margin,
-        build_start=t0,
-    )
-    res: dict[str, Any] = {
-        "status": {"infeasible": "infeasible"}.get(out.status, "solver_error"),
-        "K": None,
-        "gamma_theorem2": None,
-        "values": {},
-        "solve_time": sum(t["solve_time"] for t in tried),
-        "solver_status": out.status,
-    }
-    res["solver"] = out.solver
-    res["tried"] = tried
-    if not out.values:
-        return res
-    cert = certificate.check(build, out.values)
-    res["status"] = "certified" if cert.ok else "unverified"
-    res["values"] = out.values
-    res["K"] = th2.gain(out.values, cl.problem.p)
-    if minimise:
-        res["gamma_theorem2"] = float(np.sqrt(max(float(out.values["mu"]), 0.0)))
-    return res
+__all__ = [
+    "ALPHA_GRID",
+    "METHODS",
+    "Context",
+    "SynthesisResult",
+    "make_context",
+    "solve_theorem2",
+    "synthesise",
+]
 
 
 def synthesise(
@@ -257,6 +71,7 @@ def synthesise(
     callback: Callable[[dict[str, Any]], None] | None = None,
     decomposition: Decomposition | None = None,
     conservatism: bool = True,
+    ipm_options: ipm.Options | None = None,
 ) -> SynthesisResult:
     """Synthesise a state-feedback gain K for [r1, r2]: the direct method, or Theorem 2 then Algorithm 1.
 
@@ -278,19 +93,11 @@ def synthesise(
         Algorithm 1: when Theorem 2 is infeasible at the given alpha, try alpha_{3hat} in
         :data:`ALPHA_GRID` and keep the one with the smallest Theorem 1 gamma.  Direct
         method: Theorem 2 at every alpha_{3hat} of the grid, each gain a start.
-    iterations
-        The largest number of steps (of Algorithm 1; of the direct method, per start); 0 = the start only.
-    starts
-        Direct method: the number of starts (the best by gamma) the descent runs from.
-    time_limit
-        Direct method: seconds for the whole synthesis; the descent stops when they run out.
+    iterations, starts, time_limit, rho1, rho2, epsilon, gamma_tol, w_gamma
+        The constants of the synthesis (:class:`delaysyn.options.SynthesisOptions`, which has
+        the defaults); None: ``problem.synthesis``, then the default.
     start_gains
         Direct method: further start gains (e.g. a gain found for a neighbouring interval).
-    rho1, rho2, epsilon, gamma_tol, w_gamma
-        Algorithm 1: the regularisation weights of ||H - H~||_F^2 and ||K - K~||_F^2, the
-        relative-step tolerance, the relative gamma improvement below which
-        the iteration stops, and the weight of mu / mu~ (L2 gain only).
-        Defaults: ``problem.synthesis``, then :data:`DEFAULTS`.
     solver, margin
         The SDP solver chain (default AUTO) and the margin of the strict LMIs.
     callback
@@ -300,6 +107,8 @@ def synthesise(
         A precomputed Proposition 1 decomposition for [r1, r2].
     conservatism
         Compute the final gain's constant-delay lower bound (``final.conservatism``, seconds).
+    ipm_options
+        Settings of delaysyn's interior-point method (None: :class:`delaysyn.ipm.Options`).
 
     Returns
     -------
@@ -308,207 +117,44 @@ def synthesise(
         the returned K with its own numpy certificate.  A problem for which no
         start gain is found ends with status ``infeasible`` (no exception).
     """
-    overrides = {
-        "method": method, "alpha": alpha, "iterations": iterations, "starts": starts,
-        "time_limit": time_limit, "rho1": rho1, "rho2": rho2, "epsilon": epsilon,
-        "gamma_tol": gamma_tol, "w_gamma": w_gamma,
-    }  # fmt: skip
-    cfg = _settings(problem, overrides)
-    ctx = make_context(problem, r1, r2, solver, margin, decomposition)
+    options = SynthesisOptions.resolve(
+        problem, method=method, alpha=alpha, iterations=iterations, starts=starts, time_limit=time_limit,
+        rho1=rho1, rho2=rho2, epsilon=epsilon, gamma_tol=gamma_tol, w_gamma=w_gamma,
+    )  # fmt: skip
+    ctx = make_context(problem, r1, r2, solver, margin, decomposition, ipm_options)
     ctx.conservatism = conservatism
-    if cfg["method"] == "direct":
-        from delaysyn.synthesis_direct import run_direct
-
-        return run_direct(ctx, cfg, alpha3, alpha_search, start_gains or [], callback)
-    return _run_algorithm1(ctx, cfg, alpha3, alpha_search, callback)
+    if options.method == "direct":
+        return run_direct(ctx, options, alpha3, alpha_search, start_gains or [], callback)
+    return _run_algorithm1(ctx, options, alpha3, alpha_search, callback)
 
 
-@dataclass
-class Context:
-    """What every synthesis stage shares: the problem on [r1, r2], its closed loop and the solver."""
-
-    problem: Problem
-    r1: float
-    r2: float
-    dec: Decomposition
-    cl: Any
-    minimise: bool
-    m_eff: int
-    fixed_mu: float | None
-    solver: str
-    margin: float
-    timing: dict[str, float]
-    t0: float
-    conservatism: bool = True  # the final analysis computes the constant-delay lower bound
-
-    def J_of(self, mu: Any, fixed: float | None = None) -> Any:
-        """The supply matrices (32) at ``mu`` (minimised) or at ``fixed`` (default the problem's level)."""
-        from delaysyn.lmi.supply import supply_matrices
-
-        q = self.cl.layout.dim("w")
-        level = self.fixed_mu if fixed is None else fixed
-        return supply_matrices(self.problem.supply, self.m_eff, q, mu if self.minimise else level)
-
-    def analyse(self, K: np.ndarray, conservatism: bool = False) -> AnalysisResult:
-        """Theorem 1 at K (the constant-delay lower bound only for the reported result)."""
-        from delaysyn.analysis import analyse
-
-        return analyse(
-            self.problem, self.r1, self.r2, K, solver=self.solver, margin=self.margin,
-            decomposition=self.dec, conservatism=conservatism,
-        )  # fmt: skip
-
-    def settings(self, cfg: dict[str, Any], alpha_search: bool) -> dict[str, Any]:
-        out = {k: v for k, v in cfg.items() if k != "alpha"}
-        return {**out, "solver": self.solver, "margin": self.margin, "alpha_search": alpha_search}
-
-
-def make_context(
-    problem: Problem, r1: float | None, r2: float | None, solver: str | None, margin: float | None,
-    decomposition: Decomposition | None,
-) -> Context:  # fmt: skip
-    """Decompose (unless given) and build the closed loop; refuse a problem without an input."""
-    from delaysyn import sdp
-    from delaysyn.decomposition import decompose
-    from delaysyn.errors import DelaysynError
-    from delaysyn.lmi.closed_loop import closed_loop
-
-    t_all = time.perf_counter()
-    r1 = problem.r1 if r1 is None else float(r1)
-    r2 = problem.r2 if r2 is None else float(r2)
-    if problem.p == 0:
-        raise DelaysynError(
-            "has no input (B1, B2, B4, B5 are zero, p = 0): use 'analyse' (Remark 6)",
-            file=problem.file,
-            field="system",
-        )
-    t = time.perf_counter()
-    dec = decomposition if decomposition is not None else decompose(problem, r1, r2)
-    timing = {"decompose": time.perf_counter() - t}
-    try:
-        cl = closed_loop(problem, dec)
-    except DelaysynError as err:
-        raise err.with_context(file=problem.file) from None
-    m_eff = problem.m if cl.layout.dim("w") else 0
-    fixed_gamma = problem.supply.gamma if problem.supply.kind == "l2_gain" else None
-    return Context(
-        problem=problem, r1=r1, r2=r2, dec=dec, cl=cl,
-        minimise=problem.supply.kind == "l2_gain" and fixed_gamma is None and m_eff > 0,
-        m_eff=m_eff, fixed_mu=None if fixed_gamma is None else float(fixed_gamma) ** 2,
-        solver=(solver or sdp.DEFAULT_SOLVER).upper(),
-        margin=sdp.DEFAULT_MARGIN if margin is None else float(margin),
-        timing=timing, t0=t_all,
-    )  # fmt: skip
-
-
-def theorem2_stage(
-    ctx: Context,
-    cfg: dict[str, Any],
-    alpha3: float | None,
-    grid: str,
-    report: Callable[[dict[str, Any]], None] | None = None,
-) -> tuple[dict[str, Any], list[dict[str, Any]]]:
-    """Theorem 2 at the given alpha, then (``grid``) at the other alpha_{3hat} of :data:`ALPHA_GRID`.
-
-    ``grid`` is ``"never"``, ``"if_infeasible"`` (Algorithm 1's ``--alpha-search``) or ``"always"``.
-    Returns (the ``theorem2`` JSON section, the certified starts as {alpha, res, analysis}, best first).
-    """
-    from delaysyn.lmi import theorem2 as th2
-
-    t = time.perf_counter()
-    lay = ctx.cl.layout
-    a_given = th2.alpha_vector(lay, cfg["alpha"], alpha3)
-    i3 = th2.hat3(lay)
-    candidates = [float(a_given[i3 - 1])]
-    if grid == "always":
-        candidates += [g for g in ALPHA_GRID if not np.isclose(g, candidates[0])]
-    tried: list[dict[str, Any]] = []
-    good: list[dict[str, Any]] = []
-    k = 0
-    while k < len(candidates):
-        a = a_given.copy()
-        a[i3 - 1] = candidates[k]
-        res = solve_theorem2(ctx.cl, ctx.J_of, a, ctx.minimise, solver=ctx.solver, margin=ctx.margin)
-        entry = {
-            "alpha3": candidates[k], "status": res["status"], "gamma_theorem2": res["gamma_theorem2"],
-            "K": res["K"], "gamma": None, "solve_time": res["solve_time"],
-        }  # fmt: skip
-        if res["status"] == "certified":
-            an = ctx.analyse(res["K"])
-            entry.update(gamma=an.gamma, analysis_status=an.status)
-            if an.certified:
-                good.append({"alpha": a, "alpha3": candidates[k], "res": res, "analysis": an})
-        tried.append(entry)
-        if report:
-            report({"phase": "theorem2", **entry})
-        if k == 0 and not good and grid == "if_infeasible":
-            candidates += [g for g in ALPHA_GRID if not np.isclose(g, candidates[0])]
-        k += 1
-    ctx.timing["theorem2"] = time.perf_counter() - t
-    good.sort(key=lambda c: np.inf if c["analysis"].gamma is None else c["analysis"].gamma)
-    theorem2: dict[str, Any] = {
-        "alpha": {i + 1: float(x) for i, x in enumerate(a_given)}, "hat3": i3,
-        "status": tried[0]["status"], "K": tried[0]["K"], "gamma_theorem2": tried[0]["gamma_theorem2"],
-        "gamma": tried[0]["gamma"], "tried": tried,
-    }  # fmt: skip
+def _start_point(ctx: Context, good: list[dict[str, Any]]) -> tuple[AnalysisResult | None, str]:
+    """Algorithm 1's start: the best Theorem 2 gain, else the problem's K when certified."""
     if good:
-        best = good[0]
-        theorem2.update(
-            alpha={i + 1: float(x) for i, x in enumerate(best["alpha"])}, status=best["res"]["status"],
-            K=best["res"]["K"], gamma_theorem2=best["res"]["gamma_theorem2"], gamma=best["analysis"].gamma,
-        )  # fmt: skip
-    return theorem2, good
-
-
-def infeasible_result(
-    ctx: Context, theorem2: dict[str, Any], settings: dict[str, Any], **extra: Any
-) -> SynthesisResult:
-    """The result when no start gain is certified (no exception)."""
-    ctx.timing["total"] = time.perf_counter() - ctx.t0
-    return SynthesisResult(
-        problem=ctx.problem.name, status="infeasible", K=None, gamma=None, r1=ctx.r1, r2=ctx.r2,
-        case=ctx.cl.layout.case, theorem2=theorem2, iterations=[], timing=ctx.timing, final=None,
-        settings=settings, stop="Theorem 2 infeasible and the problem's K is not certified", **extra,
-    )  # fmt: skip
+        return good[0]["analysis"], "theorem2"
+    an = ctx.analyse(np.asarray(ctx.problem.K, float))
+    return (an, "problem K") if an.certified else (None, "")
 
 
 def _run_algorithm1(
-    ctx: Context, cfg: dict[str, Any], alpha3: float | None, alpha_search: bool,
+    ctx: Context, options: SynthesisOptions, alpha3: float | None, alpha_search: bool,
     callback: Callable[[dict[str, Any]], None] | None,
 ) -> SynthesisResult:  # fmt: skip
     """Theorem 2 (the start, else the problem's K), Algorithm 1 (71), the final verified analysis."""
-    from delaysyn.lmi import algorithm1 as alg
-    from delaysyn.lmi.closed_loop import closed_loop
-    from delaysyn.normalise import scale_output, scale_values
-
-    theorem2, good = theorem2_stage(ctx, cfg, alpha3, "if_infeasible" if alpha_search else "never")
-    settings = ctx.settings(cfg, alpha_search)
-    start_an: AnalysisResult | None = None
-    source = ""
-    if good:
-        start_an, source = good[0]["analysis"], "theorem2"
-    else:
-        an = ctx.analyse(np.asarray(ctx.problem.K, float))
-        if an.certified:
-            start_an, source = an, "problem K"
+    theorem2, good = theorem2_stage(ctx, options, alpha3, "if_infeasible" if alpha_search else "never")
+    settings = ctx.settings(options, alpha_search)
+    start_an, source = _start_point(ctx, good)
     if start_an is None:
         return infeasible_result(ctx, theorem2, settings, method="algorithm1")
-
     t = time.perf_counter()
     # on the start analysis's normalised problem (output z / g_s, delaysyn.normalise)
     g_s = float(start_an.sdp.get("gamma_scale", 1.0))
     cl_s = closed_loop(*scale_output(ctx.problem, ctx.dec, g_s))
     values = scale_values(start_an.values, g_s)
     start = alg.Point(K=np.asarray(start_an.K, float), values=values, gamma=start_an.gamma)
-    s = alg.Settings(
-        iterations=cfg["iterations"], rho1=cfg["rho1"], rho2=cfg["rho2"], epsilon=cfg["epsilon"],
-        gamma_tol=cfg["gamma_tol"], w_gamma=cfg["w_gamma"], margin=ctx.margin, solver=ctx.solver,
-        gamma_scale=g_s,
-    )  # fmt: skip
-    if cfg["iterations"] > 0:
-        fixed = ctx.fixed_mu
-        J_s = ctx.J_of if ctx.minimise or fixed is None else lambda mu: ctx.J_of(None, fixed / g_s**2)
-        run = alg.run(cl_s, J_s, start, s, minimise=ctx.minimise, callback=callback)
+    if options.iterations > 0:
+        supply_s = ctx.supply if ctx.minimise else ctx.supply.scaled(g_s)
+        run = alg.run(cl_s, supply_s, start, options, ctx.solvers, gamma_scale=g_s, callback=callback)
     else:
         run = alg.Run(best=start, stop="no iterations requested")
     ctx.timing["algorithm1"] = time.perf_counter() - t
@@ -516,16 +162,3 @@ def _run_algorithm1(
         ctx, run.best.K, theorem2=theorem2, iterations=run.rows, settings=settings,
         start={"source": source, "K": start.K, "gamma": start.gamma}, stop=run.stop, method="algorithm1",
     )  # fmt: skip
-
-
-def final_result(ctx: Context, K: np.ndarray, **fields: Any) -> SynthesisResult:
-    """The final, fresh analysis of the best gain (with the constant-delay lower bound) as the result."""
-    t = time.perf_counter()
-    final = ctx.analyse(K, conservatism=ctx.conservatism)
-    ctx.timing["final"] = time.perf_counter() - t
-    ctx.timing["total"] = time.perf_counter() - ctx.t0
-    return SynthesisResult(
-        problem=ctx.problem.name, status=final.status, K=K, gamma=final.gamma, r1=ctx.r1, r2=ctx.r2,
-        case=ctx.cl.layout.case, timing=ctx.timing, final=final, **fields,
-    )  # fmt: skip
-
