@@ -16,7 +16,7 @@ is a checked level gamma itself, else :func:`gain_estimate`: the peak of
 constant delay is one admissible r(t), so for a stable loop ``gamma_hat`` is a
 lower bound of gamma and the normalised gamma is at least about
 ``NORMALISED_GAMMA`` = 0.1: against mu >= 0.01 the margin 1e-7 moves gamma by a
-few 1e-6 relative, below the fast path's acceptance gap ``sdp.ACCEPT_GAP``.
+few 1e-6 relative, below the fast path's acceptance gap ``delaysyn.solvers.ACCEPT_GAP``.
 
 ``s`` is at most 1.  In the original units the normalised problem asks for
 (33)-(34) with the margin ``s^2 * margin`` and for (35) with

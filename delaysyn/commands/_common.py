@@ -65,7 +65,7 @@ def integer_range(low: int, high: int) -> Number:
     return Number(Bound(low, high, integer=True))
 
 
-#: ``--solver``, the same for analyse, synthesise and sweep (delaysyn.sdp.solver_chain).
+#: ``--solver``, the same for analyse, synthesise and sweep (delaysyn.solvers.chain.solver_chain).
 solver_option = click.option(
     "--solver",
     default=None,

@@ -177,7 +177,7 @@ def _check_options(opts: dict[str, Any]) -> str | None:
 
 def _settings(opts: dict[str, Any]) -> dict[str, Any]:
     """The options that change the numbers (a resumed sweep must have the same)."""
-    from delaysyn.sdp import DEFAULT_MARGIN, DEFAULT_SOLVER
+    from delaysyn.solvers import DEFAULT_MARGIN, DEFAULT_SOLVER
 
     return {
         "solver": (opts["solver"] or DEFAULT_SOLVER).upper(),
