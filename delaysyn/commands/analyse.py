@@ -59,6 +59,7 @@ from delaysyn.errors import DelaysynError
     is_flag=True,
     help="Add tv_lower, a lower bound over r(t) (`delaysyn bound`); exit 1 if above gamma.",
 )
+@click.option("--no-conservatism", is_flag=True, help="Skip the constant-delay lower bound gamma_lower.")
 def analyse(
     problems: tuple[str, ...],
     output: str | None,
@@ -76,6 +77,7 @@ def analyse(
     max_degree: int,
     run_verify: bool,
     tv_bound: bool,
+    no_conservatism: bool,
 ) -> None:
     """Theorem 1: stability and dissipativity for every r(t) in [r1, r2]."""
     from delaysyn.results import write_csv, write_json
@@ -111,9 +113,13 @@ def analyse(
                     margin=margin,
                     gamma=gamma,
                     time_limit=time_limit,
+                    conservatism=not no_conservatism,
                 )
             else:
-                res = run(pb, r1, r2, K, solver=solver, margin=margin, gamma=gamma, time_limit=time_limit)
+                res = run(
+                    pb, r1, r2, K, solver=solver, margin=margin, gamma=gamma, time_limit=time_limit,
+                    conservatism=not no_conservatism,
+                )
             res.timing = {"load": t_load, **res.timing}
         except DelaysynError as err:
             _fail(err.with_context(file=path))

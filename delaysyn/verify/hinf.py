@@ -35,6 +35,8 @@ Method
 from __future__ import annotations
 
 import math
+import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -61,6 +63,14 @@ ZOOM_POINTS = 21
 ZOOM_ROUNDS = 8
 #: Relative frequency tolerance of the peak refinement.
 PEAK_XRTOL = 1e-10
+#: Largest quadrature rule (nodes) :func:`peak_search` uses; frequencies that need more are not examined.
+MAX_RULE_NODES = 50_000
+#: Relative half-width of the bracket around a carried peak frequency (a local :func:`peak_search`).
+LOCAL_WIDTH = 0.05
+#: :func:`peak_search` ends a peak's zoom after a round that improves it by less than this (relative).
+ZOOM_STALL = 1e-12
+#: Largest cos/sin block (frequencies x quadrature nodes) formed at once by :func:`frequency_response`.
+MAX_BLOCK = 1_000_000
 
 
 @dataclass(frozen=True)
@@ -113,13 +123,16 @@ def frequency_response(loop: ConstantDelayLoop, omega: np.ndarray) -> np.ndarray
     scales = loop.scales(omega)
     eye = np.eye(n)
     for scale in np.unique(scales):
-        idx = np.flatnonzero(scales == scale)
         rule = loop.rule_at_scale(int(scale))
-        w = omega[idx]
-        A = loop.A0 + _laplace(rule.Ak, rule.tau, rule.weights, w)  # (f, n, n)
-        C = loop.C0 + _laplace(rule.Ck, rule.tau, rule.weights, w)  # (f, m, n)
-        X = np.linalg.solve(1j * w[:, None, None] * eye - A, np.broadcast_to(loop.D1, (w.size, n, q)))
-        out[idx] = C @ X + loop.D2
+        band = np.flatnonzero(scales == scale)
+        step = max(1, MAX_BLOCK // max(rule.tau.size, 1))  # bounds the cos/sin blocks of _laplace
+        for start in range(0, band.size, step):
+            idx = band[start : start + step]
+            w = omega[idx]
+            A = loop.A0 + _laplace(rule.Ak, rule.tau, rule.weights, w)  # (f, n, n)
+            C = loop.C0 + _laplace(rule.Ck, rule.tau, rule.weights, w)  # (f, m, n)
+            X = np.linalg.solve(1j * w[:, None, None] * eye - A, np.broadcast_to(loop.D1, (w.size, n, q)))
+            out[idx] = C @ X + loop.D2
     return out
 
 
@@ -164,25 +177,36 @@ def _grid(lo: float, hi: float) -> np.ndarray:
 
 
 def _refine(loop: ConstantDelayLoop, a: float, b: float) -> tuple[float, float]:
-    """Maximise sigma_max(G(j w)) on [a, b] by successive zooms of a batched local grid.
+    """Maximise sigma_max(G(j w)) on [a, b] by successive zooms of a batched local grid (:func:`_zoom`)."""
+    w, s, _ = _zoom(loop, a, b)
+    return w, s
+
+
+def _zoom(loop: ConstantDelayLoop, a: float, b: float, stall: float = 0.0) -> tuple[float, float, int]:
+    """Maximise sigma_max(G(j w)) on [a, b]: (frequency, value, number of frequencies evaluated).
 
     Each round evaluates ``ZOOM_POINTS`` frequencies in one batched call and shrinks the
     bracket to the two cells around the best; ``ZOOM_ROUNDS`` rounds shrink it by
     ``(2 / (ZOOM_POINTS - 1))^ZOOM_ROUNDS`` (to ~1e-10 relative), more robust than a
     scalar search on a possibly non-unimodal curve and cheaper than many scalar calls.
+    With ``stall > 0`` the zoom ends after a round (from the third on) that improves the
+    best value by less than ``stall`` (relative).
     """
     best_w, best_s = a, -math.inf
     lo, hi = a, b
-    for _ in range(ZOOM_ROUNDS):
+    count = 0
+    for k in range(ZOOM_ROUNDS):
         w = np.linspace(lo, hi, ZOOM_POINTS)
         s = sigma_max(loop, w)
+        count += w.size
         i = int(np.argmax(s))
+        gain = float(s[i]) - best_s
         if s[i] > best_s:
             best_w, best_s = float(w[i]), float(s[i])
         lo, hi = w[max(i - 1, 0)], w[min(i + 1, w.size - 1)]
-        if hi - lo <= PEAK_XRTOL * max(hi, 1e-12):
+        if hi - lo <= PEAK_XRTOL * max(hi, 1e-12) or (stall > 0 and k >= 2 and gain <= stall * abs(best_s)):
             break
-    return best_w, best_s
+    return best_w, best_s, count
 
 
 @single_thread
@@ -251,3 +275,187 @@ def hinf_norm(loop: ConstantDelayLoop, spec: Spectrum | None = None) -> HinfResu
         order = np.argsort(omega, kind="stable")
         omega, sig = omega[order], sig[order]
     return HinfResult(loop.r, best, best_w, d2, w_max, tail, omega, sig, True)
+
+
+@dataclass(frozen=True)
+class PeakSearch:
+    """A value of ``sigma_max(G(j w))`` at real frequencies: a lower bound of ``||G||_inf``.
+
+    Attributes
+    ----------
+    value
+        The largest of ``||D2||`` (the limit ``w -> infinity``) and the ``sigma_max(G(j w))``
+        evaluated; at most ``||G||_inf`` for a stable loop.
+    frequency
+        Where it is attained (``inf``: at ``w -> infinity``).
+    peaks
+        The frequencies of the refined local maxima, the largest first (seeds for a nearby delay).
+    evaluations
+        The number of frequencies at which ``G(j w)`` was evaluated.
+    complete
+        Whether every frequency at which ``sigma_max`` could exceed ``max(value, floor)`` by more
+        than ``TAIL_RTOL`` (relative) was examined; False when the node cap or the deadline
+        ended the sweep at ``omega_limit``, or for a local search.
+    omega_limit
+        The highest frequency examined.
+    """
+
+    value: float
+    frequency: float
+    peaks: tuple[float, ...]
+    evaluations: int
+    complete: bool
+    omega_limit: float
+
+
+def rule_nodes(loop: ConstantDelayLoop) -> int:
+    """The nodes of the loop's coarsest rule (scale 1); the rule at scale ``k`` has ``k`` times more."""
+    return int(loop.rule_at_scale(1).tau.size)
+
+
+def _sweep_candidates(loop: ConstantDelayLoop, spec: Spectrum, seeds: np.ndarray) -> np.ndarray:
+    """The frequencies of :func:`hinf_norm`'s grid up to ``OMEGA_CAP``, the resonances and ``seeds``."""
+    a, _ = tail_constants(loop)
+    res_w = np.abs(spec.roots.imag)
+    w1 = 10 * (a + float(res_w.max(initial=0.0)) + 1)
+    w_hi = OMEGA_CAP * max(1.0, a)
+    high = _grid(w1, w_hi)[1:] if w_hi > w1 else np.zeros(0)
+    grid = np.concatenate([[0.0], _grid(OMEGA_MIN, w1), high, res_w, seeds])
+    return np.unique(grid[grid <= w_hi])
+
+
+def _sweep(
+    loop: ConstantDelayLoop, spec: Spectrum, seeds: np.ndarray, floor: float, deadline: float | None
+) -> tuple[np.ndarray, np.ndarray, bool]:
+    """``sigma_max`` on the candidate frequencies, ascending, band by band, pruned by the tail bound.
+
+    For ``w > a``, ``sigma_max(G(j w)) <= ||D2|| + b / (w - a)`` (:func:`tail_constants`), so
+    once that is below ``best = max(floor, values so far)`` (or within ``TAIL_RTOL`` of it)
+    no higher frequency can raise ``best``: the sweep stops there.  It also stops at a band
+    whose rule would exceed ``MAX_RULE_NODES`` nodes, and at the deadline (then it is not
+    complete).
+    """
+    a, b = tail_constants(loop)
+    d2 = _norm(loop.D2)
+    cand = _sweep_candidates(loop, spec, seeds)
+    scales = loop.scales(cand)
+    nodes = rule_nodes(loop)
+    best = max(floor, d2)
+    omega: list[np.ndarray] = []
+    sig: list[np.ndarray] = []
+    complete = True
+    for scale in np.unique(scales):
+        cut = a + b / max(best - d2, TAIL_RTOL * best, 1e-300)
+        w = cand[(scales == scale) & (cand <= cut)]
+        if w.size == 0:
+            break
+        if scale * nodes > MAX_RULE_NODES or (deadline is not None and time.perf_counter() > deadline):
+            complete = False
+            break
+        s = sigma_max(loop, w)
+        omega.append(w)
+        sig.append(s)
+        best = max(best, float(s.max()))
+    if not omega:
+        return np.zeros(0), np.zeros(0), complete
+    return np.concatenate(omega), np.concatenate(sig), complete
+
+
+def _grid_peaks(omega: np.ndarray, sig: np.ndarray, floor: float) -> list[int]:
+    """The ``MAX_PEAKS`` largest local maxima of the grid above ``PEAK_FLOOR`` times the larger of its
+    maximum and ``floor``."""
+    if omega.size == 0:
+        return []
+    peaks = [
+        i
+        for i in range(omega.size)
+        if (i == 0 or sig[i] >= sig[i - 1]) and (i == omega.size - 1 or sig[i] >= sig[i + 1])
+    ]
+    top = max(float(sig.max()), floor)
+    return [i for i in sorted(peaks, key=lambda i: -sig[i])[:MAX_PEAKS] if sig[i] >= PEAK_FLOOR * top]
+
+
+def _brackets(omega: np.ndarray, sig: np.ndarray, floor: float) -> list[tuple[float, float, float, float]]:
+    """(grid frequency, grid value, bracket) of each grid peak worth refining."""
+    out = []
+    for i in _grid_peaks(omega, sig, floor):
+        lo, hi = omega[max(i - 1, 0)], omega[min(i + 1, omega.size - 1)]
+        out.append((float(omega[i]), float(sig[i]), float(lo), float(hi)))
+    return out
+
+
+def _seed_brackets(seeds: np.ndarray) -> list[tuple[float, float, float, float]]:
+    """Brackets of relative half-width ``LOCAL_WIDTH`` around carried peak frequencies (``[0, OMEGA_MIN]``
+    around 0)."""
+    out = []
+    for w0 in seeds:
+        lo, hi = (0.0, OMEGA_MIN) if w0 < OMEGA_MIN else (w0 * (1 - LOCAL_WIDTH), w0 * (1 + LOCAL_WIDTH))
+        out.append((float(w0), -math.inf, lo, hi))
+    return out
+
+
+def peak_search(
+    loop: ConstantDelayLoop,
+    spec: Spectrum | None = None,
+    *,
+    floor: float = 0.0,
+    seeds: Sequence[float] = (),
+    deadline: float | None = None,
+) -> PeakSearch:
+    """The largest ``sigma_max(G(j w))`` that can matter for a maximum over delays above ``floor``.
+
+    With ``spec`` (the loop's spectrum) this is :func:`hinf_norm`'s grid, resonances and
+    peak refinement, with the carried ``seeds`` added and the frequencies pruned where the
+    tail bound shows that ``sigma_max`` stays below ``max(floor, the best so far)``: for the
+    delay with the largest norm it finds :func:`hinf_norm`'s value, at far less cost.
+    It sets no BLAS thread limit of its own (the caller runs it inside
+    :func:`~delaysyn.blas.single_thread_blas`, once for many calls).
+    Without ``spec`` it only refines brackets around the ``seeds`` (a local search for a
+    delay near one already searched).  Every value is ``sigma_max`` at a real frequency, or
+    ``||D2||``: never above ``||G||_inf`` of a stable loop.
+
+    Parameters
+    ----------
+    loop
+        The closed loop for one constant delay.
+    spec
+        Its spectrum (None: local search around ``seeds``).
+    floor
+        A value already reached at another delay (prunes the sweep).
+    seeds
+        Peak frequencies carried from a nearby delay.
+    deadline
+        A ``time.perf_counter()`` value after which no further band is evaluated.
+
+    Returns
+    -------
+    PeakSearch
+    """
+    d2 = _norm(loop.D2)
+    m, q = loop.D2.shape
+    if m == 0 or q == 0:
+        return PeakSearch(0.0, 0.0, (), 0, True, 0.0)
+    seed_w = np.asarray([w for w in seeds if math.isfinite(w) and w >= 0], dtype=float)
+    if spec is not None:
+        omega, sig, complete = _sweep(loop, spec, seed_w, floor, deadline)
+        brackets = _brackets(omega, sig, floor)
+    else:
+        fits = loop.scales(seed_w * (1 + LOCAL_WIDTH)) * rule_nodes(loop) <= MAX_RULE_NODES
+        omega, sig, complete = np.zeros(0), np.zeros(0), False
+        brackets = _seed_brackets(seed_w[fits])
+    evaluations = omega.size
+    best_w, best = (math.inf, d2)
+    if sig.size and sig.max() > best:
+        best_w, best = float(omega[np.argmax(sig)]), float(sig.max())
+    found: list[tuple[float, float]] = []
+    for w0, s0, lo, hi in brackets:
+        w, s, count = (w0, s0, 0) if hi <= lo else _zoom(loop, lo, hi, stall=ZOOM_STALL)
+        evaluations += count
+        if s <= s0 * (1 + 1e-12):  # no better than the grid point (e.g. a peak at w = 0)
+            w, s = w0, s0
+        found.append((s, w))
+        if s > best:
+            best_w, best = w, s
+    peaks = tuple(w for _, w in sorted(found, reverse=True))
+    top = float(omega.max()) if omega.size else max(peaks, default=0.0)
+    return PeakSearch(best, best_w, peaks, int(evaluations), complete, top)

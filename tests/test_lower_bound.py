@@ -1,0 +1,203 @@
+"""The constant-delay lower bound gamma_lower (delaysyn.conservatism).
+
+Acceptance: on Example 4.1 (Tables 1-2 intervals) and on every shipped problem that
+certifies, the search finds the maximum of a 41-point grid of full H-infinity norms
+(1e-6 relative); every value it reports is a full H-infinity norm at a delay of [r1, r2];
+its work and memory stay bounded on kernels that defeat quadrature, and its time on a
+time limit.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+import delaysyn
+from delaysyn.cli import main
+from delaysyn.conservatism import conservatism_report
+from delaysyn.model import check_gain
+from delaysyn.problem import load_problem_text
+from delaysyn.verify import ConstantDelayLoop, hinf_norm, spectrum, verify
+from delaysyn.verify.hinf import peak_search
+
+ROOT = Path(__file__).resolve().parents[1]
+PROBLEMS = ROOT / "problems"
+
+# Tables 1-2: (r1, r2, gamma certified by delaysyn, see tests/test_paper_tables.py)
+TABLES = [
+    (0.98, 1.25, 0.551098),
+    (1.00, 1.23, 0.513561),
+    (1.02, 1.21, 0.482768),
+    (1.04, 1.19, 0.456922),
+    (0.80, 1.07, 0.355557),
+    (1.00, 1.27, 0.591791),
+    (1.20, 1.47, 1.793493),
+    (1.32, 1.59, 25.97454),
+]
+# The shipped problems that certify a positive L2 gain, with their gamma.
+CERTIFYING = [("constant_delay.yaml", 0.276700), ("r1_zero.yaml", 0.180280)]
+
+# A small stable plant whose kernel entry ENTRY is made hostile to quadrature.
+HOSTILE = """
+name: hostile
+delay: {r1: 0.3, r2: 1.0}
+system:
+  A1: [[-2, 0.5], [0, -1]]
+  A2:
+    - ["0.2*ENTRY", 0]
+    - [0.1, "-0.3*cos(tau)"]
+  D1: [[0.1], [0.2]]
+  C1: [[1, 0], [0, 0.5]]
+  D2: [[0.05], [0]]
+supply: {type: l2_gain}
+"""
+HOSTILE_ENTRIES = ["abs(tau+0.7)", "sqrt(-tau)", "exp(1000*tau)", "sin(1e4*tau)"]
+
+
+def _grid_max(pb: delaysyn.Problem, r1: float, r2: float, K: np.ndarray) -> tuple[float, float]:
+    rep = verify(pb, r1, r2, K, points=41, interval=False)
+    return rep.max_hinf
+
+
+def _full_norm(pb: delaysyn.Problem, r: float, r1: float, K: np.ndarray) -> float:
+    loop = ConstantDelayLoop(pb, K, r, r1)
+    return hinf_norm(loop, spectrum(loop)).value
+
+
+def _check_against_grid(pb: delaysyn.Problem, r1: float, r2: float, gamma: float) -> dict:
+    K = check_gain(pb, None)
+    c = conservatism_report(pb, r1, r2, K, gamma)
+    grid, _ = _grid_max(pb, r1, r2, K)
+    assert not c["partial"] and c["reason"] is None
+    assert c["gamma_lower"] == pytest.approx(grid, rel=1e-6)
+    # sound: the value is a full H-inf norm at a delay of [r1, r2]
+    assert r1 <= c["at_r"] <= r2
+    assert c["gamma_lower"] <= _full_norm(pb, c["at_r"], r1, K) * (1 + 1e-9)
+    assert c["ratio"] == pytest.approx(gamma / c["gamma_lower"])
+    assert c["verdict"] == "consistent"
+    return c
+
+
+@pytest.mark.parametrize(("r1", "r2", "gamma"), TABLES)
+def test_search_finds_the_41_point_grid_maximum_on_example_4_1(r1: float, r2: float, gamma: float) -> None:
+    pb = delaysyn.load_problem(PROBLEMS / "example_4_1.yaml")
+    c = _check_against_grid(pb, r1, r2, gamma)
+    assert c["points"] <= 12  # against 41
+
+
+@pytest.mark.parametrize(("name", "gamma"), CERTIFYING)
+def test_search_finds_the_41_point_grid_maximum_on_shipped_problems(name: str, gamma: float) -> None:
+    pb = delaysyn.load_problem(PROBLEMS / name)
+    _check_against_grid(pb, pb.r1, pb.r2, gamma)
+
+
+# An H-inf norm with its maximum inside [r1, r2]: a resonance that is sharpest at r = 0.45.
+INTERIOR = """
+name: interior
+delay: {r1: 0.3, r2: 0.6}
+system:
+  A1: [[0, 1], [-4, -0.3]]
+  A2:
+    - [0, 0]
+    - ["-8*(tau + 0.45)", 0]
+  D1: [[0], [1]]
+  C1: [[1, 0]]
+  D2: [[0]]
+supply: {type: l2_gain}
+"""
+
+
+def test_an_interior_maximum_is_found_by_the_bracketed_search() -> None:
+    pb = load_problem_text(INTERIOR, file="interior.yaml")
+    K = check_gain(pb, None)
+    grid, r_grid = _grid_max(pb, 0.3, 0.6, K)
+    c = conservatism_report(pb, 0.3, 0.6, K, 100.0)
+    assert 0.3 < c["at_r"] < 0.6 and 0.3 < r_grid < 0.6
+    assert c["gamma_lower"] >= grid * (1 - 1e-6)  # at least the grid's maximum
+    assert c["gamma_lower"] == pytest.approx(_full_norm(pb, c["at_r"], 0.3, K), rel=1e-9)
+
+
+def test_peak_search_is_hinf_norm_at_the_maximising_delay() -> None:
+    pb = delaysyn.load_problem(PROBLEMS / "example_4_1.yaml")
+    for r in (1.25, 1.59):
+        loop = ConstantDelayLoop(pb, np.zeros((0, 2)), r, 0.98)
+        sp = spectrum(loop)
+        found = peak_search(loop, sp)
+        assert found.complete
+        assert found.value == pytest.approx(hinf_norm(loop, sp).value, rel=1e-12)
+        assert found.evaluations < 400
+
+
+def test_a_floor_prunes_frequencies_but_never_raises_the_value() -> None:
+    pb = delaysyn.load_problem(PROBLEMS / "example_4_1.yaml")
+    loop = ConstantDelayLoop(pb, np.zeros((0, 2)), 1.0, 0.98)
+    sp = spectrum(loop)
+    free, pruned = peak_search(loop, sp), peak_search(loop, sp, floor=10.0)
+    assert pruned.evaluations < free.evaluations
+    assert pruned.value <= hinf_norm(loop, sp).value * (1 + 1e-12)
+
+
+_CHILD = textwrap.dedent(
+    """
+    import json, resource, sys, time
+    import numpy as np
+    from delaysyn.conservatism import conservatism_report
+    from delaysyn.problem import load_problem_text
+    pb = load_problem_text(sys.argv[1], file="hostile.yaml")
+    t = time.perf_counter()
+    c = conservatism_report(pb, 0.3, 1.0, np.zeros((0, 2)), 1.0)
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(json.dumps({"report": c, "seconds": time.perf_counter() - t, "rss_mb": rss}))
+    """
+)
+
+
+@pytest.mark.parametrize("entry", HOSTILE_ENTRIES)
+def test_hostile_kernels_end_in_bounded_time_and_memory(entry: str) -> None:
+    text = HOSTILE.replace("ENTRY", entry)
+    try:
+        out = subprocess.run(
+            [sys.executable, "-c", _CHILD, text], capture_output=True, text=True, timeout=25, check=True
+        )
+    except subprocess.TimeoutExpired:
+        pytest.fail(f"the lower bound for a kernel with {entry} ran past 25 s")
+    data = json.loads(out.stdout.strip().splitlines()[-1])
+    c = data["report"]
+    assert data["rss_mb"] < 400, data
+    if c["gamma_lower"] is None:
+        assert c["partial"] and c["reason"]
+    else:  # a value is a full H-inf norm at its delay
+        pb = load_problem_text(text, file="hostile.yaml")
+        assert c["gamma_lower"] <= _full_norm(pb, c["at_r"], 0.3, np.zeros((0, 2))) * (1 + 1e-8)
+
+
+def test_time_limit_returns_what_was_proven() -> None:
+    pb = delaysyn.load_problem(PROBLEMS / "example_4_1.yaml")
+    K = np.zeros((0, 2))
+    t = time.perf_counter()
+    c = conservatism_report(pb, 0.98, 1.25, K, 0.551098, time_limit=1e-9)
+    assert time.perf_counter() - t < 1.0
+    assert c["partial"] and "time limit" in c["reason"]
+    assert c["gamma_lower"] is None or c["gamma_lower"] <= 0.5227135167711919 * (1 + 1e-9)
+    full = conservatism_report(pb, 0.98, 1.25, K, 0.551098, time_limit=None)
+    assert not full["partial"] and math.isclose(full["gamma_lower"], 0.5227135167711919, rel_tol=1e-9)
+
+
+def test_analyse_no_conservatism(tmp_path: Path) -> None:
+    out = tmp_path / "r.json"
+    res = CliRunner().invoke(
+        main, ["analyse", str(PROBLEMS / "constant_delay.yaml"), "--no-conservatism", "-o", str(out)]
+    )
+    assert res.exit_code == 0, res.output
+    data = json.loads(out.read_text())
+    assert data["status"] == "certified" and data.get("conservatism") is None
+    assert "conservatism" not in res.output
