@@ -78,6 +78,7 @@ class _Search:
     local: dict[float, PeakSearch] = field(default_factory=dict)
     evaluations: int = 0
     partial: list[str] = field(default_factory=list)
+    template: ConstantDelayLoop | None = None
 
     def best(self) -> tuple[float, float]:
         """(largest value of any search, its delay); (-inf, nan) when there is none."""
@@ -101,13 +102,36 @@ class _Search:
         """The loop at ``r``, once its coarsest rule is known to fit ``MAX_RULE_NODES``."""
         if time.perf_counter() > self.deadline:
             raise _Stop("the time limit was reached")
-        loop = ConstantDelayLoop(self.problem, self.K, r, self.split)
+        loop = self._from_template(ConstantDelayLoop(self.problem, self.K, r, self.split))
         nodes = sum(e.size - 1 for e in loop._edges()) * ORDER  # before any kernel is sampled there
         if nodes <= MAX_RULE_NODES:
             nodes = rule_nodes(loop)
         if nodes > MAX_RULE_NODES:
             limit = MAX_RULE_NODES
             raise _TooLarge(f"the kernels need {nodes} quadrature nodes at r = {r:g} (limit {limit})")
+        return loop
+
+    def _from_template(self, loop: ConstantDelayLoop) -> ConstantDelayLoop:
+        """``loop`` with the breakpoints and panel counts of the first (longest) delay's loop.
+
+        On ``[-r, -r1]`` inside ``[-r2, -r1]`` the breakpoints of the longer piece, cut at
+        ``-r``, still resolve every kernel feature (the panels only get shorter), and so do
+        its panel counts; ``[-r1, 0]`` is the same piece for every ``r >= r1``.  This spares
+        each further delay the kernels' partition and its convergence test.
+        """
+        tpl = self.template
+        if tpl is None:
+            self.template = loop
+            return loop
+        if loop.r == 0 or loop.r > tpl.r or tpl._base is None:
+            return loop
+        edges, base = tpl._edges(), tpl.base_panels()
+        if len(loop.segments) == len(tpl.segments):  # the longest piece is cut at -r
+            far = edges[0]
+            loop._breaks = [np.concatenate([[-loop.r], far[far > -loop.r]]), *edges[1:]]
+            loop._base = base
+        elif len(loop.segments) == 1 and loop.r == self.split:  # r = r1: the near piece alone
+            loop._breaks, loop._base = [edges[-1]], base[-1:]
         return loop
 
     def full_search(self, r: float) -> None:

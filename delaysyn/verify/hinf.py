@@ -384,13 +384,16 @@ def _brackets(omega: np.ndarray, sig: np.ndarray, floor: float) -> list[tuple[fl
     return out
 
 
-def _seed_brackets(seeds: np.ndarray) -> list[tuple[float, float, float, float]]:
-    """Brackets of relative half-width ``LOCAL_WIDTH`` around carried peak frequencies (``[0, OMEGA_MIN]``
-    around 0)."""
+def _seed_brackets(loop: ConstantDelayLoop, seeds: np.ndarray) -> list[tuple[float, float, float, float]]:
+    """Carried peak frequencies with their values and brackets of relative half-width ``LOCAL_WIDTH``
+    (none for a peak at ``w < OMEGA_MIN``, where ``sigma_max`` is flat)."""
+    if seeds.size == 0:
+        return []
+    values = sigma_max(loop, seeds)
     out = []
-    for w0 in seeds:
-        lo, hi = (0.0, OMEGA_MIN) if w0 < OMEGA_MIN else (w0 * (1 - LOCAL_WIDTH), w0 * (1 + LOCAL_WIDTH))
-        out.append((float(w0), -math.inf, lo, hi))
+    for w0, s0 in zip(seeds, values, strict=True):
+        lo, hi = (w0, w0) if w0 < OMEGA_MIN else (w0 * (1 - LOCAL_WIDTH), w0 * (1 + LOCAL_WIDTH))
+        out.append((float(w0), float(s0), float(lo), float(hi)))
     return out
 
 
@@ -442,8 +445,8 @@ def peak_search(
     else:
         fits = loop.scales(seed_w * (1 + LOCAL_WIDTH)) * rule_nodes(loop) <= MAX_RULE_NODES
         omega, sig, complete = np.zeros(0), np.zeros(0), False
-        brackets = _seed_brackets(seed_w[fits])
-    evaluations = omega.size
+        brackets = _seed_brackets(loop, seed_w[fits])
+    evaluations = omega.size + (0 if spec is not None else len(brackets))
     best_w, best = (math.inf, d2)
     if sig.size and sig.max() > best:
         best_w, best = float(omega[np.argmax(sig)]), float(sig.max())

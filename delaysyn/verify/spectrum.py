@@ -182,11 +182,15 @@ def _scale(loop: ConstantDelayLoop, rule: Rule) -> float:
     return a
 
 
-def residual(loop: ConstantDelayLoop, rule: Rule, s: complex) -> float:
-    """The relative residual ``sigma_min(Delta(s)) / (|s| + ||A0|| + int ||Ak||)``."""
+def residual(loop: ConstantDelayLoop, rule: Rule, s: complex, scale: float | None = None) -> float:
+    """The relative residual ``sigma_min(Delta(s)) / (|s| + ||A0|| + int ||Ak||)``.
+
+    ``scale`` is ``||A0|| + int ||Ak||`` on ``rule`` if already known.
+    """
     Delta, _ = characteristic_matrix(loop, rule, s)
     smin = np.linalg.svd(Delta, compute_uv=False)[-1]
-    return float(smin / (abs(s) + _scale(loop, rule) + 1e-300))
+    scale = _scale(loop, rule) if scale is None else scale
+    return float(smin / (abs(s) + scale + 1e-300))
 
 
 def _canonical(s: complex) -> complex:
@@ -264,13 +268,14 @@ def spectrum(loop: ConstantDelayLoop, degree: int = DEFAULT_DEGREE, roots: int =
     eigs = np.linalg.eigvals(generator_matrix(loop, degree))
     seeds = _rightmost_seeds(eigs, roots, radius)
     rule = loop.rule(1.25 * float(np.abs(seeds).max(initial=0.0)) + 1.0)
+    scale = _scale(loop, rule)
     found: list[complex] = []
     res: list[float] = []
     ok: list[bool] = []
     failed: list[complex] = []
     for seed in seeds:
         s, conv = newton(loop, rule, seed)
-        rel = residual(loop, rule, s) if conv else np.inf
+        rel = residual(loop, rule, s, scale) if conv else np.inf
         if conv and rel <= RESIDUAL_TOL and abs(s - seed) <= NEWTON_MAX_MOVE * (1 + abs(seed)):
             s = _canonical(s)
             if all(abs(s - f) > 1e-9 * (1 + abs(s)) for f in found):
@@ -289,7 +294,7 @@ def spectrum(loop: ConstantDelayLoop, degree: int = DEFAULT_DEGREE, roots: int =
         for seed in critical:
             if np.min(np.abs(check - seed)) <= 1e-4 * (1 + abs(seed)):
                 found.append(_canonical(seed))
-                res.append(residual(loop, rule, seed))
+                res.append(residual(loop, rule, seed, scale))
                 ok.append(False)
     if not found:  # nothing trusted (should not happen): fall back to the discretisation
         found, res, ok = [complex(eigs[np.argmax(eigs.real)])], [np.inf], [False]
