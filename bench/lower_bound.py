@@ -88,7 +88,7 @@ def _case(name: str, pb: Any, r1: float, r2: float) -> dict[str, Any]:
         "grid": {
             "value": grid_value,
             "at_r": grid_r,
-            "delays": GRID_POINTS,
+            "delays": len(rep.points),  # one when r1 = r2
             "evaluations": grid_evals,
             "time_s": grid_time,
             "share_of_solve": grid_time / solve,
