@@ -61,7 +61,8 @@ def analyse(
     decomposition
         A precomputed Proposition 1 decomposition for [r1, r2] (sweeps reuse it).
     time_limit
-        Seconds for the SDP solve; when they run out the status is ``timeout``.
+        Seconds for the whole analysis: the decomposition, the SDP solve (when they run out
+        first the status is ``timeout``) and the lower bound (then reported as partial).
     conservatism
         For a certified L2 gain, also compute ``gamma_lower``, the largest constant-delay
         H-infinity norm on a grid of [r1, r2] (a constant delay is one admissible r(t), so
@@ -82,6 +83,7 @@ def analyse(
     >>> res.status, round(res.gamma, 4)       # doctest: +SKIP
     ('certified', 0.5511)
     """
+    t_start = time.perf_counter()
     r1, r2, K, gamma = _arguments(problem, r1, r2, K, gamma)
     margin = solvers.DEFAULT_MARGIN if margin is None else float(margin)
     # the output z is divided by s (gamma's scale), so the margin is relative to it (delaysyn.normalise)
@@ -94,18 +96,27 @@ def analyse(
     t = time.perf_counter()
     cl = _closed_loop(problem, dec, scale.value)
     program = Theorem1Program(cl, K, supply_setup(problem, cl.layout, gamma, scale.value), scale.value)
-    chain, policy = solvers.backends(solver, ipm_options), solvers.Policy(time_limit=time_limit)
+    chain = solvers.backends(solver, ipm_options)
+    policy = solvers.Policy(time_limit=_left(time_limit, t_start))
     run = solvers.solve_chain(program, chain, margin=margin, policy=policy, build_start=t)
     gamma_out = program.gamma(run.outcome.values) if run.status == Status.CERTIFIED else None
     has_kernels = all(k in problem.kernels for k in KERNEL_NAMES)  # (not for hand-built decompositions)
     report = None
     if conservatism and has_kernels and gamma_out is not None and gamma_out > 0:
-        report = conservatism_report(problem, r1, r2, K, gamma_out)
+        limit = _left(time_limit, t_start)
+        report = conservatism_report(
+            problem, r1, r2, K, gamma_out, **({} if limit is None else {"time_limit": limit})
+        )
     timing = Timing(
         scale=t_scale, decompose=t_decompose,
         build=run.build_time, solve=run.solve_time, verify=run.verify_time,
     )  # fmt: skip
     return _result(problem, program, dec, scale, run, (r1, r2), gamma_out, report, timing)
+
+
+def _left(time_limit: float | None, t_start: float) -> float | None:
+    """The seconds left of ``time_limit`` since ``t_start`` (None: no limit)."""
+    return None if time_limit is None else max(0.0, time_limit - (time.perf_counter() - t_start))
 
 
 def _result(

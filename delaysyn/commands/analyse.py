@@ -60,6 +60,7 @@ from delaysyn.lmi.names import LMI_35
     is_flag=True,
     help="Add tv_lower, a lower bound over r(t) (`delaysyn bound`); exit 1 if above gamma.",
 )
+@click.option("--no-conservatism", is_flag=True, help="Skip the constant-delay lower bound gamma_lower.")
 def analyse(
     problems: tuple[str, ...],
     output: str | None,
@@ -77,6 +78,7 @@ def analyse(
     max_degree: int,
     run_verify: bool,
     tv_bound: bool,
+    no_conservatism: bool,
 ) -> None:
     """Theorem 1: stability and dissipativity for every r(t) in [r1, r2]."""
     from delaysyn.results import write_csv, write_json
@@ -112,9 +114,13 @@ def analyse(
                     margin=margin,
                     gamma=gamma,
                     time_limit=time_limit,
+                    conservatism=not no_conservatism,
                 )
             else:
-                res = run(pb, r1, r2, K, solver=solver, margin=margin, gamma=gamma, time_limit=time_limit)
+                res = run(
+                    pb, r1, r2, K, solver=solver, margin=margin, gamma=gamma, time_limit=time_limit,
+                    conservatism=not no_conservatism,
+                )
             res = res.with_load_time(t_load)
         except DelaysynError as err:
             _fail(err.with_context(file=path))
