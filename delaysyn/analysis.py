@@ -22,6 +22,7 @@ from delaysyn.lmi.closed_loop import closed_loop
 from delaysyn.model import KERNEL_NAMES, Decomposition, Problem, check_gain
 from delaysyn.normalise import gamma_scale, scale_output, unscale_values
 from delaysyn.programs import Theorem1Program, supply_setup
+from delaysyn.provenance import provenance
 from delaysyn.results import AnalysisResult, SolverReport, Timing
 from delaysyn.solvers.chain import ChainResult
 from delaysyn.status import Status
@@ -144,6 +145,7 @@ def _result(
         duals=run.outcome.duals if certified else {},  # of the problem solved (z / s)
         conservatism=report,
         farkas=run.outcome.farkas,
+        provenance=provenance(problem),
     )
 
 

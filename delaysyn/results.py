@@ -125,6 +125,7 @@ class AnalysisResult:
     refinement_stop: str = ""
     farkas: dict[str, Any] | None = None  # the re-checked infeasibility certificate (certificate.Farkas)
     decomposition: dict[str, Any] | None = None  # panels, gram_error, reconstruction_error (Proposition 1)
+    provenance: dict[str, Any] | None = None  # the problem's name, file and system hash (delaysyn.provenance)
 
     @property
     def certified(self) -> bool:
@@ -166,6 +167,8 @@ class AnalysisResult:
             extra["farkas"] = self.farkas
         if self.decomposition is not None:
             extra["decomposition"] = self.decomposition
+        if self.provenance is not None:
+            extra["provenance"] = self.provenance
         return jsonable(
             {
                 "problem": self.problem,

@@ -27,6 +27,7 @@ from delaysyn.lmi.supply import SupplyMatrices
 from delaysyn.model import Decomposition, Problem
 from delaysyn.options import SynthesisOptions
 from delaysyn.programs import SupplySetup, supply_setup, theorem2_gamma, theorem2_program
+from delaysyn.provenance import provenance
 from delaysyn.results import AnalysisResult, jsonable
 from delaysyn.solvers import SolverOptions
 from delaysyn.status import Status
@@ -82,6 +83,7 @@ class SynthesisResult:
     method: str = "algorithm1"
     starts: list[dict[str, Any]] = field(default_factory=list)
     evaluations: int = 0  # direct method: Theorem 1 analyses of the descent and the starts
+    provenance: dict[str, Any] | None = None  # the problem's name, file and system hash
 
     @property
     def certified(self) -> bool:
@@ -123,6 +125,7 @@ class SynthesisResult:
                 "settings": self.settings,
                 "timing": self.timing,
                 "final": self.final.to_dict() if self.final is not None else None,
+                "provenance": self.provenance,
             }
         )
 
@@ -321,7 +324,8 @@ def infeasible_result(
     return SynthesisResult(
         problem=ctx.problem.name, status=Status.INFEASIBLE, K=None, gamma=None, r1=ctx.r1, r2=ctx.r2,
         case=ctx.cl.layout.case, theorem2=theorem2, iterations=[], timing=ctx.timing, final=None,
-        settings=settings, stop="Theorem 2 infeasible and the problem's K is not certified", **extra,
+        settings=settings, stop="Theorem 2 infeasible and the problem's K is not certified",
+        provenance=provenance(ctx.problem), **extra,
     )  # fmt: skip
 
 
@@ -333,5 +337,5 @@ def final_result(ctx: Context, K: np.ndarray, **fields: Any) -> SynthesisResult:
     ctx.timing["total"] = time.perf_counter() - ctx.t0
     return SynthesisResult(
         problem=ctx.problem.name, status=final.status, K=K, gamma=final.gamma, r1=ctx.r1, r2=ctx.r2,
-        case=ctx.cl.layout.case, timing=ctx.timing, final=final, **fields,
+        case=ctx.cl.layout.case, timing=ctx.timing, final=final, provenance=provenance(ctx.problem), **fields,
     )  # fmt: skip

@@ -41,3 +41,16 @@ def test_a_result_of_another_problem_is_refused_with_both_names() -> None:
         check_same_problem(gu, result, "--from k.json")
     with pytest.raises(DelaysynError, match="is a result of problem 'example_4_1', this is"):
         check_same_problem(gu, {"problem": ex.name}, "--from k.json")
+
+
+def test_analysis_synthesis_and_verify_results_carry_the_provenance() -> None:
+    from delaysyn.verify import verify
+
+    pb = delaysyn.load_problem(ROOT / "problems" / "constant_delay.yaml")
+    want = {"problem": pb.name, "file": pb.file, "system_hash": system_hash(pb)}
+    an = delaysyn.analyse(pb, conservatism=False).to_dict()["provenance"]
+    syn = delaysyn.synthesise(pb, iterations=0, conservatism=False).to_dict()["provenance"]
+    ver = verify(pb, points=2, interval=False).to_dict()["provenance"]
+    for prov in (an, syn, ver):
+        assert {k: prov[k] for k in want} == want
+        assert prov["delaysyn"] == delaysyn.__version__

@@ -29,6 +29,7 @@ import numpy as np
 from delaysyn.blas import single_thread
 from delaysyn.errors import DelaysynError
 from delaysyn.model import Problem, check_delay_interval, check_gain
+from delaysyn.provenance import provenance
 from delaysyn.results import jsonable
 from delaysyn.status import Verdict
 from delaysyn.verify.hinf import HinfResult, hinf_norm
@@ -130,6 +131,7 @@ class VerifyReport:
     settings: dict[str, Any]
     timing: dict[str, float] = field(default_factory=dict)
     source: str | None = None
+    provenance: dict[str, Any] | None = None  # the problem's name, file and system hash
 
     @property
     def stable_on_grid(self) -> bool:
@@ -166,6 +168,7 @@ class VerifyReport:
                 "settings": self.settings,
                 "grid": [p.to_dict() for p in self.points],
                 "timing": self.timing,
+                "provenance": self.provenance,
             }
         )
 
@@ -244,6 +247,7 @@ def verify(
         settings={"points": len(grid), "degree": degree, "roots": DEFAULT_ROOTS, "check_rtol": CHECK_RTOL},
         timing={"grid": t1 - t0, "interval": t2 - t1},
         source=source,
+        provenance=provenance(problem),
     )
     report.check = check_gamma(gamma, report.max_hinf[0], report.stable_on_grid)
     return report
