@@ -113,3 +113,49 @@ def test_lmi_imports_only_the_model_and_itself(module: str) -> None:
     ours, others = _imports(MODULES[module])
     assert {m for m in ours if not m.startswith(LMI_MAY_IMPORT)} == set()
     assert others - LMI_THIRD_PARTY - set(sys.stdlib_module_names) == set()
+
+
+#: The layers of docs/architecture.md, bottom up: a module imports from its own layer or below.
+LAYERS = {
+    0: ("errors", "status", "checks", "blas", "lmi.names"),
+    1: ("expr", "enclosure", "resolution"),
+    2: ("model", "problem", "provenance", "options", "results", "schemas"),
+    3: ("decomposition",),
+    4: ("lmi",),
+    5: ("programs", "certificate", "budget"),
+    6: ("ipm", "solvers"),
+    7: ("verify", "simulate", "tvbound"),
+    8: ("normalise", "analysis", "conservatism", "diagnosis", "refine", "synthesis", "synthesis_stages",
+        "synthesis_direct", "direct", "hinf_start", "algorithm1"),
+    9: ("sweep",),
+    10: ("outputs", "plots", "tvbound.plot"),
+    11: ("commands", "cli"),
+}
+#: (importer, imported) edges that point up a layer, and why they may.
+ALLOWED_UP_EDGES = {
+    ("delaysyn.model", "delaysyn.problem"): "same layer",
+}
+
+
+def _layer(module: str) -> int:
+    rest = module.removeprefix("delaysyn.")
+    best = None
+    for layer, names in LAYERS.items():
+        for name in names:
+            if (rest == name or rest.startswith(name + ".")) and (best is None or len(name) > best[1]):
+                best = (layer, len(name))
+    assert best is not None, f"{module} is in no layer of docs/architecture.md"
+    return best[0]
+
+
+@pytest.mark.parametrize("module", sorted(m for m in MODULES if m != "delaysyn"))
+def test_every_module_imports_only_its_layer_or_below(module: str) -> None:
+    mine = _layer(module)
+    up = {b for b in GRAPH[module] if b != "delaysyn" and _layer(b) > mine}
+    up -= {b for a, b in ALLOWED_UP_EDGES if a == module}
+    assert up == set(), f"{module} (layer {mine}) imports {sorted(up)} from above"
+
+
+def test_the_layer_rule_sees_an_upward_import() -> None:
+    assert _layer("delaysyn.lmi.theorem1") < _layer("delaysyn.solvers.chain") < _layer("delaysyn.analysis")
+    assert _layer("delaysyn.tvbound.plot") == _layer("delaysyn.plots") > _layer("delaysyn.tvbound.bound")
