@@ -36,7 +36,7 @@ problem again with Clarabel when the certificate fails or the gap is too large
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -195,41 +195,129 @@ def solve_lmi(
     return _solve(c, F0, F, opt)
 
 
-def _solve(c: np.ndarray, F0: list[np.ndarray], F: list[np.ndarray], opt: Options) -> IPMResult:
-    t0 = time.perf_counter()
+@dataclass
+class _Scaled:
+    """The problem with every unknown's coefficient of unit Frobenius norm (``x = d * xs``)."""
+
+    c: np.ndarray  # the scaled objective c * d
+    F0: list[np.ndarray]  # the constant terms, symmetrised
+    F: list[np.ndarray]  # the scaled coefficients, (N, k_b, k_b) per block
+    d: np.ndarray  # the column scaling
+    tri: list[tuple[np.ndarray, np.ndarray, np.ndarray]]  # svec indices and weights, per block
+    nu: int  # the order of the cone (sum of the block sizes)
+    nF0: float  # ||F0||_F
+    nc: float  # ||c * d||
+    R0: np.ndarray  # B0 B0' = R0' R0, B0 the stacked vec(F_k)
+
+    def A(self, x: np.ndarray) -> list[np.ndarray]:
+        """``sum_k x_k F_k``, per block."""
+        return [_combine(x, f) for f in self.F]
+
+    def At(self, Z: list[np.ndarray]) -> np.ndarray:
+        """The adjoint: ``(sum_b <F_bk, Z_b>)_k``."""
+        return sum(np.einsum("kij,ij->k", f, z) for f, z in zip(self.F, Z, strict=True))
+
+
+@dataclass
+class _Residuals:
+    """The residuals and objective values of one iterate."""
+
+    rp: list[np.ndarray]  # F0 + A x - S, per block
+    rd: np.ndarray  # c - A*(Z)
+    mu: float  # <S, Z> / nu
+    pobj: float
+    dobj: float
+    pres: float  # relative primal residual (0 when S = F(x) exactly)
+    dres: float  # relative dual residual
+    gap: float  # relative raw gap |pobj - dobj|
+
+
+@dataclass
+class _Best:
+    """The best primal point and dual bound found so far."""
+
+    p: float = np.inf  # the least c'x over primal-feasible iterates
+    x: np.ndarray | None = None  # its point
+    S: list[np.ndarray] = field(default_factory=list)  # F(x) at that point
+    lower: float = -np.inf  # the best dual bound (_dual_bound)
+    dres: float = np.inf  # the dual residual of the guess behind it
+    Z: list[np.ndarray] | None = None  # its corrected dual matrices
+    last_gain: int = 0  # the last iteration that improved p or lower
+    last_polish: int = -10  # the last iteration that polished the dual
+    fallback: tuple | None = None  # the best iterate by residuals, if no primal-feasible one is found
+
+    def take_bound(self, bound: tuple[float, float, list[np.ndarray]]) -> bool:
+        """Keep ``(lower, dres, Z)`` if it improves the bound; whether it did."""
+        if bound[0] > self.lower:
+            self.lower, self.dres, self.Z = bound
+            return True
+        return False
+
+
+def _scaled_problem(c: np.ndarray, F0: list[np.ndarray], F: list[np.ndarray]) -> _Scaled:
+    """Symmetrise the data, scale the unknowns and set up the svec indices.
+
+    Parameters
+    ----------
+    c, F0, F
+        The problem, as for :func:`solve_lmi`.
+
+    Returns
+    -------
+    _Scaled
+        The scaled problem.
+    """
     c = np.asarray(c, dtype=float)
     N = c.size
     F0 = [_sym(np.asarray(f, dtype=float)) for f in F0]
     F = [_sym(np.asarray(f, dtype=float)) for f in F]
-    # Column scaling: every unknown's coefficient of unit Frobenius norm (x = d * xs).
     norms = np.sqrt(sum(np.einsum("kij,kij->k", f, f) for f in F))
     d = 1.0 / np.where(norms > 0, norms, 1.0)
     F = [f * d[:, None, None] for f in F]
     cs = c * d
-    nu = sum(f.shape[0] for f in F0)
     # svec: the upper triangle with off-diagonal weight sqrt(2) keeps <A, B> = svec(A)' svec(B)
     tri = []
     for f in F0:
         iu, ju = np.triu_indices(f.shape[0])
         tri.append((iu, ju, np.where(iu == ju, 1.0, np.sqrt(2.0))))
-    nF0 = np.sqrt(sum(np.sum(f * f) for f in F0))
-    nc = np.linalg.norm(cs)
-
-    def A(x: np.ndarray) -> list[np.ndarray]:
-        return [_combine(x, f) for f in F]
-
-    def At(Z: list[np.ndarray]) -> np.ndarray:
-        return sum(np.einsum("kij,ij->k", f, z) for f, z in zip(F, Z, strict=True))
-
-    # Initial point (Vandenberghe 2010, section 4): least-squares x and Z, shifted into the cone.
     B0 = np.hstack([f.reshape(N, -1) for f in F])
     R0 = sla.cholesky(B0 @ B0.T)  # B0 B0' = R0' R0 (B0 has full row rank: the unknowns are independent)
-    f0 = np.concatenate([f.ravel() for f in F0])
-    x = -_gram_solve(R0, B0 @ f0)
-    S = [f0b + ab for f0b, ab in zip(F0, A(x), strict=True)]
-    z = B0.T @ _gram_solve(R0, cs)
+    return _Scaled(
+        c=cs,
+        F0=F0,
+        F=F,
+        d=d,
+        tri=tri,
+        nu=sum(f.shape[0] for f in F0),
+        nF0=np.sqrt(sum(np.sum(f * f) for f in F0)),
+        nc=np.linalg.norm(cs),
+        R0=R0,
+    )
+
+
+def _initial_point(P: _Scaled, opt: Options) -> tuple[np.ndarray, list[np.ndarray], list[np.ndarray]]:
+    """Least-squares x and Z, shifted into the cone (Vandenberghe 2010, section 4).
+
+    Parameters
+    ----------
+    P
+        The scaled problem.
+    opt
+        The settings (``init_s``, ``init_z``).
+
+    Returns
+    -------
+    x, S, Z
+        The starting point, with S and Z positive definite.
+    """
+    N = P.c.size
+    B0 = np.hstack([f.reshape(N, -1) for f in P.F])
+    f0 = np.concatenate([f.ravel() for f in P.F0])
+    x = -_gram_solve(P.R0, B0 @ f0)
+    S = [f0b + ab for f0b, ab in zip(P.F0, P.A(x), strict=True)]
+    z = B0.T @ _gram_solve(P.R0, P.c)
     Z, o = [], 0
-    for f in F0:
+    for f in P.F0:
         k = f.shape[0]
         Z.append(_sym(z[o : o + k * k].reshape(k, k)))
         o += k * k
@@ -237,163 +325,364 @@ def _solve(c: np.ndarray, F0: list[np.ndarray], F: list[np.ndarray], opt: Option
     shift_z = max(0.0, -min(np.linalg.eigvalsh(s)[0] for s in Z))
     S = [s + (opt.init_s + shift_s) * np.eye(s.shape[0]) for s in S]
     Z = [s + (opt.init_z + shift_z) * np.eye(s.shape[0]) for s in Z]
+    return x, S, Z
 
-    history: list[tuple[float, float, float, float]] = []
-    status, message, it = "solver_error", "iteration limit", 0
-    fallback = None  # the best iterate by residuals, if no primal-feasible one is ever found
-    best_p, best_x, best_lower, best_dres, last_gain = np.inf, None, -np.inf, np.inf, 0
-    S_best: list[np.ndarray] = []
-    best_Z: list[np.ndarray] | None = None  # the dual matrices of best_lower
-    last_polish = -10
-    s_exact = False  # S = F(x) exactly: x is primal feasible
-    for it in range(1, opt.max_iter + 1):
-        rp = [f0b + ab - s for f0b, ab, s in zip(F0, A(x), S, strict=True)]  # F0 + A x - S
-        rd = cs - At(Z)
-        mu = sum(np.sum(s * z) for s, z in zip(S, Z, strict=True)) / nu
-        pobj = float(cs @ x)
-        dobj = -float(sum(np.sum(f * z) for f, z in zip(F0, Z, strict=True)))
-        pres = 0.0 if s_exact else np.sqrt(sum(np.sum(r * r) for r in rp)) / (1 + nF0)
-        dres = np.linalg.norm(rd) / (1 + nc)
-        gap = abs(pobj - dobj) / _scale(pobj)
-        history.append((pobj, gap, pres, dres))
-        score = max(gap, pres, dres)
-        if fallback is None or score < fallback[0]:
-            fallback = (score, x.copy(), pobj, dobj, gap, pres, dres)
-        # Any primal-feasible x is an upper bound (the caller's certificate re-checks it); a dual
-        # Z, corrected to A*(Z) = c exactly, gives a lower bound by weak duality (_dual_bound).
-        if s_exact and not np.any(cs):  # a feasibility problem: any feasible point is the answer
-            best_p, best_x, best_lower = 0.0, x.copy(), 0.0
-            status, message = "optimal", ""
-            break
-        # (the iterate's own bound is worth computing only once its raw gap is small)
-        near = np.isfinite(best_p) and (best_p - dobj) <= 1e-3 * _scale(best_p)
-        candidates = [Z] if dres <= opt.tol_dual_bound and near else []
-        if s_exact and pobj < best_p:
-            if pobj < best_p - 1e-12 * _scale(pobj):
-                last_gain = it
-            step_gain = (best_p - pobj) / _scale(pobj)
-            best_p, best_x = pobj, x.copy()
-            S_best = S  # = F(best_x) exactly (s_exact)
-            if step_gain < opt.polish_from and it - last_polish >= opt.polish_every:
-                # the primal value has settled: try to close the gap from complementarity
-                polish_candidates = _dual_polish(cs, F0, F, best_x)
-                weighted = _weighted_correction(S_best, F)
-                for cand in polish_candidates:
-                    lower, dres_b, Zc = _dual_bound(cand, cs, F0, F, R0, S_best, At, weighted)
-                    if lower > best_lower:
-                        last_gain = it
-                        best_lower, best_dres, best_Z = lower, dres_b, Zc
-                if not candidates:
-                    candidates.append(Z)  # the iterate itself (plain correction, below)
-                last_polish = it
-        if best_x is not None:
-            for cand in candidates:
-                lower, dres_b, Zc = _dual_bound(cand, cs, F0, F, R0, S_best, At)
-                if lower > best_lower:
-                    if lower > best_lower + 1e-12 * _scale(lower):
-                        last_gain = it
-                    best_lower, best_dres, best_Z = lower, dres_b, Zc
-        if np.isfinite(best_p) and (best_p - best_lower) <= opt.tol_gap * _scale(best_p):
-            status, message = "optimal", ""
-            break
-        # Primal infeasibility (Farkas): Z >= 0 with A*(Z) ~ 0 and <F0, Z> < 0 means no x has F(x) >= 0.
-        tz = sum(np.trace(zb) for zb in Z)
-        far_b = -dobj / tz
-        eps_f = np.linalg.norm(cs - rd) / tz
-        # (any x with F(x) >= 0 then has ||x|| >= -far_b / eps_f.  A problem whose solution is merely
-        # large also has a large Z: measured, eps_f / |far_b| = 1e-8 and tr Z = 5e8 at gamma = 1e4,
-        # against 3e-11 and tr Z > 1e12 from iteration ~40 on an infeasible Table-2-like interval)
-        if best_x is None and tz >= opt.farkas_trace and far_b < -1e-9 and eps_f <= opt.farkas * -far_b:
-            status, message = "infeasible", f"Farkas certificate: <F0, Z>/tr Z = {far_b:.2e}"
-            break
-        if opt.time_limit is not None and time.perf_counter() - t0 > opt.time_limit:
-            status, message = "user_limit", "time limit"
-            break
-        if np.isfinite(best_p) and it - last_gain > opt.stall:
-            message = f"no progress in {opt.stall} iterations"
-            break
-        try:
-            # Nesterov-Todd scaling: R^-1 S R^-T = R' Z R = diag(lam) (Vandenberghe 2010, 4.3).
-            Rs, Rinv, lam = [], [], []
-            for s, zb in zip(S, Z, strict=True):
-                Ls = np.linalg.cholesky(s)
-                Lz = np.linalg.cholesky(zb)
-                U, sv, Vt = np.linalg.svd(Lz.T @ Ls)
-                R = Ls @ Vt.T / np.sqrt(sv)[None, :]
-                Rs.append(R)
-                Rinv.append(np.sqrt(sv)[:, None] * (Vt @ np.linalg.inv(Ls)))
-                lam.append(sv)
-        except np.linalg.LinAlgError:
-            message = "lost positive definiteness"
-            break
-        Ft = [_congruence_all(Ri, f) for Ri, f in zip(Rinv, F, strict=True)]  # R^-1 F_k R^-T
-        Bt = np.hstack([f[:, iu, ju] * w for f, (iu, ju, w) in zip(Ft, tri, strict=True)])  # svec rows
-        rpt = [Ri @ r @ Ri.T for Ri, r in zip(Rinv, rp, strict=True)]
-        schur = _schur(Bt, N <= opt.qr_limit)
 
-        newton = _Newton(lam, Ft, rpt, tri, schur, rd, opt.refine)
-        direction, step = newton.direction, newton.step
+def _residuals(
+    P: _Scaled, x: np.ndarray, S: list[np.ndarray], Z: list[np.ndarray], s_exact: bool
+) -> _Residuals:
+    """The residuals, complementarity and objective values of the iterate ``(x, S, Z)``.
 
-        # Predictor (sigma = 0): lam o Y = -lam o lam
-        rc_aff = [-np.diag(lb * lb) for lb in lam]
-        dx_a, dSt_a, dZt_a = direction(rc_aff)
-        a_aff = min(1.0, step(dSt_a, dZt_a))
-        mu_aff = (
-            sum(
-                np.sum((np.diag(lb) + a_aff * ds) * (np.diag(lb) + a_aff * dz))
-                for lb, ds, dz in zip(lam, dSt_a, dZt_a, strict=True)
-            )
-            / nu
-        )
-        sigma = min(1.0, max(0.0, mu_aff / mu)) ** 3
-        # Corrector: lam o Y = sigma mu I - lam o lam - sym(dS~_a dZ~_a)
-        rc = [
-            sigma * mu * np.eye(lb.size) - np.diag(lb * lb) - _sym(ds @ dz)
+    Parameters
+    ----------
+    P
+        The scaled problem.
+    x, S, Z
+        The iterate.
+    s_exact
+        Whether ``S = F(x)`` exactly (then the primal residual is 0).
+
+    Returns
+    -------
+    _Residuals
+        Its residuals.
+    """
+    rp = [f0b + ab - s for f0b, ab, s in zip(P.F0, P.A(x), S, strict=True)]  # F0 + A x - S
+    rd = P.c - P.At(Z)
+    mu = sum(np.sum(s * z) for s, z in zip(S, Z, strict=True)) / P.nu
+    pobj = float(P.c @ x)
+    dobj = -float(sum(np.sum(f * z) for f, z in zip(P.F0, Z, strict=True)))
+    pres = 0.0 if s_exact else np.sqrt(sum(np.sum(r * r) for r in rp)) / (1 + P.nF0)
+    dres = np.linalg.norm(rd) / (1 + P.nc)
+    gap = abs(pobj - dobj) / _scale(pobj)
+    return _Residuals(rp, rd, mu, pobj, dobj, pres, dres, gap)
+
+
+def _update_bounds(
+    P: _Scaled,
+    best: _Best,
+    it: int,
+    x: np.ndarray,
+    S: list[np.ndarray],
+    Z: list[np.ndarray],
+    r: _Residuals,
+    s_exact: bool,
+    opt: Options,
+) -> None:
+    """Record a primal-feasible iterate as an upper bound and dual guesses as lower bounds.
+
+    Any primal-feasible x is an upper bound (the caller's certificate re-checks it); a dual
+    Z, corrected to ``A*(Z) = c`` exactly, gives a lower bound by weak duality
+    (:func:`_dual_bound`).  Once the primal value has settled, guesses from complementarity
+    (:func:`_dual_polish`) are tried too.
+
+    Parameters
+    ----------
+    P
+        The scaled problem.
+    best
+        The best bounds so far, updated in place.
+    it
+        The iteration number.
+    x, S, Z
+        The iterate.
+    r
+        Its residuals.
+    s_exact
+        Whether ``S = F(x)`` exactly.
+    opt
+        The settings.
+    """
+    # (the iterate's own bound is worth computing only once its raw gap is small)
+    near = np.isfinite(best.p) and (best.p - r.dobj) <= 1e-3 * _scale(best.p)
+    candidates = [Z] if r.dres <= opt.tol_dual_bound and near else []
+    if s_exact and r.pobj < best.p:
+        if r.pobj < best.p - 1e-12 * _scale(r.pobj):
+            best.last_gain = it
+        step_gain = (best.p - r.pobj) / _scale(r.pobj)
+        best.p, best.x = r.pobj, x.copy()
+        best.S = S  # = F(best.x) exactly (s_exact)
+        if step_gain < opt.polish_from and it - best.last_polish >= opt.polish_every:
+            # the primal value has settled: try to close the gap from complementarity
+            weighted = _weighted_correction(best.S, P.F)
+            for cand in _dual_polish(P.c, P.F0, P.F, best.x):
+                if best.take_bound(_dual_bound(cand, P.c, P.F0, P.F, P.R0, best.S, P.At, weighted)):
+                    best.last_gain = it
+            if not candidates:
+                candidates.append(Z)  # the iterate itself (plain correction, below)
+            best.last_polish = it
+    if best.x is not None:
+        for cand in candidates:
+            bound = _dual_bound(cand, P.c, P.F0, P.F, P.R0, best.S, P.At)
+            gain = bound[0] > best.lower + 1e-12 * _scale(bound[0])
+            if best.take_bound(bound) and gain:
+                best.last_gain = it
+
+
+def _stopping(
+    P: _Scaled, best: _Best, it: int, Z: list[np.ndarray], r: _Residuals, opt: Options, t0: float
+) -> tuple[str, str] | None:
+    """``(status, message)`` if the method stops at this iterate, else None.
+
+    It stops when the best bounds meet (``optimal``), on a Farkas certificate of primal
+    infeasibility (``infeasible``), at the time limit (``user_limit``), or when the best
+    iterate has not improved for ``opt.stall`` iterations.
+
+    Parameters
+    ----------
+    P
+        The scaled problem.
+    best
+        The best bounds so far.
+    it
+        The iteration number.
+    Z
+        The dual iterate.
+    r
+        The residuals of the iterate.
+    opt
+        The settings.
+    t0
+        The start time (``time.perf_counter``).
+
+    Returns
+    -------
+    tuple of str or None
+        The status and message of a stop.
+    """
+    if np.isfinite(best.p) and (best.p - best.lower) <= opt.tol_gap * _scale(best.p):
+        return "optimal", ""
+    # Primal infeasibility (Farkas): Z >= 0 with A*(Z) ~ 0 and <F0, Z> < 0 means no x has F(x) >= 0.
+    tz = sum(np.trace(zb) for zb in Z)
+    far_b = -r.dobj / tz
+    eps_f = np.linalg.norm(P.c - r.rd) / tz
+    # (any x with F(x) >= 0 then has ||x|| >= -far_b / eps_f.  A problem whose solution is merely
+    # large also has a large Z: measured, eps_f / |far_b| = 1e-8 and tr Z = 5e8 at gamma = 1e4,
+    # against 3e-11 and tr Z > 1e12 from iteration ~40 on an infeasible Table-2-like interval)
+    if best.x is None and tz >= opt.farkas_trace and far_b < -1e-9 and eps_f <= opt.farkas * -far_b:
+        return "infeasible", f"Farkas certificate: <F0, Z>/tr Z = {far_b:.2e}"
+    if opt.time_limit is not None and time.perf_counter() - t0 > opt.time_limit:
+        return "user_limit", "time limit"
+    if np.isfinite(best.p) and it - best.last_gain > opt.stall:
+        return "solver_error", f"no progress in {opt.stall} iterations"
+    return None
+
+
+def _nt_scaling(
+    S: list[np.ndarray], Z: list[np.ndarray]
+) -> tuple[list[np.ndarray], list[np.ndarray], list[np.ndarray]]:
+    """The Nesterov-Todd scaling ``R^-1 S R^-T = R' Z R = diag(lam)`` (Vandenberghe 2010, 4.3).
+
+    Parameters
+    ----------
+    S, Z
+        The primal slack and dual matrices, positive definite, per block.
+
+    Returns
+    -------
+    R, Rinv, lam
+        Per block: the scaling matrix, its inverse and the scaled point.
+
+    Raises
+    ------
+    numpy.linalg.LinAlgError
+        When S or Z is not numerically positive definite.
+    """
+    Rs, Rinv, lam = [], [], []
+    for s, zb in zip(S, Z, strict=True):
+        Ls = np.linalg.cholesky(s)
+        Lz = np.linalg.cholesky(zb)
+        U, sv, Vt = np.linalg.svd(Lz.T @ Ls)
+        R = Ls @ Vt.T / np.sqrt(sv)[None, :]
+        Rs.append(R)
+        Rinv.append(np.sqrt(sv)[:, None] * (Vt @ np.linalg.inv(Ls)))
+        lam.append(sv)
+    return Rs, Rinv, lam
+
+
+def _newton_system(
+    P: _Scaled, Rinv: list[np.ndarray], lam: list[np.ndarray], r: _Residuals, opt: Options
+) -> _Newton:
+    """The Newton system in the scaled space: the congruences ``R^-1 F_k R^-T`` and the Schur solver.
+
+    Parameters
+    ----------
+    P
+        The scaled problem.
+    Rinv, lam
+        The Nesterov-Todd scaling (:func:`_nt_scaling`).
+    r
+        The residuals of the iterate.
+    opt
+        The settings (``qr_limit``, ``refine``).
+
+    Returns
+    -------
+    _Newton
+        The system, for any complementarity right-hand side.
+    """
+    Ft = [_congruence_all(Ri, f) for Ri, f in zip(Rinv, P.F, strict=True)]  # R^-1 F_k R^-T
+    Bt = np.hstack([f[:, iu, ju] * w for f, (iu, ju, w) in zip(Ft, P.tri, strict=True)])  # svec rows
+    rpt = [Ri @ rb @ Ri.T for Ri, rb in zip(Rinv, r.rp, strict=True)]
+    schur = _schur(Bt, P.c.size <= opt.qr_limit)
+    return _Newton(lam, Ft, rpt, P.tri, schur, r.rd, opt.refine)
+
+
+def _predictor_corrector(
+    newton: _Newton, lam: list[np.ndarray], mu: float, nu: int, opt: Options
+) -> tuple[np.ndarray, list[np.ndarray], list[np.ndarray], float]:
+    """Mehrotra's predictor-corrector direction and its step length.
+
+    Parameters
+    ----------
+    newton
+        The Newton system of the iteration.
+    lam
+        The scaled point, per block.
+    mu
+        The complementarity ``<S, Z> / nu``.
+    nu
+        The order of the cone.
+    opt
+        The settings (``step``).
+
+    Returns
+    -------
+    dx, dSt, dZt, alpha
+        The direction (dS~ and dZ~ in the scaled space) and the step, at most 1.
+    """
+    direction, step = newton.direction, newton.step
+    # Predictor (sigma = 0): lam o Y = -lam o lam
+    rc_aff = [-np.diag(lb * lb) for lb in lam]
+    dx_a, dSt_a, dZt_a = direction(rc_aff)
+    a_aff = min(1.0, step(dSt_a, dZt_a))
+    mu_aff = (
+        sum(
+            np.sum((np.diag(lb) + a_aff * ds) * (np.diag(lb) + a_aff * dz))
             for lb, ds, dz in zip(lam, dSt_a, dZt_a, strict=True)
-        ]
-        dx, dSt, dZt = direction(rc)
-        alpha = min(1.0, opt.step * step(dSt, dZt))
-        dS = [R @ ds @ R.T for R, ds in zip(Rs, dSt, strict=True)]
-        dZ = [Ri.T @ dz @ Ri for Ri, dz in zip(Rinv, dZt, strict=True)]
-        for _ in range(20):  # back off while rounding makes the new point leave the cone
-            S_new = [_sym(s + alpha * ds) for s, ds in zip(S, dS, strict=True)]
-            Z_new = [_sym(zb + alpha * dz) for zb, dz in zip(Z, dZ, strict=True)]
-            if all(_is_pd(m) for m in S_new + Z_new):
-                break
-            alpha *= 0.7
-        else:
-            message = "lost positive definiteness"
-            break
-        x = x + alpha * dx
-        S, Z = S_new, Z_new
-        if opt.exact_slack or (1 - alpha) * pres <= opt.tol_feas:
-            # S = F(x) exactly as soon as F(x) is in the cone, so rounding cannot drift it away
-            exact = [f0b + ab for f0b, ab in zip(F0, A(x), strict=True)]
-            s_exact = all(_is_pd(s) for s in exact)
-            if s_exact:
-                S = exact
-        if alpha < 1e-8:
-            message = "step too short"
-            break
+        )
+        / nu
+    )
+    sigma = min(1.0, max(0.0, mu_aff / mu)) ** 3
+    # Corrector: lam o Y = sigma mu I - lam o lam - sym(dS~_a dZ~_a)
+    rc = [
+        sigma * mu * np.eye(lb.size) - np.diag(lb * lb) - _sym(ds @ dz)
+        for lb, ds, dz in zip(lam, dSt_a, dZt_a, strict=True)
+    ]
+    dx, dSt, dZt = direction(rc)
+    alpha = min(1.0, opt.step * step(dSt, dZt))
+    return dx, dSt, dZt, alpha
 
-    if best_x is not None and status not in ("optimal", "infeasible", "user_limit"):
-        weighted = _weighted_correction(S_best, F)
-        for cand in [*_dual_polish(cs, F0, F, best_x), Z]:
-            lower, dres_b, Zc = _dual_bound(cand, cs, F0, F, R0, S_best, At, weighted)
-            if lower > best_lower:
-                best_lower, best_dres, best_Z = lower, dres_b, Zc
-        if best_p - best_lower <= opt.tol_gap * _scale(best_p):
+
+def _step_in_cone(
+    S: list[np.ndarray],
+    Z: list[np.ndarray],
+    dS: list[np.ndarray],
+    dZ: list[np.ndarray],
+    alpha: float,
+) -> tuple[list[np.ndarray], list[np.ndarray], float] | None:
+    """``S + alpha dS`` and ``Z + alpha dZ``, with alpha backed off while rounding leaves the cone.
+
+    Parameters
+    ----------
+    S, Z
+        The current point.
+    dS, dZ
+        The direction, unscaled.
+    alpha
+        The step length to try first.
+
+    Returns
+    -------
+    tuple or None
+        ``(S_new, Z_new, alpha)``, or None when 20 back-offs did not reach the cone.
+    """
+    for _ in range(20):
+        S_new = [_sym(s + alpha * ds) for s, ds in zip(S, dS, strict=True)]
+        Z_new = [_sym(zb + alpha * dz) for zb, dz in zip(Z, dZ, strict=True)]
+        if all(_is_pd(m) for m in S_new + Z_new):
+            return S_new, Z_new, alpha
+        alpha *= 0.7
+    return None
+
+
+def _final_bounds(P: _Scaled, best: _Best, Z: list[np.ndarray], status: str, message: str, opt: Options):
+    """The last try at closing the gap, from complementarity and the last dual iterate.
+
+    Parameters
+    ----------
+    P
+        The scaled problem.
+    best
+        The best bounds, updated in place.
+    Z
+        The last dual iterate.
+    status, message
+        The status and message of the stop.
+    opt
+        The settings.
+
+    Returns
+    -------
+    status, message
+        Updated: ``optimal`` when the bounds now meet.
+    """
+    if best.x is not None and status not in ("optimal", "infeasible", "user_limit"):
+        weighted = _weighted_correction(best.S, P.F)
+        for cand in [*_dual_polish(P.c, P.F0, P.F, best.x), Z]:
+            best.take_bound(_dual_bound(cand, P.c, P.F0, P.F, P.R0, best.S, P.At, weighted))
+        if best.p - best.lower <= opt.tol_gap * _scale(best.p):
             status, message = "optimal", ""
-    if best_x is not None:
-        xb, pobj, dobj, pres, dres = best_x, best_p, best_lower, 0.0, best_dres
-        gap = (best_p - best_lower) / _scale(best_p)
+    return status, message
+
+
+def _result(
+    P: _Scaled,
+    best: _Best,
+    Z: list[np.ndarray],
+    status: str,
+    message: str,
+    it: int,
+    history: list,
+    t0: float,
+    opt: Options,
+) -> IPMResult:
+    """The :class:`IPMResult` of the best point found (else of the best iterate by residuals).
+
+    Parameters
+    ----------
+    P
+        The scaled problem.
+    best
+        The best bounds.
+    Z
+        The last dual iterate (returned when no dual bound was found).
+    status, message
+        The status and message of the stop.
+    it
+        The number of iterations.
+    history
+        ``(c'x, gap, pres, dres)`` per iteration.
+    t0
+        The start time.
+    opt
+        The settings.
+
+    Returns
+    -------
+    IPMResult
+        The outcome, with x unscaled.
+    """
+    if best.x is not None:
+        xb, pobj, dobj, pres, dres = best.x, best.p, best.lower, 0.0, best.dres
+        gap = (best.p - best.lower) / _scale(best.p)
         if status == "solver_error" and gap <= opt.tol_inaccurate:
             status = "optimal_inaccurate"
     else:
-        _, xb, pobj, dobj, gap, pres, dres = fallback
+        _, xb, pobj, dobj, gap, pres, dres = best.fallback
     return IPMResult(
         status=status,
-        x=xb * d,
+        x=xb * P.d,
         primal=pobj,
         dual=dobj,
         iterations=it,
@@ -402,10 +691,75 @@ def _solve(c: np.ndarray, F0: list[np.ndarray], F: list[np.ndarray], opt: Option
         dres=dres,
         time=time.perf_counter() - t0,
         message=message,
-        feasible=best_x is not None,
+        feasible=best.x is not None,
         history=history,
-        Z=best_Z if best_Z is not None else Z,
+        Z=best.Z if best.Z is not None else Z,
     )
+
+
+def _solve(c: np.ndarray, F0: list[np.ndarray], F: list[np.ndarray], opt: Options) -> IPMResult:
+    """The iterations of :func:`solve_lmi` (BLAS threads already set).
+
+    Parameters
+    ----------
+    c, F0, F
+        The problem, as for :func:`solve_lmi`.
+    opt
+        The settings.
+
+    Returns
+    -------
+    IPMResult
+        The outcome.
+    """
+    t0 = time.perf_counter()
+    P = _scaled_problem(c, F0, F)
+    x, S, Z = _initial_point(P, opt)
+    history: list[tuple[float, float, float, float]] = []
+    status, message, it = "solver_error", "iteration limit", 0
+    best = _Best()
+    s_exact = False  # S = F(x) exactly: x is primal feasible
+    for it in range(1, opt.max_iter + 1):
+        r = _residuals(P, x, S, Z, s_exact)
+        history.append((r.pobj, r.gap, r.pres, r.dres))
+        score = max(r.gap, r.pres, r.dres)
+        if best.fallback is None or score < best.fallback[0]:
+            best.fallback = (score, x.copy(), r.pobj, r.dobj, r.gap, r.pres, r.dres)
+        if s_exact and not np.any(P.c):  # a feasibility problem: any feasible point is the answer
+            best.p, best.x, best.lower = 0.0, x.copy(), 0.0
+            status, message = "optimal", ""
+            break
+        _update_bounds(P, best, it, x, S, Z, r, s_exact, opt)
+        stop = _stopping(P, best, it, Z, r, opt, t0)
+        if stop is not None:
+            status, message = stop
+            break
+        try:
+            Rs, Rinv, lam = _nt_scaling(S, Z)
+        except np.linalg.LinAlgError:
+            message = "lost positive definiteness"
+            break
+        newton = _newton_system(P, Rinv, lam, r, opt)
+        dx, dSt, dZt, alpha = _predictor_corrector(newton, lam, r.mu, P.nu, opt)
+        dS = [R @ ds @ R.T for R, ds in zip(Rs, dSt, strict=True)]
+        dZ = [Ri.T @ dz @ Ri for Ri, dz in zip(Rinv, dZt, strict=True)]
+        stepped = _step_in_cone(S, Z, dS, dZ, alpha)
+        if stepped is None:
+            message = "lost positive definiteness"
+            break
+        S, Z, alpha = stepped
+        x = x + alpha * dx
+        if opt.exact_slack or (1 - alpha) * r.pres <= opt.tol_feas:
+            # S = F(x) exactly as soon as F(x) is in the cone, so rounding cannot drift it away
+            exact = [f0b + ab for f0b, ab in zip(P.F0, P.A(x), strict=True)]
+            s_exact = all(_is_pd(s) for s in exact)
+            if s_exact:
+                S = exact
+        if alpha < 1e-8:
+            message = "step too short"
+            break
+    status, message = _final_bounds(P, best, Z, status, message, opt)
+    return _result(P, best, Z, status, message, it, history, t0, opt)
 
 
 def _dual_polish(c: np.ndarray, F0: list[np.ndarray], F: list[np.ndarray], x: np.ndarray) -> list[list]:
