@@ -14,7 +14,7 @@ from delaysyn.solvers import ANALYSIS, STEP, Policy, SolveOutcome, SolverFailure
 from delaysyn.solvers.chain import CERTIFIED_INACCURATE, status_of
 from delaysyn.status import SolverStatus, Status
 
-ROW_KEYS = ["name", "status", "verdict", "margin", "gap", "iterations", "solve_time"]
+ROW_KEYS = ["name", "status", "verdict", "margin", "gap", "iterations", "solve_time", "message"]
 POINT = {"x": np.ones(1)}
 
 

@@ -21,7 +21,7 @@ from delaysyn.lmi import affine
 from delaysyn.lmi import theorem1 as th1
 from delaysyn.lmi.closed_loop import closed_loop
 from delaysyn.lmi.supply import supply_matrices
-from delaysyn.solvers import ipm_backend
+from delaysyn.solvers import chain, ipm_backend
 
 ROOT = Path(__file__).resolve().parents[1]
 REFERENCE = {
@@ -208,6 +208,7 @@ def test_an_inaccurate_fast_result_is_replaced_but_kept_if_the_robust_path_fails
         return out
 
     monkeypatch.setattr(ipm_backend, "solve_affine", inaccurate)
+    monkeypatch.setattr(chain, "AUTO_ORDER", ("IPM", "CLARABEL"))  # the robust path alone
     res = delaysyn.analyse(ex41, 1.0, 1.23, conservatism=False)
     assert res.solver["name"] == "CLARABEL" and res.solver["tried"][0]["verdict"] == "certified_inaccurate"
 
@@ -226,7 +227,7 @@ def test_solver_chain() -> None:
     assert sdp.solver_chain("clarabel") == ["CLARABEL"]
     assert sdp.solver_chain("IPM") == ["IPM"]
     chain = sdp.solver_chain(None)
-    assert chain[0] == "IPM" and chain[-1] == "CLARABEL"
+    assert chain[:2] == ["IPM", "CLARABEL"]
 
 
 def test_direct_path_has_no_auxiliary_unknowns(ex41) -> None:

@@ -1,7 +1,8 @@
 """The solver chain: the one policy that turns backends' answers into a :class:`delaysyn.status.Status`.
 
-With ``AUTO``, delaysyn's own IPM first (:mod:`delaysyn.solvers.ipm_backend`), then MOSEK
-when its Python package is installed, then Clarabel (:mod:`delaysyn.solvers.cvxpy_backend`).
+With ``AUTO``, delaysyn's own IPM first (:mod:`delaysyn.solvers.ipm_backend`), then Clarabel
+(:mod:`delaysyn.solvers.cvxpy_backend`), then COPT, MOSEK and QICS when their Python packages are
+installed (:mod:`delaysyn.solvers.raw`).
 For each backend in turn:
 
 * its answer is re-checked by the program's certificate (``program.certify``): a point whose
@@ -18,12 +19,12 @@ For each backend in turn:
 Status translation (:func:`status_of`): a point -> certified / unverified; ``infeasible`` ->
 infeasible; ``user_limit`` under a time limit -> timeout; anything else -> solver_error (an
 unverified infeasibility claim too).  Every solve is one row of ``ChainResult.tried``:
-``{name, status, verdict, margin, gap, iterations, solve_time}``.
+``{name, status, verdict, margin, gap, iterations, solve_time, message}`` (the message says why
+a backend refused: no licence, the licence's size limit).
 """
 
 from __future__ import annotations
 
-import importlib.util
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -31,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from delaysyn.errors import DelaysynError
 from delaysyn.solvers.base import (
     ACCEPT_GAP,
     ACCEPT_GAP_STEP,
@@ -44,12 +46,19 @@ from delaysyn.solvers.base import (
     SolverFailure,
     gamma_gap,
 )
+from delaysyn.solvers.copt_backend import COPTBackend
 from delaysyn.solvers.cvxpy_backend import CvxpyBackend
 from delaysyn.solvers.ipm_backend import IPMBackend
+from delaysyn.solvers.mosek_backend import MOSEKBackend
+from delaysyn.solvers.qics_backend import QICSBackend
 from delaysyn.status import SolverStatus, Status
 
 #: What a backend may raise that is a failure to solve, not a bug: a ``solver_error`` row.
 SOLVER_FAULTS = (SolverFailure, np.linalg.LinAlgError, FloatingPointError)
+#: The backends over an external SDP solver, by ``--solver`` name (delaysyn.solvers.raw).
+DIRECT: dict[str, type[Any]] = {"COPT": COPTBackend, "MOSEK": MOSEKBackend, "QICS": QICSBackend}
+#: ``AUTO``: the order, by measurement (docs/solvers.md, "The chain").
+AUTO_ORDER = (IPM, ROBUST_SOLVER, "COPT", "MOSEK", "QICS")
 #: The log's word for a certified answer whose gap is too large.
 CERTIFIED_INACCURATE = "certified_inaccurate"
 
@@ -99,22 +108,37 @@ class ChainResult:
 def solver_chain(name: str | None) -> list[str]:
     """The solvers tried in turn for ``--solver name``.
 
-    ``AUTO`` (the default) is ``[IPM, MOSEK, CLARABEL]``, MOSEK only when its
-    Python package is installed (a MOSEK without a licence fails and the chain
-    goes on).  Any other name forces that one solver.
+    ``AUTO`` (the default) is :data:`AUTO_ORDER` (docs/solvers.md, "The chain"), each of COPT,
+    MOSEK and QICS only when its Python package is installed (one without a licence refuses,
+    and the chain goes on).  Any other name forces that one solver: delaysyn's ``IPM``, a
+    direct backend (:data:`DIRECT`) or a solver cvxpy has; an unknown name is a
+    :class:`delaysyn.errors.DelaysynError` that lists the available ones.
     """
     name = (name or DEFAULT_SOLVER).upper()
     if name != "AUTO":
+        if name not in (IPM, ROBUST_SOLVER, *DIRECT):
+            _check_cvxpy_solver(name)
         return [name]
-    chain = [IPM]
-    if importlib.util.find_spec("mosek") is not None:  # without importing cvxpy (0.7 s)
-        chain.append("MOSEK")
-    return [*chain, ROBUST_SOLVER]
+    return [n for n in AUTO_ORDER if n not in DIRECT or DIRECT[n]().available()]
+
+
+def _check_cvxpy_solver(name: str) -> None:
+    """Raise a :class:`DelaysynError` unless cvxpy has a solver called ``name``."""
+    import cvxpy as cp
+
+    if name in cp.installed_solvers():
+        return
+    names = ["AUTO", IPM, *DIRECT, *(s for s in cp.installed_solvers() if s not in DIRECT)]
+    listed = ", ".join(dict.fromkeys(names))
+    raise DelaysynError(f"unknown solver {name!r}; available: {listed}", field="--solver")
 
 
 def backends(name: str | None, ipm_options: Any = None) -> list[Backend]:
     """The backends of :func:`solver_chain` (``ipm_options``: :class:`delaysyn.ipm.Options` of the IPM)."""
-    return [IPMBackend(ipm_options) if n == IPM else CvxpyBackend(n) for n in solver_chain(name)]
+    out: list[Backend] = []
+    for n in solver_chain(name):
+        out.append(IPMBackend(ipm_options) if n == IPM else DIRECT[n]() if n in DIRECT else CvxpyBackend(n))
+    return out
 
 
 def status_of(outcome: SolveOutcome, certificate: Any, time_limit: float | None) -> Status:
@@ -151,6 +175,7 @@ class _Log:
         self.rows.append({
             "name": outcome.solver, "status": outcome.status, "verdict": verdict, "margin": margin,
             "gap": outcome.gap, "iterations": outcome.iterations, "solve_time": outcome.solve_time,
+            "message": outcome.message,
         })  # fmt: skip
 
 
