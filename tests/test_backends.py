@@ -281,8 +281,8 @@ def test_a_lying_x_goes_to_the_next_backend(monkeypatch: pytest.MonkeyPatch) -> 
 
 def test_the_chain_lists_installed_backends_and_refuses_unknown_names() -> None:
     chain = solver_chain(None)
-    assert chain[:2] == ["IPM", "CLARABEL"]
-    assert [n for n in chain if n in DIRECT] == [n for n in DIRECT if installed(DIRECT[n].package)]
+    assert chain[0] == "IPM" and "CLARABEL" in chain
+    assert {n for n in chain if n in DIRECT} == {n for n in DIRECT if installed(DIRECT[n].package)}
     assert solver_chain("copt") == ["COPT"] and solver_chain("Qics") == ["QICS"]
     with pytest.raises(DelaysynError, match="available: AUTO, IPM, COPT, MOSEK, QICS"):
         solver_chain("NO_SUCH_SOLVER")

@@ -170,6 +170,7 @@ def test_infeasibility_is_a_verified_farkas_certificate_and_final(ex41, r1, r2) 
 
 
 def test_mistuned_fast_solver_falls_back_to_clarabel(ex41, monkeypatch) -> None:
+    monkeypatch.setattr(chain, "AUTO_ORDER", ("IPM", "CLARABEL"))  # the robust path alone
     res = delaysyn.analyse(ex41, 1.0, 1.23, conservatism=False, ipm_options=ipm.Options(max_iter=3))
     assert res.status == "certified" and res.solver["name"] == "CLARABEL"
     assert res.solver["fallback_used"] is True
@@ -191,6 +192,7 @@ def _lying(transform):
 
 def test_a_fast_solve_with_a_violated_lmi_is_re_solved(ex41, monkeypatch) -> None:
     monkeypatch.setattr(ipm_backend, "solve_affine", _lying(lambda v: {**v, "mu": v["mu"] * 0.9}))
+    monkeypatch.setattr(chain, "AUTO_ORDER", ("IPM", "CLARABEL"))  # the robust path alone
     res = delaysyn.analyse(ex41, 1.0, 1.23, conservatism=False)
     assert [t["verdict"] for t in res.solver["tried"]][:2] == ["unverified", "unverified"]
     assert res.status == "certified" and res.solver["name"] == "CLARABEL"
@@ -227,7 +229,7 @@ def test_solver_chain() -> None:
     assert sdp.solver_chain("clarabel") == ["CLARABEL"]
     assert sdp.solver_chain("IPM") == ["IPM"]
     chain = sdp.solver_chain(None)
-    assert chain[:2] == ["IPM", "CLARABEL"]
+    assert chain[0] == "IPM" and "CLARABEL" in chain
 
 
 def test_direct_path_has_no_auxiliary_unknowns(ex41) -> None:

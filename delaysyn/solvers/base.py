@@ -22,7 +22,7 @@ from delaysyn.status import SolverStatus
 DEFAULT_MARGIN = 1e-7
 #: ``AUTO``: delaysyn's own interior-point method (:mod:`delaysyn.ipm`) first, accepted
 #: only when its certificate holds and its duality gap is small; otherwise the robust
-#: path (Clarabel, then COPT, MOSEK and QICS when installed).
+#: path (QICS, Clarabel, MOSEK, COPT; the external ones when installed).
 #: See :func:`delaysyn.solvers.chain.solver_chain`.
 DEFAULT_SOLVER = "AUTO"
 #: The solver of the robust path, and the one ``--solver`` names that are not ``AUTO`` or ``IPM`` go to.

@@ -1,8 +1,8 @@
 """The solver chain: the one policy that turns backends' answers into a :class:`delaysyn.status.Status`.
 
-With ``AUTO``, delaysyn's own IPM first (:mod:`delaysyn.solvers.ipm_backend`), then Clarabel
-(:mod:`delaysyn.solvers.cvxpy_backend`), then COPT, MOSEK and QICS when their Python packages are
-installed (:mod:`delaysyn.solvers.raw`).
+With ``AUTO`` (:data:`AUTO_ORDER`), delaysyn's own IPM first (:mod:`delaysyn.solvers.ipm_backend`),
+then QICS, Clarabel (:mod:`delaysyn.solvers.cvxpy_backend`), MOSEK and COPT, each external backend
+(:mod:`delaysyn.solvers.raw`) only when its Python package is installed.
 For each backend in turn:
 
 * its answer is re-checked by the program's certificate (``program.certify``): a point whose
@@ -58,7 +58,7 @@ SOLVER_FAULTS = (SolverFailure, np.linalg.LinAlgError, FloatingPointError)
 #: The backends over an external SDP solver, by ``--solver`` name (delaysyn.solvers.raw).
 DIRECT: dict[str, type[Any]] = {"COPT": COPTBackend, "MOSEK": MOSEKBackend, "QICS": QICSBackend}
 #: ``AUTO``: the order, by measurement (docs/solvers.md, "The chain").
-AUTO_ORDER = (IPM, ROBUST_SOLVER, "COPT", "MOSEK", "QICS")
+AUTO_ORDER = (IPM, "QICS", ROBUST_SOLVER, "MOSEK", "COPT")
 #: The log's word for a certified answer whose gap is too large.
 CERTIFIED_INACCURATE = "certified_inaccurate"
 
