@@ -25,6 +25,7 @@ from delaysyn.lmi import theorem1 as th1
 from delaysyn.lmi.closed_loop import closed_loop
 from delaysyn.lmi.supply import supply_matrices
 from delaysyn.refine import refine, with_degree
+from delaysyn.solvers import chain
 
 ROOT = Path(__file__).resolve().parents[1]
 GU = ROOT / "problems" / "gu_constant_kernel.yaml"
@@ -199,6 +200,7 @@ def test_clarabel_infeasibility_is_verified_from_its_dual_values(gu) -> None:
 
 def test_an_unverified_infeasibility_claim_is_not_infeasible(gu, monkeypatch) -> None:
     monkeypatch.setattr(certificate, "X_BOUND_MIN", np.inf)  # no certificate can pass
+    monkeypatch.setattr(chain, "AUTO_ORDER", ("IPM", "CLARABEL"))  # (test_backends: the others)
     res = delaysyn.analyse(gu, 2.05, 2.05, conservatism=False)
     assert res.status == "solver_error"
     tried = [(t["name"], t["status"]) for t in res.solver["tried"]]
