@@ -98,6 +98,19 @@ class SynthesisResult:
         K = None if self.K is None else np.round(np.asarray(self.K, float), 6).tolist()
         return f"SynthesisResult(problem={self.problem!r}, status={str(self.status)!r}, gamma={gamma}, K={K})"
 
+    def summary(self) -> str:
+        """A few lines for a person: the verdict, the gain, gamma and how it was found."""
+        lines = [f"{self.problem}: synthesis ({self.method}) on [{self.r1:g}, {self.r2:g}]: {self.status}"]
+        if self.K is not None:
+            lines.append(f"  K = {np.round(np.asarray(self.K, float), 6).tolist()}")
+        if self.gamma is not None:
+            lines.append(f"  gamma = {self.gamma:.6g} (Theorem 1 at K, verified)")
+        if self.start:
+            lines.append(f"  start: {self.start.get('source')}, gamma {self.start.get('gamma')}")
+        if self.stop:
+            lines.append(f"  stopped: {self.stop}")
+        return "\n".join(lines)
+
     @property
     def gammas(self) -> list[float]:
         """The certified gammas of the winning run: its start, then every accepted step."""

@@ -54,3 +54,16 @@ def test_analysis_synthesis_and_verify_results_carry_the_provenance() -> None:
     for prov in (an, syn, ver):
         assert {k: prov[k] for k in want} == want
         assert prov["delaysyn"] == delaysyn.__version__
+
+
+def test_results_have_a_short_repr_and_a_summary() -> None:
+    from delaysyn.verify import verify
+
+    pb = delaysyn.load_problem(ROOT / "problems" / "constant_delay.yaml")
+    syn = delaysyn.synthesise(pb, iterations=0, conservatism=False)
+    ver = verify(pb, points=2, interval=False)
+    for res in (syn, ver):
+        assert len(repr(res)) < 200
+        assert res.summary().startswith(pb.name)
+    assert "K = " in syn.summary()
+    assert "largest H-inf norm" in ver.summary()

@@ -153,6 +153,30 @@ class VerifyReport:
         """Stable at every constant delay of the grid, and not inconsistent."""
         return self.stable_on_grid and self.verdict != INCONSISTENT
 
+    def __repr__(self) -> str:
+        value, r_at = self.max_hinf
+        return (
+            f"VerifyReport(problem={self.problem!r}, delay=[{self.r1:g}, {self.r2:g}], "
+            f"stable_on_grid={self.stable_on_grid}, max_hinf={value:.6g} at r={r_at:g}, "
+            f"verdict={str(self.verdict)!r})"
+        )
+
+    def summary(self) -> str:
+        """A few lines for a person: stability on the grid, the largest H-inf norm, the verdict."""
+        value, r_at = self.max_hinf
+        stable = "stable" if self.stable_on_grid else "NOT stable"
+        where = f"[{self.r1:g}, {self.r2:g}] ({len(self.points)} points)"
+        lines = [
+            f"{self.problem}: constant delays in {where}: {stable}",
+            f"  largest H-inf norm {value:.6g} at r = {r_at:g}",
+        ]
+        iv = self.interval
+        if iv is not None and iv.lower is not None and iv.upper is not None:
+            lines.append(f"  stable for constant r in ({iv.lower:.6g}, {iv.upper:.6g})")
+        if self.check.get("gamma") is not None:
+            lines.append(f"  gamma {self.check['gamma']:.6g}: {self.verdict}")
+        return "\n".join(lines)
+
     def to_dict(self) -> dict[str, Any]:
         value, r_at = self.max_hinf
         return jsonable(
