@@ -64,7 +64,7 @@ def run(name: str, workers: int, reuse: bool, blas: int | None, tasks: list[Any]
     busy0, own0 = _busy_s(), _own_s()
     pool = sw.LocalPool(workers, reuse=reuse, blas_threads=blas)
     with tempfile.TemporaryDirectory() as tmp:
-        out = sw.SweepOutput(Path(tmp) / "bench.csv", sw.columns_for(["analyse"]), {})
+        out = sw.SweepOutput(Path(tmp) / "bench.csv", sw.columns_for(), {})
         t0 = time.perf_counter()
         session = sw.SweepSession(pool, out)
         try:

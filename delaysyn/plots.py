@@ -6,7 +6,9 @@
   :class:`~delaysyn.verify.VerifyReport`, with the certified gamma drawn in;
 * :func:`plot_sweep_gamma`: min gamma over delay intervals (Table 2 as a curve), one line per
   interval width ``r2 - r1``;
-* :func:`plot_sweep_map`: certified / not certified over the ``(r1, r2)`` plane.
+* :func:`plot_sweep_map`: certified / not certified over the ``(r1, r2)`` plane;
+* :func:`plot_sweep`: both side by side, the gamma curves one per r1 on a grid (or one per
+  width), the figure of ``delaysyn sweep --plot``.
 
 The sweep plots take rows shaped like :meth:`delaysyn.results.AnalysisResult.csv_row`
 (keys ``r1``, ``r2``, ``status``, ``gamma``).  matplotlib is imported inside each
@@ -17,6 +19,7 @@ from __future__ import annotations
 
 import math
 import os
+from collections import Counter
 from collections.abc import Iterable, Mapping
 from typing import Any
 
@@ -105,6 +108,14 @@ def plot_verify(report: Any, path: str | os.PathLike) -> None:
     _save(fig, path)
 
 
+def require_matplotlib() -> None:
+    """Raise the one-line :class:`DelaysynError` of :data:`INSTALL_HINT` when matplotlib is missing."""
+    try:
+        import matplotlib.figure  # noqa: F401
+    except ImportError:
+        raise DelaysynError(INSTALL_HINT, field="--plot") from None
+
+
 def _rows(rows: Iterable[Mapping[str, Any]]) -> list[tuple[float, float, str, float | None]]:
     out = []
     for row in rows:
@@ -114,6 +125,65 @@ def _rows(rows: Iterable[Mapping[str, Any]]) -> list[tuple[float, float, str, fl
     if not out:
         raise DelaysynError("no rows to plot", field="--plot")
     return out
+
+
+def sweep_groups(
+    rows: Iterable[Mapping[str, Any]],
+) -> tuple[str, dict[float, list[tuple[float, float]]]]:
+    """The curves of a gamma plot: ``(label, {value: [(r2, gamma), ...]})``.
+
+    One curve per r1 when some r1 has several r2 (a grid, a search), else one per width
+    ``r2 - r1`` (Table 2).  Only certified rows with a gamma are drawn; points sorted by r2.
+    """
+    data = _rows(rows)
+    r1_counts = Counter(a for a, _, _, _ in data)
+    by_r1 = any(c > 1 for c in r1_counts.values())
+    label = "r1" if by_r1 else "r2 - r1"
+    groups: dict[float, list[tuple[float, float]]] = {}
+    for a, b, s, g in data:
+        if s == "certified" and g is not None:
+            groups.setdefault(round(a if by_r1 else b - a, 9), []).append((b, g))
+    return label, {k: sorted(v) for k, v in sorted(groups.items())}
+
+
+def _gamma_panel(ax: Any, rows: list[Mapping[str, Any]]) -> None:
+    """Certified min gamma against r2, one curve per group of :func:`sweep_groups`."""
+    label, groups = sweep_groups(rows)
+    for value, pts in groups.items():
+        ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-", ms=3, label=f"{label} = {value:g}")
+    if groups:
+        ax.set_yscale("log")
+        ax.legend(fontsize="small")
+    ax.set_xlabel("r2")
+    ax.set_ylabel("certified min gamma")
+    ax.grid(alpha=0.3, which="both")
+    ax.set_title("min gamma over delay intervals [r1, r2]")
+
+
+def _map_panel(fig: Any, ax: Any, rows: list[Mapping[str, Any]]) -> None:
+    """Certified (coloured by gamma) and not certified (grey crosses) intervals over (r1, r2)."""
+    data = _rows(rows)
+    cert = [(a, b, g) for a, b, s, g in data if s == "certified" and g is not None]
+    other = [(a, b) for a, b, s, g in data if not (s == "certified" and g is not None)]
+    if cert:
+        sc = ax.scatter(
+            [c[0] for c in cert],
+            [c[1] for c in cert],
+            c=np.log10([max(c[2], 1e-300) for c in cert]),
+            cmap="viridis",
+            s=25,
+            label="certified",
+        )
+        fig.colorbar(sc, ax=ax, label="log10 gamma")
+    if other:
+        ax.scatter(
+            [o[0] for o in other], [o[1] for o in other], marker="x", color="0.5", s=20, label="not certified"
+        )
+    ax.set_xlabel("r1")
+    ax.set_ylabel("r2")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize="small")
+    ax.set_title("Theorem 1 over (r1, r2)")
 
 
 def plot_sweep_gamma(rows: Iterable[Mapping[str, Any]], path: str | os.PathLike) -> None:
@@ -139,28 +209,23 @@ def plot_sweep_gamma(rows: Iterable[Mapping[str, Any]], path: str | os.PathLike)
 
 def plot_sweep_map(rows: Iterable[Mapping[str, Any]], path: str | os.PathLike) -> None:
     """Certified (coloured by gamma) and not certified (grey crosses) intervals over the (r1, r2) plane."""
-    data = _rows(rows)
+    rows = list(rows)
     fig, axes = _figure(1, height=5.0, width=6.0)
-    ax = axes[0]
-    cert = [(a, b, g) for a, b, s, g in data if s == "certified" and g is not None]
-    other = [(a, b) for a, b, s, g in data if not (s == "certified" and g is not None)]
-    if cert:
-        sc = ax.scatter(
-            [c[0] for c in cert],
-            [c[1] for c in cert],
-            c=np.log10([max(c[2], 1e-300) for c in cert]),
-            cmap="viridis",
-            s=25,
-            label="certified",
-        )
-        fig.colorbar(sc, ax=ax, label="log10 gamma")
-    if other:
-        ax.scatter(
-            [o[0] for o in other], [o[1] for o in other], marker="x", color="0.5", s=20, label="not certified"
-        )
-    ax.set_xlabel("r1")
-    ax.set_ylabel("r2")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize="small")
-    ax.set_title("Theorem 1 over (r1, r2)")
+    _map_panel(fig, axes[0], rows)
+    _save(fig, path)
+
+
+def plot_sweep(rows: Iterable[Mapping[str, Any]], path: str | os.PathLike, title: str | None = None) -> None:
+    """The figure of ``delaysyn sweep --plot``: gamma against r2 (left), the certified map (right).
+
+    The curves are one per r1 on a grid or a search, one per width otherwise
+    (:func:`sweep_groups`); the map shows every row over the (r1, r2) plane.
+    """
+    rows = list(rows)
+    _rows(rows)
+    fig, axes = _figure(1, 2, height=4.5, width=12.0)
+    _gamma_panel(axes[0, 0], rows)
+    _map_panel(fig, axes[0, 1], rows)
+    names = sorted({str(r.get("problem")) for r in rows if r.get("problem")})
+    fig.suptitle(title or f"sweep of {', '.join(names) or 'the rows'}: {len(rows)} intervals")
     _save(fig, path)

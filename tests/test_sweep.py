@@ -219,8 +219,8 @@ def test_max_width_maps_widths_to_centred_intervals() -> None:
 def test_cells_round_trip_exactly() -> None:
     rec = sw.base_record(_tasks(R1_ZERO, [(0.1, 0.3)])[0])
     rec.update(status="certified", gamma=0.1 + 0.2, K=[[1 / 3, -2.0]], n_vars=47, message="a\nb,  c")
-    cols = sw.columns_for(["synthesise"])
-    assert cols[cols.index("lmi_size") + 1] == "K"
+    cols = sw.columns_for([(1, 2)])
+    assert cols[-2:] == ("K_0_0", "K_0_1")
     line = sw.csv_line(cols, rec)
     assert line.count("\n") == 1  # one line, whatever the message
     _, rows = sw.parse_csv_text(sw.csv_line(cols, {c: c for c in cols}) + line)
@@ -247,7 +247,7 @@ def test_summary_counts_best_worst_and_widest() -> None:
 def test_rows_equal_analyse_and_files_are_written(tmp_path: Path) -> None:
     intervals = [(0.0, 0.3), (0.0, 0.5)]
     tasks = _tasks(R1_ZERO, intervals)
-    out = sw.SweepOutput(tmp_path / "r.csv", sw.columns_for(["analyse"]), {})
+    out = sw.SweepOutput(tmp_path / "r.csv", sw.columns_for(), {})
     session = sw.SweepSession(sw.InProcess(), out)
     recs = session.run(tasks)
     session.finish({})
@@ -291,7 +291,7 @@ def test_synthesise_rows_carry_K(tmp_path: Path) -> None:
     )
     assert res.exit_code == 0, res.output
     (row,) = _rows(out)
-    K = json.loads(row["K"])
+    K = [[float(row["K_0_0"]), float(row["K_0_1"])]]
     assert row["status"] == "certified" and len(K) == 1 and len(K[0]) == 2
     check = delaysyn.analyse(delaysyn.load_problem(pb), 0.8, 0.8, K)  # the row's gamma is Theorem 1's at K
     assert check.status == "certified" and float(row["gamma"]) == pytest.approx(check.gamma, rel=1e-9)
@@ -446,8 +446,10 @@ def test_resume_refuses_other_columns_or_settings(tmp_path: Path) -> None:
     assert CliRunner().invoke(main, args).exit_code == 0
     res = CliRunner().invoke(main, [*args, "--resume", "--margin", "1e-6"])
     assert res.exit_code == 2 and "was written with margin = 1e-07, this sweep has 1e-06" in res.output
+    args = ["sweep", str(CONSTANT), "-o", str(tmp_path / "c.csv"), "--workers", "0", "--no-conservatism"]
+    assert CliRunner().invoke(main, args).exit_code == 0
     res = CliRunner().invoke(main, [*args, "--resume", "--mode", "synthesise"])
-    assert res.exit_code == 2 and "(another --mode?)" in res.output
+    assert res.exit_code == 2 and "written with mode = 'analyse', this sweep has 'synthesise'" in res.output
 
 
 def test_resume_after_a_cut_line_repeats_nothing_and_loses_nothing(tmp_path: Path) -> None:

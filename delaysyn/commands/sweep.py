@@ -14,19 +14,24 @@ from pathlib import Path
 from typing import Any
 
 import click
+from rich.markup import escape
 
 from delaysyn.commands._common import (
     AT_LEAST_ONE_NUMBER,
     COUNT_NUMBER,
+    EXIT_BAD_INPUT,
     EXIT_NOT_CERTIFIED,
     EXIT_OK,
     NON_NEGATIVE_NUMBER,
     POSITIVE_NUMBER,
+    Number,
     _fail,
     _fmt,
+    _parse_gain,
     solver_option,
 )
 from delaysyn.errors import DelaysynError
+from delaysyn.sweep.search import SEARCH_BOUNDS
 
 EXIT_INTERRUPTED = 130
 CLI_NAMES = {"intervals": "--intervals", "r1": "--r1", "r2": "--r2", "width": "--width"}
@@ -58,21 +63,27 @@ SYNTHESIS_OPTIONS = ("method", "alpha_search", "starts", "iterations")
 )
 @click.option(
     "--tol",
-    type=POSITIVE_NUMBER,
+    type=Number(SEARCH_BOUNDS["tol"]),
     default=1e-3,
     show_default=True,
-    help="Width of the final bracket of a search.",
+    help="Width of the final bracket of a search (1e-9 to 1e4).",
 )
 @click.option(
-    "--step", type=POSITIVE_NUMBER, default=0.1, show_default=True, help="First bracketing step of a search."
+    "--step",
+    type=Number(SEARCH_BOUNDS["step"]),
+    default=0.1,
+    show_default=True,
+    help="First bracketing step of a search (1e-9 to 1e4).",
 )
 @click.option(
     "--start",
-    type=NON_NEGATIVE_NUMBER,
-    help="First point of a search (default: the file's r2, or r1 + step).",
+    type=Number(SEARCH_BOUNDS["start"]),
+    help="First point of a search, 0 to 1e4 (default: the file's r2, or r1 + step).",
 )
 @click.option(
-    "--limit", type=POSITIVE_NUMBER, help="Largest r2 (or width) a search tries (default max(100, 2 start))."
+    "--limit",
+    type=Number(SEARCH_BOUNDS["limit"]),
+    help="Largest r2 (or width) a search tries, up to 1e4 (default max(100, 2 start)).",
 )
 @click.option(
     "--gamma-max",
@@ -88,7 +99,10 @@ SYNTHESIS_OPTIONS = ("method", "alpha_search", "starts", "iterations")
 )
 @click.option("--resume", is_flag=True, help="Keep the rows already in the CSV and compute only the others.")
 @click.option("--overwrite", is_flag=True, help="Start again even if the CSV exists.")
-@click.option("--workers", type=COUNT_NUMBER, help="Worker processes (default: the cores; 0: here).")
+@click.option(
+    "--workers", type=COUNT_NUMBER, help="Worker processes (default and at most: the cores; 0: here)."
+)
+@click.option("--oversubscribe", is_flag=True, help="Allow more --workers than cores.")
 @click.option("--scheduler", help="A Dask distributed scheduler, tcp://HOST:PORT, instead of local workers.")
 @click.option(
     "--no-reuse", is_flag=True, help="A fresh process and problem parse per row (for measurements)."
@@ -107,6 +121,18 @@ SYNTHESIS_OPTIONS = ("method", "alpha_search", "starts", "iterations")
 @click.option("--alpha-search", is_flag=True, help="Theorem 2 on a grid of alpha_{3hat} (--mode synthesise).")
 @click.option("--starts", type=click.IntRange(min=1), help="Direct method: starts to descend from.")
 @click.option("--iterations", type=click.IntRange(min=0), help="Synthesis steps (direct: per start).")
+@click.option("--gain", help="The gain K, e.g. '[[0.65, -2.6]]': analysed, or a start of the synthesis.")
+@click.option(
+    "--from",
+    "source",
+    type=click.Path(dir_okay=False),
+    help="An analyse/synthesise JSON result of the same problem: its K, as --gain.",
+)
+@click.option(
+    "--plot",
+    type=click.Path(dir_okay=False),
+    help="A PNG: gamma against r2 and the certified map over (r1, r2) (needs delaysyn[plot]).",
+)
 @click.option(
     "--no-conservatism",
     is_flag=True,
@@ -122,10 +148,16 @@ def sweep(problems: tuple[str, ...], output: str | None, **opts: Any) -> None:
     """
     from delaysyn import sweep as sw
 
+    opts["output"] = output
     try:
         plan = _plan(problems, opts)
         output_obj = _output(output, plan, opts) if output else None
-        executor = sw.make_executor(opts["workers"], opts["scheduler"], reuse=not opts["no_reuse"])
+        workers = opts["workers"]
+        if workers is not None and not opts["scheduler"]:
+            workers, note = sw.cap_workers(workers, oversubscribe=opts["oversubscribe"])
+            if note:
+                click.echo(note, err=True)
+        executor = sw.make_executor(workers, opts["scheduler"], reuse=not opts["no_reuse"])
     except DelaysynError as err:
         _fail(err)
     code = _run(plan, output_obj, executor, opts)
@@ -138,18 +170,96 @@ def sweep(problems: tuple[str, ...], output: str | None, **opts: Any) -> None:
 
 def _plan(problems: tuple[str, ...], opts: dict[str, Any]) -> dict[str, Any]:
     """Load every file and make its tasks (or its search points); check the options on the way."""
+    from delaysyn import sdp
     from delaysyn import sweep as sw
+    from delaysyn.provenance import provenance
 
     search = _check_options(opts)
+    if opts["plot"] is not None:
+        _check_plot(opts["plot"], problems, opts)
     cli_intervals = None if search else sw.intervals_from({k: opts[k] for k in CLI_NAMES}, CLI_NAMES)
     settings = _settings(opts)
+    sdp.solver_chain(settings["solver"])  # an unknown solver is bad input, before any work
+    gain, source = _given_gain(opts)
+    if gain is not None:
+        settings["gain"] = gain.tolist()
     items = [_item(path, opts, search, cli_intervals, settings) for path in problems]
+    for it in items:
+        _check_gain(it, gain, source, opts)
+    modes = sorted({it["mode"] for it in items})
     return {
         "items": items,
         "search": search,
-        "settings": settings,
-        "columns": sw.columns_for(it["mode"] for it in items),
+        "settings": {**settings, "mode": ",".join(modes)},
+        "columns": sw.columns_for((it["problem"].p, it["problem"].n) for it in items),
+        "provenance": [provenance(it["problem"]) for it in items],
     }
+
+
+def _check_plot(path: str, problems: tuple[str, ...], opts: dict[str, Any]) -> None:
+    """``--plot``: a .png in an existing directory, not an input nor the CSV; matplotlib installed."""
+    from delaysyn.plots import require_matplotlib
+
+    target = Path(path)
+    if target.suffix.lower() != ".png":
+        raise DelaysynError(f"{path} must be a .png file", field="--plot")
+    if not target.parent.is_dir():
+        raise DelaysynError(f"there is no directory {target.parent} for {target.name}", field="--plot")
+    for other in (*problems, opts.get("output"), opts.get("source")):
+        if other is not None and Path(other).resolve() == target.resolve():
+            raise DelaysynError(f"{path} is also an input or the CSV: choose another name", field="--plot")
+    require_matplotlib()
+
+
+def _given_gain(opts: dict[str, Any]) -> tuple[Any, dict[str, Any] | None]:
+    """The gain of ``--gain`` or ``--from`` (None: the problem's), and the ``--from`` result."""
+    import numpy as np
+
+    if opts["gain"] is not None and opts["source"] is not None:
+        raise DelaysynError("give --gain or --from, not both", field="--gain")
+    if opts["source"] is None:
+        return _parse_gain(opts["gain"]), None
+    data = _read_result(opts["source"])
+    try:
+        K = np.atleast_2d(np.asarray(data["K"], dtype=float))
+    except (TypeError, ValueError):
+        raise DelaysynError("its K is not a matrix of numbers", field="--from") from None
+    if K.ndim != 2:
+        raise DelaysynError("its K is not a matrix of numbers", field="--from")
+    return K, data
+
+
+def _read_result(path: str) -> dict[str, Any]:
+    """The JSON of an ``analyse`` or ``synthesise`` result with a gain."""
+    import json
+
+    try:
+        data = json.loads(Path(path).read_text(encoding="utf-8"))
+    except OSError as err:
+        raise DelaysynError(f"cannot read {path} ({err.strerror})", field="--from") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise DelaysynError(f"{path} is not JSON ({err})", field="--from") from None
+    if not isinstance(data, dict) or "status" not in data:
+        raise DelaysynError(f"{path} is not a delaysyn analyse/synthesise result", field="--from")
+    if data.get("K") is None:
+        raise DelaysynError(f"{path} has no gain (status {data.get('status')})", field="--from")
+    return data
+
+
+def _check_gain(item: dict[str, Any], gain: Any, source: dict[str, Any] | None, opts: dict[str, Any]) -> None:
+    """The given gain fits the problem (p x n), and a ``--from`` result is one of this problem."""
+    from delaysyn.model import check_gain
+    from delaysyn.provenance import check_same_problem
+
+    if gain is None:
+        return
+    pb, name = item["problem"], "--from" if source is not None else "--gain"
+    if source is not None:
+        check_same_problem(pb, source, f"--from {opts['source']}")
+    try:
+        check_gain(pb, gain)
+    except DelaysynError as err:
+        raise DelaysynError(f"{err.message} for problem {pb.name!r}", file=item["path"], field=name) from None
 
 
 def _check_options(opts: dict[str, Any]) -> str | None:
@@ -207,6 +317,12 @@ def _item(
     except DelaysynError as err:
         raise err.with_context(file=path) from None
     mode = opts["mode"] or section.get("mode") or "analyse"
+    if mode == "synthesise" and pb.p == 0:
+        raise DelaysynError(
+            f"problem {pb.name!r} has no input u (p = 0): there is no gain to synthesise; use --mode analyse",
+            file=path,
+            field="--mode" if opts["mode"] else "sweep.mode",
+        )
     for key in ("gamma", "time_limit"):
         if mode == "synthesise" and opts[key] is not None:
             raise DelaysynError("goes with --mode analyse only", field="--" + key.replace("_", "-"))
@@ -284,7 +400,10 @@ def _run(plan: dict[str, Any], output: Any, executor: Any, opts: dict[str, Any])
     finally:
         signal.signal(signal.SIGTERM, previous)
     try:
-        report = session.finish(plan["settings"], complete=complete, searches=searches)
+        report = session.finish(
+            plan["settings"], complete=complete, searches=searches, provenance=plan["provenance"]
+        )
+        records = session.records()
     finally:
         session.close()
         executor.close()
@@ -293,6 +412,8 @@ def _run(plan: dict[str, Any], output: Any, executor: Any, opts: dict[str, Any])
         click.echo(_search_line(s))
     if output is not None:
         click.echo(f"written: {output.csv}, {output.json}")
+    if opts["plot"] is not None and not _plot(records, opts["plot"]):
+        return EXIT_BAD_INPUT
     if not complete:
         click.echo(
             f"interrupted after {report['rows_computed']} new rows: run the same command with --resume "
@@ -306,6 +427,19 @@ def _run(plan: dict[str, Any], output: Any, executor: Any, opts: dict[str, Any])
         asked = {t.key for it in plan["items"] for t in it["tasks"]}
         ok = all(r["status"] == "certified" for k, r in session.done.items() if k in asked)
     return EXIT_OK if ok else EXIT_NOT_CERTIFIED
+
+
+def _plot(records: list[dict[str, Any]], path: str) -> bool:
+    """Draw the rows into ``path``; False (after one error line) if that failed."""
+    from delaysyn.plots import plot_sweep
+
+    try:
+        plot_sweep(records, path)
+    except DelaysynError as err:
+        click.echo(f"error: {err}", err=True)
+        return False
+    click.echo(f"plot: {path}")
+    return True
 
 
 def _report_damaged(output: Any, most: int = 10) -> None:
@@ -396,7 +530,7 @@ class _Progress:
 
     def __call__(self, event: str, rec: Any, done: int, total: int | None) -> None:
         if self.bar is not None:
-            fields = {"last": _row_text(rec)} if rec is not None else {}
+            fields = {"last": escape(_row_text(rec))} if rec is not None else {}
             self.bar.update(self.task, completed=done, total=total, **fields)
         elif rec is not None:
             click.echo(f"[{done}/{total if total is not None else '?'}] {_row_text(rec)}", err=True)
@@ -412,17 +546,18 @@ def _summary_table(report: dict[str, Any]) -> Any:
     from rich.table import Table
 
     summary = report["summary"]
-    t = Table(title=f"sweep: {summary['certified']}/{summary['total']} certified")
+    t = Table(title=f"sweep: {summary['certified']}/{summary['total']} certified")  # digits only
     for col in ("problem", "certified", "best gamma", "worst gamma", "widest certified"):
         t.add_column(col)
     for name, s in summary["problems"].items():
-        t.add_row(
+        cells = (
             name,
             f"{s['certified']}/{s['total']}",
             _at(s["best_gamma"], "gamma"),
             _at(s["worst_gamma"], "gamma"),
             _at(s["largest_certified_interval"], "width"),
         )
+        t.add_row(*(escape(c) for c in cells))
     rate = report.get("rows_per_s")
     t.caption = (
         f"{report['rows_computed']} rows computed, {report['rows_resumed']} resumed, "

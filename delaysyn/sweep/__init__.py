@@ -10,7 +10,7 @@ A sweep runs Theorem 1 (``analyse``) or Theorem 2 + Algorithm 1 (``synthesise``)
 * :mod:`~delaysyn.sweep.tasks`: a :class:`Task` carries the YAML text, the interval and the
   options; its :attr:`Task.key` is the row's identity.
 * :mod:`~delaysyn.sweep.rows`: the typed row :class:`SweepRow`, its dict (JSON) form and its
-  CSV line.
+  CSV line (the same columns in every mode: ``gamma_lower`` and the gain's cells ``K_i_j``).
 * :mod:`~delaysyn.sweep.worker`: :func:`run_task` computes one row and never raises, with the
   parsed problems kept in the worker's own :class:`ProblemCache`.
 * :mod:`~delaysyn.sweep.executors`: :class:`InProcess`, :class:`LocalPool` (spawned processes,
@@ -41,6 +41,7 @@ from delaysyn.sweep.executors import (
     InProcess,
     LocalPool,
     blas_env,
+    cap_workers,
     default_workers,
     make_executor,
 )
@@ -67,11 +68,16 @@ from delaysyn.sweep.rows import (
     columns_for,
     csv_line,
     error_record,
+    gain_columns,
+    gain_from_cells,
     key_of,
     parse_csv_text,
     record_from_csv,
 )
 from delaysyn.sweep.search import (
+    MAX_SEARCH_DELAY,
+    MIN_SEARCH_STEP,
+    SEARCH_BOUNDS,
     SearchResult,
     SearchSpec,
     certified_within,
@@ -81,14 +87,17 @@ from delaysyn.sweep.search import (
 from delaysyn.sweep.session import Progress, SweepSession, run_chained
 from delaysyn.sweep.summary import summarise
 from delaysyn.sweep.tasks import Key, Task, make_tasks
-from delaysyn.sweep.worker import ProblemCache, Runner, run_task, safe_run
+from delaysyn.sweep.worker import ProblemCache, Runner, is_bad_input, run_task, safe_run, without_status
 
 __all__ = [
     "BLAS_ENV",
     "COLUMNS",
     "DIGITS",
     "MAX_INTERVALS",
+    "MAX_SEARCH_DELAY",
+    "MIN_SEARCH_STEP",
     "MODES",
+    "SEARCH_BOUNDS",
     "SECTION_KEYS",
     "SIDE_SUFFIXES",
     "STAMP_COLUMNS",
@@ -108,6 +117,7 @@ __all__ = [
     "Task",
     "base_record",
     "blas_env",
+    "cap_workers",
     "cell",
     "certified_within",
     "check_interval",
@@ -115,8 +125,11 @@ __all__ = [
     "csv_line",
     "default_workers",
     "error_record",
+    "gain_columns",
+    "gain_from_cells",
     "grid",
     "intervals_from",
+    "is_bad_input",
     "key_of",
     "make_executor",
     "make_tasks",
@@ -134,4 +147,5 @@ __all__ = [
     "section_options",
     "settings_text",
     "summarise",
+    "without_status",
 ]

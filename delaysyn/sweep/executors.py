@@ -44,6 +44,24 @@ def default_workers() -> int:
         return max(1, os.cpu_count() or 1)
 
 
+def cap_workers(workers: int, *, oversubscribe: bool = False) -> tuple[int, str | None]:
+    """``workers`` capped at :func:`default_workers` (unless ``oversubscribe``), and a note if capped.
+
+    Examples
+    --------
+    >>> cap_workers(0)
+    (0, None)
+    """
+    cores = default_workers()
+    if oversubscribe or workers <= cores:
+        return workers, None
+    note = (
+        f"note: --workers {workers} is more than the {cores} cores here: using {cores} "
+        f"(--oversubscribe to keep {workers})"
+    )
+    return cores, note
+
+
 @contextlib.contextmanager
 def blas_env(threads: int | None) -> Iterator[None]:
     """Set :data:`BLAS_ENV` to ``threads`` (None: leave the environment alone) while inside."""

@@ -45,6 +45,15 @@ def _truncate_partial_line(path: Path) -> bytes:
     return data
 
 
+def _difference(found: Sequence[str], wanted: Sequence[str]) -> str:
+    """What tells two CSV headers apart, e.g. ``missing gamma_lower; not written now: K``."""
+    missing = [c for c in wanted if c not in found]
+    extra = [c for c in found if c not in wanted]
+    parts = [f"missing {', '.join(missing)}"] if missing else []
+    parts += [f"not written now: {', '.join(extra)}"] if extra else []
+    return "; ".join(parts) or "in another order"
+
+
 def _same_file(a: Path, b: Path) -> bool:
     try:
         return os.path.samefile(a, b)
@@ -227,8 +236,8 @@ class SweepOutput:
             self._write_fresh(self.csv, csv_line(self.header, {c: c for c in self.header}))
         elif tuple(header) != self.header:
             raise DelaysynError(
-                f"has the columns {','.join(header)}, this sweep writes {','.join(self.header)} "
-                "(another --mode?): use another -o or --overwrite",
+                f"has other columns than this sweep writes ({_difference(header, self.header)}): "
+                "use another -o or --overwrite",
                 file=str(self.csv),
             )
         check_row_settings(run, self.settings, str(self.csv))  # before a missing journal is made again

@@ -11,6 +11,7 @@ import csv
 import io
 import json
 import math
+import re
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, fields
 from typing import Any
@@ -18,13 +19,14 @@ from typing import Any
 from delaysyn.status import Status
 from delaysyn.sweep.tasks import Key, Task
 
-#: CSV columns, in order; ``K`` is added after ``lmi_size`` when a row is synthesised.
+#: CSV columns, in order, in every mode; the gain's cells ``K_i_j`` (:func:`gain_columns`) follow.
 COLUMNS = (
     "problem",
     "r1",
     "r2",
     "status",
     "gamma",
+    "gamma_lower",
     "solve_time_s",
     "total_time_s",
     "n_vars",
@@ -35,8 +37,10 @@ COLUMNS = (
     "problem_sha256",
 )
 #: Fields written only when known (facts about the worker that computed the row).
-_OPTIONAL = ("load_s", "pid")
-_FLOATS = ("r1", "r2", "gamma", "solve_time_s", "total_time_s", "load_s")
+_OPTIONAL = ("load_s", "pid", "bad_input")
+_FLOATS = ("r1", "r2", "gamma", "gamma_lower", "solve_time_s", "total_time_s", "load_s")
+_GAIN_CELL = re.compile(r"K_(\d+)_(\d+)")
+_STRINGS = ("problem", "mode", "file", "problem_sha256", "message", "bad_input")
 _INTS = ("n_vars", "lmi_size", "attempts", "pid")
 
 
@@ -50,14 +54,18 @@ class SweepRow:
         What was computed (``file`` and ``problem_sha256`` as in :class:`Task`).
     status
         The verdict (:class:`~delaysyn.status.Status`).
-    gamma, solve_time_s, total_time_s, n_vars, lmi_size, K, message
-        The CSV fields (``K`` for synthesised rows).
+    gamma, gamma_lower, solve_time_s, total_time_s, n_vars, lmi_size, message
+        The CSV fields (``gamma_lower``: the constant-delay lower bound, None when not computed).
+    K
+        The gain: synthesised, or analysed (None when not known); the CSV cells ``K_i_j``.
     attempts
         How many times the row was started (a dead worker's row is started again).
     result
         The full JSON of the analysis or the synthesis (None when not known).
     load_s, pid
         The time to parse the problem and the worker's process id (None: not known).
+    bad_input
+        The error of an option that is wrong for every row (the sweep stops; never written).
     """
 
     problem: str
@@ -68,6 +76,7 @@ class SweepRow:
     file: str
     problem_sha256: str
     gamma: float | None = None
+    gamma_lower: float | None = None
     solve_time_s: float | None = None
     total_time_s: float | None = None
     n_vars: int | None = None
@@ -78,6 +87,7 @@ class SweepRow:
     result: dict[str, Any] | None = None
     load_s: float | None = None
     pid: int | None = None
+    bad_input: str | None = None
 
     @classmethod
     def for_task(cls, task: Task, status: Status, message: str = "") -> SweepRow:
@@ -94,8 +104,8 @@ class SweepRow:
         )
 
     def to_dict(self) -> dict[str, Any]:
-        """The record: every field in the order of :data:`COLUMNS` (``K`` after ``lmi_size``),
-        then ``attempts``, ``result`` and the known ones of ``load_s``, ``pid``."""
+        """The record: every field in the order of :data:`COLUMNS`, then ``K``, ``attempts``,
+        ``result`` and the known ones of ``load_s``, ``pid``."""
         out = {k: getattr(self, k) for k in _DICT_ORDER}
         out.update({k: getattr(self, k) for k in _OPTIONAL if getattr(self, k) is not None})
         return out
@@ -116,11 +126,7 @@ class SweepRow:
     def from_csv(cls, row: Mapping[str, str]) -> SweepRow:
         """The row of a CSV line of an earlier run (``result`` None: the full JSON is in the journal)."""
         values: dict[str, Any] = {k: (v if v != "" else None) for k, v in row.items()}
-        if values.get("K") is not None:
-            try:
-                values["K"] = json.loads(values["K"])
-            except json.JSONDecodeError:
-                raise ValueError("K is not a JSON matrix") from None
+        values["K"] = gain_from_cells(row)
         values["message"] = values.get("message") or ""
         return cls.from_dict(values)
 
@@ -130,7 +136,7 @@ class SweepRow:
         return (self.file, self.problem_sha256, self.mode, self.r1, self.r2)
 
 
-_DICT_ORDER = (*COLUMNS[:9], "K", *COLUMNS[9:], "attempts", "result")
+_DICT_ORDER = (*COLUMNS, "K", "attempts", "result")
 
 
 def _checked(name: str, value: Any) -> Any:
@@ -154,7 +160,7 @@ def _checked(name: str, value: Any) -> Any:
         raise ValueError("K is not a matrix")
     if name == "result" and not isinstance(value, dict):
         raise ValueError("result is not a JSON object")
-    if name in ("problem", "mode", "file", "problem_sha256", "message") and not isinstance(value, str):
+    if name in _STRINGS and not isinstance(value, str):
         raise ValueError(f"{name} = {value!r} is not a string")
     return value
 
@@ -184,16 +190,57 @@ def error_record(
 # ---------------------------------------------------------------------------
 
 
-def columns_for(modes: Iterable[str]) -> tuple[str, ...]:
-    """:data:`COLUMNS`, with ``K`` after ``lmi_size`` when any row synthesises."""
-    if "synthesise" in set(modes):
-        i = COLUMNS.index("lmi_size") + 1
-        return (*COLUMNS[:i], "K", *COLUMNS[i:])
-    return COLUMNS
+def gain_columns(p: int, n: int) -> tuple[str, ...]:
+    """The CSV cells of a p x n gain, row by row: ``K_0_0, K_0_1, ...`` (as ``synthesise --log``)."""
+    return tuple(f"K_{i}_{j}" for i in range(p) for j in range(n))
+
+
+def columns_for(gains: Iterable[tuple[int, int]] = ()) -> tuple[str, ...]:
+    """:data:`COLUMNS`, then the cells of the largest gain of the problems (``(p, n)`` each).
+
+    The columns do not depend on the mode: an analysed row shows the gain it analysed, a
+    synthesised row the gain found; a problem with a smaller gain leaves the other cells empty.
+    """
+    shapes = list(gains)
+    p = max((s[0] for s in shapes), default=0)
+    n = max((s[1] for s in shapes if s[0] > 0), default=0)
+    return (*COLUMNS, *gain_columns(p, n))
+
+
+def gain_from_cells(row: Mapping[str, str]) -> list[list[float]] | None:
+    """The gain of a CSV row from its ``K_i_j`` cells (None when they are all empty).
+
+    Raises a ``ValueError`` when the filled cells are not a full matrix of numbers.
+    """
+    cells: dict[tuple[int, int], str] = {}
+    for name, value in row.items():
+        m = _GAIN_CELL.fullmatch(name)
+        if m and value not in ("", None):
+            cells[(int(m[1]), int(m[2]))] = value
+    if not cells:
+        return None
+    p, n = (max(ij[k] for ij in cells) + 1 for k in (0, 1))
+    if len(cells) != p * n:
+        raise ValueError(f"the gain cells are not a full {p} x {n} matrix")
+    try:
+        return [[float(cells[(i, j)]) for j in range(n)] for i in range(p)]
+    except ValueError:
+        raise ValueError("a gain cell K_i_j is not a number") from None
+
+
+def _value(record: Mapping[str, Any], column: str) -> Any:
+    """The value of one CSV column of a record (a ``K_i_j`` cell from the matrix ``K``)."""
+    m = _GAIN_CELL.fullmatch(column)
+    if m is None:
+        return record.get(column)
+    K, i, j = record.get("K"), int(m[1]), int(m[2])
+    if not isinstance(K, list) or i >= len(K) or not isinstance(K[i], list) or j >= len(K[i]):
+        return record.get(column)
+    return K[i][j]
 
 
 def cell(value: Any) -> str:
-    """One CSV cell: '' for None, ``repr`` for floats (exact round trip), JSON for matrices."""
+    """One CSV cell: '' for None, ``repr`` for floats (exact round trip), JSON for lists."""
     if value is None:
         return ""
     if isinstance(value, bool):
@@ -208,7 +255,7 @@ def cell(value: Any) -> str:
 def csv_line(columns: Sequence[str], record: Mapping[str, Any]) -> str:
     """The CSV line (with its newline) of a record."""
     buf = io.StringIO()
-    csv.writer(buf, lineterminator="\n").writerow([cell(record.get(c)) for c in columns])
+    csv.writer(buf, lineterminator="\n").writerow([cell(_value(record, c)) for c in columns])
     return buf.getvalue()
 
 
@@ -219,6 +266,7 @@ def record_from_csv(row: Mapping[str, str]) -> dict[str, Any]:
     """
     full = SweepRow.from_csv(row).to_dict()
     rec = {k: full[k] for k in row if k in full}
+    rec["K"] = full["K"]
     rec.setdefault("result", None)
     return rec
 

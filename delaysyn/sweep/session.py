@@ -7,6 +7,7 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
+from delaysyn.errors import DelaysynError
 from delaysyn.sweep.output import SweepOutput
 from delaysyn.sweep.summary import summarise
 from delaysyn.sweep.tasks import Key, Task
@@ -47,6 +48,11 @@ class SweepSession:
         progress callback gets ``total = None`` and counts every point evaluated so far.  With
         ``of`` (one round of a sweep of ``of`` rows, :func:`run_chained`) it counts every
         finished row of the session.
+
+        Raises
+        ------
+        DelaysynError
+            When a row reports ``bad_input`` (an option wrong for every row); it is not recorded.
         """
         unique = list({t.key: t for t in tasks}.values())
         for t in unique:
@@ -61,6 +67,8 @@ class SweepSession:
         if self.progress:
             self.progress("start", None, count, total)
         for i, rec in self.executor.run(todo):
+            if rec.get("bad_input"):  # an option wrong for every row: stop, record nothing
+                raise DelaysynError(rec["bad_input"])
             self.done[todo[i].key] = rec
             self.computed += 1
             count += 1

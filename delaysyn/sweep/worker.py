@@ -8,6 +8,7 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+from delaysyn.errors import DelaysynError
 from delaysyn.sweep.rows import SweepRow, base_record, error_record
 from delaysyn.sweep.tasks import Task
 
@@ -50,12 +51,33 @@ def _problem(task: Task, reuse: ProblemCache | bool) -> Any:
     return load_problem_text(task.text, file=task.file)
 
 
+def without_status(message: str, status: str) -> str:
+    """``message`` without the parts (separated by ``;``) that only repeat the row's ``status``."""
+    parts = [p.strip() for p in str(message or "").split(";")]
+    kept = []
+    for part in parts:
+        if part.lower() in ("", str(status).lower()):
+            continue
+        for sep in (":", " -"):
+            if part.lower().startswith(f"{status}{sep}".lower()):
+                part = part[len(status) + len(sep) :].strip()
+        kept.append(part)
+    return "; ".join(p for p in kept if p)
+
+
+def _lower(res: Any) -> float | None:
+    """The constant-delay lower bound gamma_lower of an analysis (None: not computed)."""
+    return (getattr(res, "conservatism", None) or {}).get("gamma_lower")
+
+
 def _analysis_fields(res: Any) -> dict[str, Any]:
     solver = res.solver or {}
     note = "; ".join(str(s) for s in (solver.get("status"), solver.get("message"), solver.get("hint")) if s)
     return {
         "status": res.status,
         "gamma": res.gamma,
+        "gamma_lower": _lower(res),
+        "K": None if res.K is None else res.K.tolist(),
         "solve_time_s": res.timing.get("solve"),
         "n_vars": res.sdp.get("n_vars"),
         "lmi_size": res.sdp.get("lmi_sizes", {}).get("(35)"),
@@ -72,6 +94,7 @@ def _synthesis_fields(res: Any) -> dict[str, Any]:
     return {
         "status": res.status,
         "gamma": res.gamma,
+        "gamma_lower": None if final is None else _lower(final),
         "K": None if res.K is None else res.K.tolist(),
         "solve_time_s": solve,
         "n_vars": final.sdp.get("n_vars") if final is not None else None,
@@ -86,6 +109,7 @@ def _solve(task: Task, pb: Any) -> dict[str, Any]:
     import numpy as np
 
     opts = dict(task.options)
+    gain = opts.get("gain")
     if task.mode == "analyse":
         from delaysyn.analysis import analyse
 
@@ -93,6 +117,7 @@ def _solve(task: Task, pb: Any) -> dict[str, Any]:
             pb,
             task.r1,
             task.r2,
+            gain,
             solver=opts.get("solver"),
             margin=opts.get("margin"),
             gamma=opts.get("gamma"),
@@ -106,10 +131,18 @@ def _solve(task: Task, pb: Any) -> dict[str, Any]:
         pb, task.r1, task.r2, solver=opts.get("solver"), margin=opts.get("margin"),
         method=opts.get("method"), alpha_search=bool(opts.get("alpha_search")),
         starts=opts.get("starts"), iterations=opts.get("iterations"),
-        start_gains=[np.asarray(K, float) for K in opts.get("start_gains") or []],
+        start_gains=[np.asarray(K, float) for K in [*([gain] if gain is not None else []),
+                                                      *(opts.get("start_gains") or [])]],
         conservatism=opts.get("conservatism", True),
     )  # fmt: skip
     return _synthesis_fields(res)
+
+
+def is_bad_input(err: DelaysynError) -> bool:
+    """True for an error in a command-line option (its field ``--solver``, ...): it holds for every
+    row, so it stops the sweep instead of being recorded in each."""
+    field = str(err.field or "")
+    return field.startswith("--") or field == "solver"
 
 
 def run_task(task: Task, reuse: ProblemCache | bool = True) -> dict[str, Any]:
@@ -129,7 +162,8 @@ def run_task(task: Task, reuse: ProblemCache | bool = True) -> dict[str, Any]:
     dict
         The record (:meth:`SweepRow.to_dict`): the CSV fields (:data:`COLUMNS` and ``K``),
         ``attempts``, ``load_s``, ``pid`` and ``result`` (the full JSON of the analysis or
-        synthesis).
+        synthesis); ``bad_input`` (the error's line) when an option is wrong for every row
+        (:func:`is_bad_input`), which the session raises instead of recording the row.
     """
     t0 = time.perf_counter()
     fields = base_record(task)
@@ -138,8 +172,13 @@ def run_task(task: Task, reuse: ProblemCache | bool = True) -> dict[str, Any]:
         pb = _problem(task, reuse)
         load_s = time.perf_counter() - t0
         fields.update(_solve(task, pb))
-    except Exception as exc:  # a bug or bad input: an error row, and the sweep goes on
+    except DelaysynError as exc:
         fields.update(error_record(task, exc))
+        if is_bad_input(exc):
+            fields["bad_input"] = str(exc)
+    except Exception as exc:  # a bug or input that cannot be analysed: an error row, the sweep goes on
+        fields.update(error_record(task, exc))
+    fields["message"] = without_status(fields.get("message", ""), fields["status"])
     row = SweepRow.from_dict(fields)
     row = dataclasses.replace(row, load_s=load_s, total_time_s=time.perf_counter() - t0, pid=os.getpid())
     rec = row.to_dict()
