@@ -227,3 +227,16 @@ def test_plot_path_is_checked_before_the_work(tmp_path: Path) -> None:
     for bad, msg in [(tmp_path / "p.pdf", ".png"), (tmp_path / "nodir" / "p.png", "no directory")]:
         code, text = _sweep(str(R1_ZERO), "--plot", str(bad))
         assert code == 2 and len(_errors(text)) == 1 and msg in text and "[1/1]" not in text, text
+
+
+def test_bracketed_text_survives_rich() -> None:
+    from rich.console import Console
+
+    from delaysyn.commands.sweep import _summary_table
+
+    rec = {"problem": "plant[a]", "r1": 0.0, "r2": 0.5, "status": "certified", "gamma": 0.25}
+    report = {"summary": sw.summarise([rec]), "rows_computed": 1, "rows_resumed": 0, "wall_s": 1.0}
+    con = Console(record=True, width=200)
+    con.print(_summary_table(report))
+    text = con.export_text()
+    assert "plant[a]" in text and "0.25 [0, 0.5]" in text
