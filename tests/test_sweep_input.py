@@ -80,21 +80,14 @@ def test_a_bad_input_error_of_the_solver_layer_stops_the_sweep(
 
     monkeypatch.setattr(delaysyn.analysis, "analyse", refuse)
     out = tmp_path / "r.csv"
-    code, text = _sweep(str(R1_ZERO), "--r1", "0", "--r2", "0.3,0.4", "--solver", "FOO", "-o", str(out))
+    code, text = _sweep(str(R1_ZERO), "--r1", "0", "--r2", "0.3,0.4", "--solver", "IPM", "-o", str(out))
     (line,) = _errors(text)
     assert code == 2 and "--solver: unknown solver 'FOO'" in line, text
     assert "[1/2]" not in text  # not recorded as a row
     assert out.read_text().count("\n") == 1  # the header only
 
 
-def test_an_unknown_solver_refused_by_the_solver_chain_is_one_line_before_the_work(
-    monkeypatch: pytest.MonkeyPatch,
-) -> None:
-    import delaysyn.sdp
-
-    def chain(name: str | None) -> list[str]:
-        raise DelaysynError(f"unknown solver {name!r}", field="--solver")
-
-    monkeypatch.setattr(delaysyn.sdp, "solver_chain", chain)
+def test_an_unknown_solver_refused_by_the_solver_chain_is_one_line_before_the_work() -> None:
     code, text = _sweep(str(R1_ZERO), "--solver", "FOO")
     assert code == 2 and len(_errors(text)) == 1 and "[1/1]" not in text, text
+    assert "unknown solver 'FOO'; available: AUTO, IPM" in text

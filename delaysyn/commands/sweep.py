@@ -170,16 +170,16 @@ def sweep(problems: tuple[str, ...], output: str | None, **opts: Any) -> None:
 
 def _plan(problems: tuple[str, ...], opts: dict[str, Any]) -> dict[str, Any]:
     """Load every file and make its tasks (or its search points); check the options on the way."""
-    from delaysyn import sdp
     from delaysyn import sweep as sw
     from delaysyn.provenance import provenance
+    from delaysyn.solvers.chain import solver_chain
 
     search = _check_options(opts)
     if opts["plot"] is not None:
         _check_plot(opts["plot"], problems, opts)
     cli_intervals = None if search else sw.intervals_from({k: opts[k] for k in CLI_NAMES}, CLI_NAMES)
     settings = _settings(opts)
-    sdp.solver_chain(settings["solver"])  # an unknown solver is bad input, before any work
+    solver_chain(settings["solver"])  # an unknown solver is bad input, before any work
     gain, source = _given_gain(opts)
     if gain is not None:
         settings["gain"] = gain.tolist()
