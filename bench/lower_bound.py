@@ -4,7 +4,7 @@ For Example 4.1 on the eight intervals of Tables 1-2 and for every shipped probl
 certifies a positive L2 gain, `analyse` runs as `delaysyn analyse` does (with the lower
 bound), after an untimed warm-up; its SDP solve (``res.timing['solve']``) and the lower
 bound's time (``res.conservatism['time_s']``) come from the same call.  The 41-point grid is
-``delaysyn.verify.verify(points=41, interval=False)`` (full H-infinity norms, the reference).
+``delaysyn.verification.verify(points=41, interval=False)`` (full H-infinity norms, the reference).
 Frequency evaluations (``G(j w)`` at one frequency) are counted in a separate, untimed run.
 
 Run: `python bench/lower_bound.py`. Writes bench/results/lower_bound.json, quoted in
@@ -52,7 +52,7 @@ class _Counter:
 
 
 def _counted(fn: Any) -> int:
-    from delaysyn.verify import hinf
+    from delaysyn.verification import hinf
 
     counter = _Counter(hinf.sigma_max)
     hinf.sigma_max = counter
@@ -67,7 +67,7 @@ def _case(name: str, pb: Any, r1: float, r2: float) -> dict[str, Any]:
     import delaysyn
     from delaysyn.conservatism import conservatism_report
     from delaysyn.model import check_gain
-    from delaysyn.verify import verify
+    from delaysyn.verification import verify
 
     res = delaysyn.analyse(pb, r1, r2)
     c = res.conservatism

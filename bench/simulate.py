@@ -30,7 +30,7 @@ def main() -> None:
     import numpy as np
 
     import delaysyn
-    from delaysyn.simulate import simulate
+    from delaysyn.simulation import simulate
 
     pb = delaysyn.load_problem(ROOT / "problems" / "example_4_2.yaml")
     t0 = time.perf_counter()

@@ -59,7 +59,7 @@ def _own_s() -> float:
 
 def run(name: str, workers: int, reuse: bool, blas: int | None, tasks: list[Any]) -> dict[str, Any]:
     """One sweep of ``tasks`` into a temporary CSV: rows/s, per-row times and the CPU used by others."""
-    from delaysyn import sweep as sw
+    from delaysyn import sweeps as sw
 
     busy0, own0 = _busy_s(), _own_s()
     pool = sw.LocalPool(workers, reuse=reuse, blas_threads=blas)
@@ -120,7 +120,7 @@ def run_quiet(config: tuple[str, int, bool, int | None], tasks: list[Any], tries
 
 def main() -> None:
     import delaysyn
-    from delaysyn import sweep as sw
+    from delaysyn import sweeps as sw
 
     pb = delaysyn.load_problem(PROBLEM)
     intervals = sw.grid(sw.parse_values("0.8:1.18:0.02", "r1"), width=0.27)

@@ -2,7 +2,7 @@
 time-varying general distributed delays (Feng, Nguang, Perruquetti).
 
 The public API is imported lazily so that ``delaysyn --help`` stays fast. The
-independent checks are ``delaysyn.verify.verify`` and ``delaysyn.simulate.simulate``
+independent checks are ``delaysyn.verification.verify`` and ``delaysyn.simulation.simulate``
 (``verify`` and ``simulate`` are the names of their modules).
 """
 
@@ -16,6 +16,9 @@ __all__ = [
     "decompose",
     "analyse",
     "synthesise",
+    "sweep",
+    "verify",
+    "simulate",
     "bound",
     "DelaysynError",
 ]
@@ -29,6 +32,9 @@ _LAZY = {
     "decompose": ("delaysyn.decomposition", "decompose"),
     "analyse": ("delaysyn.analysis", "analyse"),
     "synthesise": ("delaysyn.synthesis", "synthesise"),
+    "sweep": ("delaysyn.sweeps.run", "sweep"),
+    "verify": ("delaysyn.verification", "verify"),
+    "simulate": ("delaysyn.simulation", "simulate"),
     "bound": ("delaysyn.tvbound", "tv_bound"),
 }
 

@@ -4,11 +4,11 @@ A constant delay r in [r1, r2] is one admissible r(t), so the H-infinity norm of
 constant-delay system at any such r bounds the certified L2 gain from below:
 gamma >= gamma_lower = max_r ||G_r||_inf.  The ratio gamma / gamma_lower near 1 says the
 certificate is nearly tight.  This module sits above both the analysis and the
-independent check (:mod:`delaysyn.verify`), which it uses.
+independent check (:mod:`delaysyn.verification`), which it uses.
 
 The search over r
 -----------------
-1. A *full* search (spectrum, then :func:`~delaysyn.verify.hinf.peak_search` with the
+1. A *full* search (spectrum, then :func:`~delaysyn.verification.hinf.peak_search` with the
    tail-bound pruning) at ``r2`` and at ``r1``.
 2. A *local* search (brackets around the peak frequencies found so far, no spectrum) at
    ``SCAN_POINTS`` interior delays.
@@ -37,10 +37,10 @@ from delaysyn.blas import single_thread_blas
 from delaysyn.errors import DelaysynError
 from delaysyn.model import Problem
 from delaysyn.resolution import ORDER
-from delaysyn.verify.hinf import MAX_PEAKS, MAX_RULE_NODES, PeakSearch, peak_search, rule_nodes
-from delaysyn.verify.loop import ConstantDelayLoop
-from delaysyn.verify.report import CHECK_RTOL, NOT_CHECKED, check_gamma
-from delaysyn.verify.spectrum import DEFAULT_DEGREE, effective_degree, spectrum
+from delaysyn.verification.hinf import MAX_PEAKS, MAX_RULE_NODES, PeakSearch, peak_search, rule_nodes
+from delaysyn.verification.loop import ConstantDelayLoop
+from delaysyn.verification.report import CHECK_RTOL, NOT_CHECKED, check_gamma
+from delaysyn.verification.spectrum import DEFAULT_DEGREE, effective_degree, spectrum
 
 #: Interior delays of the first local scan of [r1, r2].
 SCAN_POINTS = 3
@@ -237,7 +237,7 @@ def conservatism_report(
     -------
     dict
         ``gamma_lower`` (None when nothing could be proven), ``at_r``, ``ratio`` (gamma /
-        gamma_lower), ``verdict`` (of :func:`~delaysyn.verify.check_gamma` on the delays with a
+        gamma_lower), ``verdict`` (of :func:`~delaysyn.verification.check_gamma` on the delays with a
         full search), ``points`` (delays evaluated), ``full_points`` (delays with a full search),
         ``evaluations`` (frequencies at which G was evaluated), ``partial``, ``reason`` and ``time_s``.
     """

@@ -63,8 +63,8 @@ def spectral_abscissae(
     problem: Problem, K: np.ndarray, r1: float, r2: float, points: int = POINTS
 ) -> list[tuple[float, float]]:
     """``(r, max Re s)`` of the constant-delay closed loop at ``points`` delays of [r1, r2]."""
-    from delaysyn.verify.report import delay_grid
-    from delaysyn.verify.stability import spectral_abscissa
+    from delaysyn.verification.report import delay_grid
+    from delaysyn.verification.stability import spectral_abscissa
 
     return [(float(r), spectral_abscissa(problem, K, float(r), r1)) for r in delay_grid(r1, r2, points)]
 

@@ -1,7 +1,7 @@
 """A start gain for the direct method from the frequency domain: the worst constant-delay H-infinity norm.
 
 A constant delay ``r`` in ``[r1, r2]`` is one admissible ``r(t)``, so ``||G_r||_inf``
-(:mod:`delaysyn.verify.hinf`) is a lower bound of the gamma Theorem 1 can certify for
+(:mod:`delaysyn.verification.hinf`) is a lower bound of the gamma Theorem 1 can certify for
 a gain.  A gain that makes ``max_r ||G_r||_inf`` small over a few delays is a cheap
 guess of where gamma*(K) is small: :func:`hinf_gain` minimises an estimate of it by
 Nelder-Mead (scipy), each evaluation a spectrum (stability) and ``sigma_max(G(j w))``
@@ -38,10 +38,10 @@ def worst_hinf(
 ) -> float:
     """``max_r max_w sigma_max(G_r(j w))`` on the grid; ``inf`` when a constant-delay loop is unstable.
 
-    ``split`` is where split kernels switch (the interval's r1, as in :func:`delaysyn.verify.verify`).
+    ``split`` is where split kernels switch (the interval's r1, as in :func:`delaysyn.verification.verify`).
     """
-    from delaysyn.verify import ConstantDelayLoop, spectrum
-    from delaysyn.verify.hinf import sigma_max
+    from delaysyn.verification import ConstantDelayLoop, spectrum
+    from delaysyn.verification.hinf import sigma_max
 
     worst = 0.0
     for r in delays:

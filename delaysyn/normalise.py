@@ -118,8 +118,8 @@ def gain_estimate(problem: Problem, K: np.ndarray, r1: float, r2: float) -> floa
     """
     from delaysyn.errors import DelaysynError
     from delaysyn.model import KERNEL_NAMES
-    from delaysyn.verify.hinf import sigma_max, tail_constants
-    from delaysyn.verify.loop import ConstantDelayLoop
+    from delaysyn.verification.hinf import sigma_max, tail_constants
+    from delaysyn.verification.loop import ConstantDelayLoop
 
     if not all(k in problem.kernels for k in KERNEL_NAMES):
         return math.nan  # a hand-built problem without kernel formulas: nothing to sample

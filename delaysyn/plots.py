@@ -3,7 +3,7 @@
 * :func:`plot_trajectory`: a simulation like the paper's Figures 1-3 (x(t), u(t) = K x(t), z(t)),
   with r(t) and w(t) underneath;
 * :func:`plot_verify`: spectral abscissa and H-infinity norm over the constant delays of a
-  :class:`~delaysyn.verify.VerifyReport`, with the certified gamma drawn in;
+  :class:`~delaysyn.verification.VerifyReport`, with the certified gamma drawn in;
 * :func:`plot_sweep_gamma`: min gamma over delay intervals (Table 2 as a curve), one line per
   interval width ``r2 - r1``;
 * :func:`plot_sweep_map`: certified / not certified over the ``(r1, r2)`` plane;
@@ -73,7 +73,7 @@ def plot_trajectory(sim: Any, path: str | os.PathLike) -> None:
 
 
 def plot_verify(report: Any, path: str | os.PathLike) -> None:
-    """Spectral abscissa and H-inf over r of a :class:`~delaysyn.verify.VerifyReport`, gamma drawn in."""
+    """Spectral abscissa and H-inf over r of a :class:`~delaysyn.verification.VerifyReport`, gamma in."""
     r = np.array([p.r for p in report.points])
     alpha = np.array([p.spectrum.abscissa for p in report.points])
     hinf = np.array([p.hinf.value if p.hinf.stable else np.nan for p in report.points])

@@ -5,7 +5,7 @@ spacing of the nodes, or a pole between two of them, is invisible to it.  The
 enclosures of :mod:`delaysyn.enclosure` see every point, so they decide where
 the panels of every quadrature rule go (:func:`kernel_partition`): the
 decomposition's Gram matrices (8)-(9), its reconstruction checks and the
-kernel integrals of :mod:`delaysyn.verify` are all computed on panels on which
+kernel integrals of :mod:`delaysyn.verification` are all computed on panels on which
 each kernel entry is proven bounded and its enclosure is tight.
 """
 

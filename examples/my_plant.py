@@ -27,7 +27,7 @@ print(res)
 print(res.summary())
 
 # an independent check at constant delays (spectrum and H-infinity norm, no LMIs)
-from delaysyn.verify import verify  # noqa: E402
+from delaysyn.verification import verify  # noqa: E402
 
 report = verify(plant, K=res.K, gamma=res.gamma, points=5, interval=False)
 print("constant-delay check:", report.verdict)

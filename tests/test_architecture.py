@@ -124,10 +124,10 @@ LAYERS = {
     4: ("lmi",),
     5: ("programs", "certificate", "budget"),
     6: ("ipm", "solvers"),
-    7: ("verify", "simulate", "tvbound"),
+    7: ("verification", "simulation", "tvbound"),
     8: ("normalise", "analysis", "conservatism", "diagnosis", "refine", "synthesis", "synthesis_stages",
         "synthesis_direct", "direct", "hinf_start", "algorithm1"),
-    9: ("sweep",),
+    9: ("sweeps",),
     10: ("outputs", "plots", "tvbound.plot"),
     11: ("commands", "cli"),
 }

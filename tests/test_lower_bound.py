@@ -26,8 +26,8 @@ from delaysyn.cli import main
 from delaysyn.conservatism import conservatism_report
 from delaysyn.model import check_gain
 from delaysyn.problem import load_problem_text
-from delaysyn.verify import ConstantDelayLoop, hinf_norm, spectrum, verify
-from delaysyn.verify.hinf import peak_search
+from delaysyn.verification import ConstantDelayLoop, hinf_norm, spectrum, verify
+from delaysyn.verification.hinf import peak_search
 
 ROOT = Path(__file__).resolve().parents[1]
 PROBLEMS = ROOT / "problems"

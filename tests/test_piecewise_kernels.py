@@ -17,8 +17,8 @@ import pytest
 import delaysyn
 from delaysyn.expr import Cmp, parse
 from delaysyn.problem import load_problem_text
-from delaysyn.verify.loop import ConstantDelayLoop
-from delaysyn.verify.spectrum import spectrum
+from delaysyn.verification.loop import ConstantDelayLoop
+from delaysyn.verification.spectrum import spectrum
 
 PROBLEMS = Path(__file__).resolve().parents[1] / "problems"
 R_STAR = (0.0625 + math.sqrt(0.0625**2 + 4 * 0.375 * 1.5)) / (2 * 0.375)

@@ -44,7 +44,7 @@ def test_a_result_of_another_problem_is_refused_with_both_names() -> None:
 
 
 def test_analysis_synthesis_and_verify_results_carry_the_provenance() -> None:
-    from delaysyn.verify import verify
+    from delaysyn.verification import verify
 
     pb = delaysyn.load_problem(ROOT / "problems" / "constant_delay.yaml")
     want = {"problem": pb.name, "file": pb.file, "system_hash": system_hash(pb)}
@@ -57,7 +57,7 @@ def test_analysis_synthesis_and_verify_results_carry_the_provenance() -> None:
 
 
 def test_results_have_a_short_repr_and_a_summary() -> None:
-    from delaysyn.verify import verify
+    from delaysyn.verification import verify
 
     pb = delaysyn.load_problem(ROOT / "problems" / "constant_delay.yaml")
     syn = delaysyn.synthesise(pb, iterations=0, conservatism=False)

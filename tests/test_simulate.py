@@ -18,9 +18,9 @@ from click.testing import CliRunner
 
 import delaysyn
 from delaysyn.cli import main
-from delaysyn.simulate import history_quadrature, l2_gain_estimate, simulate
-from delaysyn.verify import ConstantDelayLoop, frequency_response
-from delaysyn.verify.loop import closed_loop_kernels
+from delaysyn.simulation import history_quadrature, l2_gain_estimate, simulate
+from delaysyn.verification import ConstantDelayLoop, frequency_response
+from delaysyn.verification.loop import closed_loop_kernels
 
 ROOT = Path(__file__).resolve().parents[1]
 PROBLEMS = ROOT / "problems"
@@ -194,7 +194,7 @@ def test_plot_extra_is_optional() -> None:
 def test_plots_write_pngs(tmp_path: Path, ex42) -> None:
     pytest.importorskip("matplotlib")
     from delaysyn.plots import plot_sweep_gamma, plot_sweep_map, plot_trajectory, plot_verify
-    from delaysyn.verify import verify
+    from delaysyn.verification import verify
 
     sim = simulate(ex42, PAPER["delay"], PAPER["disturbance"], x0=PAPER["x0"], t_end=1.0, h=1e-3, K=K_42)
     plot_trajectory(sim, tmp_path / "traj.png")

@@ -23,8 +23,8 @@ from scipy.optimize import brentq
 import delaysyn
 from delaysyn.errors import DelaysynError
 from delaysyn.problem import load_problem_text
-from delaysyn.verify.loop import ConstantDelayLoop
-from delaysyn.verify.spectrum import spectrum
+from delaysyn.verification.loop import ConstantDelayLoop
+from delaysyn.verification.spectrum import spectrum
 
 SYSTEM = """
 name: pulse

@@ -23,7 +23,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import delaysyn
-from delaysyn import sweep as sw
+from delaysyn import sweeps as sw
 from delaysyn.cli import main
 from delaysyn.errors import DelaysynError
 

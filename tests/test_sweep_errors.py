@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 import delaysyn
-from delaysyn import sweep as sw
+from delaysyn import sweeps as sw
 from delaysyn.status import Status
 
 R1_ZERO = Path(__file__).resolve().parents[1] / "problems" / "r1_zero.yaml"

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 
-from delaysyn import sweep as sw
+from delaysyn import sweeps as sw
 from delaysyn.cli import main
 from delaysyn.errors import DelaysynError
 

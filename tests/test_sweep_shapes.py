@@ -12,7 +12,7 @@ import pytest
 from click.testing import CliRunner
 
 import delaysyn
-from delaysyn import sweep as sw
+from delaysyn import sweeps as sw
 from delaysyn.cli import main
 from delaysyn.provenance import provenance, system_hash
 

@@ -22,7 +22,7 @@ from delaysyn.tvbound import SearchSettings, tv_bound
 from delaysyn.tvbound.operator import adjoint, forward, monodromy, step_matrices, switching_gain
 from delaysyn.tvbound.power import start_vector, worst_disturbance
 from delaysyn.tvbound.schedule import periodic
-from delaysyn.verify import ConstantDelayLoop, hinf_norm, verify
+from delaysyn.verification import ConstantDelayLoop, hinf_norm, verify
 
 ROOT = Path(__file__).resolve().parents[1]
 PROBLEMS = ROOT / "problems"
@@ -53,8 +53,8 @@ def test_adjoint_is_the_transpose(ex41):
 
 
 def test_discrete_map_agrees_with_simulate(ex41):
-    """The trapezoidal map against delaysyn.simulate's Heun at a tenth of the step, switching r(t)."""
-    from delaysyn.simulate import l2_norm, simulate
+    """The trapezoidal map against delaysyn.simulation's Heun at a tenth of the step, switching r(t)."""
+    from delaysyn.simulation import l2_norm, simulate
 
     h, N = 0.01, 2000
     sm = step_matrices(ex41, ex41.K, np.array([1.0, 1.25]), h, ex41.r1)

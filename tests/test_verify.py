@@ -18,7 +18,7 @@ from click.testing import CliRunner
 import delaysyn
 from delaysyn.cli import main
 from delaysyn.problem import load_problem_text
-from delaysyn.verify import (
+from delaysyn.verification import (
     CONSISTENT,
     INCONSISTENT,
     NOT_CHECKED,
@@ -31,8 +31,8 @@ from delaysyn.verify import (
     stability_interval,
     verify,
 )
-from delaysyn.verify.hinf import sigma_max
-from delaysyn.verify.spectrum import characteristic_matrix, generator_matrix
+from delaysyn.verification.hinf import sigma_max
+from delaysyn.verification.spectrum import characteristic_matrix, generator_matrix
 
 ROOT = Path(__file__).resolve().parents[1]
 PROBLEMS = ROOT / "problems"
@@ -123,7 +123,7 @@ def test_split_quadrature_of_the_characteristic_matrix_matches_adaptive_quadratu
     s = -0.3 + 7.0j
     Delta, _ = characteristic_matrix(loop, loop.rule(abs(s)), s)
     A = loop.A0.astype(complex)
-    from delaysyn.verify.loop import closed_loop_kernels
+    from delaysyn.verification.loop import closed_loop_kernels
 
     for i in range(2):
         for j in range(2):
@@ -219,7 +219,7 @@ def test_frequency_response_quadrature_is_converged(ex42) -> None:
     w = np.array([0.0, 3.0, 50.0, 400.0])
     G = frequency_response(loop, w)
     # the same integrals on rules with 4x the panels
-    from delaysyn.verify.hinf import _laplace
+    from delaysyn.verification.hinf import _laplace
 
     for k, wk in enumerate(w):
         rule = loop.rule_at_scale(int(loop.scales(wk)[0]) * 4)

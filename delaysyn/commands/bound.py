@@ -70,7 +70,7 @@ def bound(
         K = _parse_gain(gain)
         pb = _load(problem)
         if source is not None:
-            from delaysyn.verify import read_result
+            from delaysyn.verification import read_result
 
             got = read_result(source)
             K, gamma = got["K"], got["gamma"]

@@ -1,6 +1,6 @@
 """`delaysyn simulate`: the closed loop in the time domain with a time-varying delay r(t).
 
-No mathematics here (see :mod:`delaysyn.simulate`).  Exit codes: 0 done, 1 the
+No mathematics here (see :mod:`delaysyn.simulation`).  Exit codes: 0 done, 1 the
 trajectory left the floating-point range, 2 bad input.
 """
 
@@ -75,8 +75,8 @@ def simulate(
 ) -> None:
     """Simulate x' = A0 x + int_{-r(t)}^0 Ak x(t+tau) dtau + D1 w with u = K x (fixed step)."""
     from delaysyn.results import write_csv, write_json
-    from delaysyn.simulate import l2_gain_estimate
-    from delaysyn.simulate import simulate as run
+    from delaysyn.simulation import l2_gain_estimate
+    from delaysyn.simulation import simulate as run
 
     try:
         K = _parse_gain(gain)

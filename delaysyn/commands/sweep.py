@@ -1,7 +1,7 @@
 """`delaysyn sweep`: many delay intervals (or the largest certified one), in parallel, resumable.
 
 No mathematics here: the grids, executors, output files and the search are in
-:mod:`delaysyn.sweep`.  Exit codes: 0 every row certified (every search found a certified
+:mod:`delaysyn.sweeps`.  Exit codes: 0 every row certified (every search found a certified
 value), 1 otherwise, 2 bad input or an output in use; 130 interrupted (rows kept, resume with
 ``--resume``).
 """
@@ -31,7 +31,7 @@ from delaysyn.commands._common import (
     solver_option,
 )
 from delaysyn.errors import DelaysynError
-from delaysyn.sweep.search import SEARCH_BOUNDS
+from delaysyn.sweeps.search import SEARCH_BOUNDS
 
 EXIT_INTERRUPTED = 130
 CLI_NAMES = {"intervals": "--intervals", "r1": "--r1", "r2": "--r2", "width": "--width"}
@@ -146,7 +146,7 @@ def sweep(problems: tuple[str, ...], output: str | None, **opts: Any) -> None:
     delaysyn sweep problems/example_4_1.yaml --r1 0.8:1.32:0.04 --width 0.27 -o table2.csv
     delaysyn sweep problems/example_4_1.yaml --max-r2 --r1 1.0
     """
-    from delaysyn import sweep as sw
+    from delaysyn import sweeps as sw
 
     opts["output"] = output
     try:
@@ -170,7 +170,7 @@ def sweep(problems: tuple[str, ...], output: str | None, **opts: Any) -> None:
 
 def _plan(problems: tuple[str, ...], opts: dict[str, Any]) -> dict[str, Any]:
     """Load every file and make its tasks (or its search points); check the options on the way."""
-    from delaysyn import sweep as sw
+    from delaysyn import sweeps as sw
     from delaysyn.provenance import provenance
     from delaysyn.solvers.chain import solver_chain
 
@@ -307,7 +307,7 @@ def _item(
     settings: dict[str, Any],
 ) -> dict[str, Any]:
     """One problem file: its mode and its tasks (a sweep) or its search points ``at``."""
-    from delaysyn import sweep as sw
+    from delaysyn import sweeps as sw
     from delaysyn.problem import load_problem
 
     try:
@@ -346,7 +346,7 @@ def _item(
 
 
 def _output(path: str, plan: dict[str, Any], opts: dict[str, Any]) -> Any:
-    from delaysyn.sweep import SweepOutput
+    from delaysyn.sweeps import SweepOutput
 
     return SweepOutput(
         path,
@@ -369,7 +369,7 @@ def _interrupt(signum: int, frame: Any) -> None:
 def _run(plan: dict[str, Any], output: Any, executor: Any, opts: dict[str, Any]) -> int:
     from rich.console import Console
 
-    from delaysyn import sweep as sw
+    from delaysyn import sweeps as sw
 
     err_con = Console(stderr=True)
     progress = _Progress(err_con)
@@ -452,7 +452,7 @@ def _report_damaged(output: Any, most: int = 10) -> None:
 
 
 def _searches(session: Any, plan: dict[str, Any], opts: dict[str, Any]) -> list[dict[str, Any]]:
-    from delaysyn import sweep as sw
+    from delaysyn import sweeps as sw
 
     out = []
     for it in plan["items"]:

@@ -1,6 +1,6 @@
 """`delaysyn verify`: constant-delay spectrum and H-infinity norm of a gain, and the gamma check.
 
-No mathematics here (see :mod:`delaysyn.verify`).  Exit codes: 0 every constant
+No mathematics here (see :mod:`delaysyn.verification`).  Exit codes: 0 every constant
 delay of the grid is stable and the gamma check (if any) is consistent; 1 an
 unstable constant delay in [r1, r2] or an inconsistent gamma; 2 bad input.
 """
@@ -70,8 +70,8 @@ def verify(
 ) -> None:
     """Constant-delay checks: spectral abscissa, H-inf norm, stability interval, gamma >= max H-inf."""
     from delaysyn.results import write_json
-    from delaysyn.verify import read_result
-    from delaysyn.verify import verify as run
+    from delaysyn.verification import read_result
+    from delaysyn.verification import verify as run
 
     try:
         if gain is not None and source is not None:
@@ -105,12 +105,12 @@ def verify(
 
 
 def verify_result(pb: Any, res: Any, path: str, *, points: int = 21) -> Any:
-    """Run :func:`delaysyn.verify.verify` on an analyse/synthesise result, print it, return the report.
+    """Run :func:`delaysyn.verification.verify` on an analyse/synthesise result, print it, return the report.
 
     Used by ``analyse --verify`` and ``synthesise --verify``; None when the result has no gain.
     A bad input (e.g. a kernel not finite at a delay of the grid) exits 2 naming ``path``.
     """
-    from delaysyn.verify import verify as run
+    from delaysyn.verification import verify as run
 
     if res.K is None:
         click.echo("verify: the result has no gain to check", err=True)

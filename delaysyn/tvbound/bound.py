@@ -1,8 +1,8 @@
 """``tv_bound``: the lower bound on the worst-case L2 gain over ``r(t)`` in ``[r1, r2]``.
 
 * Constant delays on a grid: the frequency-domain H-infinity norm
-  (:mod:`delaysyn.verify.hinf`), exact for each; an unstable constant delay proves
-  instability by itself (:mod:`delaysyn.verify.spectrum`).
+  (:mod:`delaysyn.verification.hinf`), exact for each; an unstable constant delay proves
+  instability by itself (:mod:`delaysyn.verification.spectrum`).
 * Time-varying signals: :func:`delaysyn.tvbound.search.search` at step ``h``; the
   worst signal is then iterated to convergence at ``h`` and at ``h / 2`` (the same
   ``r(t)``, the ``w`` found warm-starting the finer run) and the smaller of the two
@@ -42,7 +42,7 @@ RESONANCES = 4
 
 def constant_delays(problem: Problem, K: np.ndarray, r1: float, r2: float, points: int) -> dict[str, Any]:
     """The frequency-domain H-infinity norm on a grid of constant delays (exact for each)."""
-    from delaysyn.verify.report import check_delay, delay_grid
+    from delaysyn.verification.report import check_delay, delay_grid
 
     rs = delay_grid(r1, r2, points)
     grid = [check_delay(problem, K, float(r), r1) for r in rs]

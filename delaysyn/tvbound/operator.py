@@ -9,7 +9,7 @@ disturbance (``w_k``).  The state recursion is the trapezoidal rule,
 
 with ``f_{k+1}^-`` the same expression at ``t_{k+1}`` with the cell's ``r_k``
 and ``w_k`` (implicit only in the ``n x n`` coefficient of ``x_{k+1}``), and the
-distributed term by :func:`delaysyn.simulate.history_quadrature` (trapezoidal
+distributed term by :func:`delaysyn.simulation.history_quadrature` (trapezoidal
 cells, the partial cell at ``-r`` interpolated, split at ``-r1``).  The output is
 sampled at both ends of every cell and ``||z||^2 = h sum_k (|z_k^+|^2 + |z_{k+1}^-|^2) / 2``
 (the trapezoidal rule), ``||w||^2 = h sum_k |w_k|^2``: with the ``1 / sqrt 2``
@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from delaysyn.model import Problem
-from delaysyn.simulate import history_quadrature
+from delaysyn.simulation import history_quadrature
 
 
 @dataclass(frozen=True)

@@ -46,7 +46,7 @@ import numpy as np
 from delaysyn.errors import DelaysynError
 from delaysyn.expr import Expr, evaluate, parse
 from delaysyn.model import Problem
-from delaysyn.verify.loop import closed_loop_kernels
+from delaysyn.verification.loop import closed_loop_kernels
 
 METHOD = (
     "Heun (explicit trapezoidal), order 2; trapezoidal rule (80) with the partial cell at -r(t) interpolated"

@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from delaysyn.errors import DelaysynError
-from delaysyn.sweep.grid import MODES, Interval
+from delaysyn.sweeps.grid import MODES, Interval
 
 #: A row's identity: ``(file, problem_sha256, mode, r1, r2)``.
 Key = tuple[str, str, str, float, float]

@@ -10,10 +10,10 @@ from typing import Any
 
 from delaysyn.checks import Bound
 from delaysyn.errors import DelaysynError
-from delaysyn.sweep.grid import Interval
-from delaysyn.sweep.grid import round_delay as _round
-from delaysyn.sweep.session import SweepSession
-from delaysyn.sweep.tasks import Task
+from delaysyn.sweeps.grid import Interval
+from delaysyn.sweeps.grid import round_delay as _round
+from delaysyn.sweeps.session import SweepSession
+from delaysyn.sweeps.tasks import Task
 
 #: The smallest tolerance or step of a search: delays are rounded to 12 decimals.
 MIN_SEARCH_STEP = 1e-9

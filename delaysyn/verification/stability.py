@@ -2,7 +2,7 @@
 
 The paper reports (Section 4.1) that Example 4.1 with a constant delay is
 stable for ``r`` in ``[0.61, 1.64]``.  Here the interval is computed from the
-spectral abscissa ``alpha(r)`` of :mod:`delaysyn.verify.spectrum` (a
+spectral abscissa ``alpha(r)`` of :mod:`delaysyn.verification.spectrum` (a
 continuous function of ``r``): starting from ``[r1, r2]`` it steps outwards by
 ``step`` until ``alpha >= 0`` (or ``r = 0`` below, or ``r_max`` above), then
 locates the crossing ``alpha(r) = 0`` by Brent's bracketing method (bisection
@@ -21,8 +21,8 @@ import numpy as np
 from delaysyn.blas import single_thread
 from delaysyn.errors import DelaysynError
 from delaysyn.model import Problem
-from delaysyn.verify.loop import ConstantDelayLoop
-from delaysyn.verify.spectrum import DEFAULT_DEGREE, spectrum
+from delaysyn.verification.loop import ConstantDelayLoop
+from delaysyn.verification.spectrum import DEFAULT_DEGREE, spectrum
 
 #: Default outward step, as a fraction of r2.
 STEP_FRACTION = 0.05

@@ -9,8 +9,8 @@ from collections.abc import Callable
 from typing import Any
 
 from delaysyn.errors import DelaysynError
-from delaysyn.sweep.rows import SweepRow, base_record, error_record
-from delaysyn.sweep.tasks import Task
+from delaysyn.sweeps.rows import SweepRow, base_record, error_record
+from delaysyn.sweeps.tasks import Task
 
 #: How a runner is called: ``runner(task, reuse)`` -> the record.  ``reuse`` is the worker's
 #: :class:`ProblemCache`, or a bool (False: parse the problem for this row only).
@@ -20,7 +20,7 @@ Runner = Callable[[Task, "ProblemCache | bool"], dict[str, Any]]
 class ProblemCache:
     """The problems a worker has parsed, by ``(file, sha256)``: the reuse of :func:`run_task`.
 
-    Each worker (an executor's process, or :class:`~delaysyn.sweep.executors.InProcess`) owns
+    Each worker (an executor's process, or :class:`~delaysyn.sweeps.executors.InProcess`) owns
     one; it holds at most ``size`` problems and starts again when full.
     """
 

@@ -8,7 +8,7 @@ supply (73), (77) implies, for every such ``r``,
 * its H-infinity norm is at most the certified ``gamma``.
 
 Both are checked here with methods that share nothing with the LMIs
-(:mod:`delaysyn.verify.spectrum`, :mod:`delaysyn.verify.hinf`), on ``points``
+(:mod:`delaysyn.verification.spectrum`, :mod:`delaysyn.verification.hinf`), on ``points``
 constant delays across ``[r1, r2]``.  A certified gamma below
 ``max_r ||G_r||_inf`` (beyond the relative tolerance ``CHECK_RTOL``), or an
 unstable constant delay under a certificate, is reported ``inconsistent``:
@@ -32,10 +32,10 @@ from delaysyn.model import Problem, check_delay_interval, check_gain
 from delaysyn.provenance import provenance
 from delaysyn.results import jsonable
 from delaysyn.status import Verdict
-from delaysyn.verify.hinf import HinfResult, hinf_norm
-from delaysyn.verify.loop import ConstantDelayLoop
-from delaysyn.verify.spectrum import DEFAULT_DEGREE, DEFAULT_ROOTS, Spectrum, spectrum
-from delaysyn.verify.stability import StabilityInterval, stability_interval
+from delaysyn.verification.hinf import HinfResult, hinf_norm
+from delaysyn.verification.loop import ConstantDelayLoop
+from delaysyn.verification.spectrum import DEFAULT_DEGREE, DEFAULT_ROOTS, Spectrum, spectrum
+from delaysyn.verification.stability import StabilityInterval, stability_interval
 
 #: Default number of constant delays across [r1, r2].
 DEFAULT_POINTS = 21

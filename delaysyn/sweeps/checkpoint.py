@@ -19,8 +19,8 @@ from typing import Any
 
 from delaysyn.errors import DelaysynError
 from delaysyn.results import jsonable
-from delaysyn.sweep.rows import SweepRow, record_from_csv
-from delaysyn.sweep.tasks import Key
+from delaysyn.sweeps.rows import SweepRow, record_from_csv
+from delaysyn.sweeps.tasks import Key
 
 #: The cells the output adds after a row's own columns.
 STAMP_COLUMNS = ("settings", "key")

@@ -4,22 +4,22 @@ A constant delay ``r`` in ``[r1, r2]`` is one admissible ``r(.)`` of (1), so a
 Theorem 1 certificate on ``[r1, r2]`` must agree with what frequency-domain
 methods say about every such ``r``.  The modules:
 
-* :mod:`~delaysyn.verify.loop`: the closed loop for one constant delay, its kernels
+* :mod:`~delaysyn.verification.loop`: the closed loop for one constant delay, its kernels
   sampled on composite Gauss-Legendre panels split at ``-r1``;
-* :mod:`~delaysyn.verify.spectrum`: the rightmost characteristic roots (pseudospectral
+* :mod:`~delaysyn.verification.spectrum`: the rightmost characteristic roots (pseudospectral
   discretisation of the infinitesimal generator, Breda-Maset-Vermiglio, plus Newton);
-* :mod:`~delaysyn.verify.hinf`: the H-infinity norm ``sup_w sigma_max(G(j w))``;
-* :mod:`~delaysyn.verify.stability`: the constant-delay stability interval around ``[r1, r2]``;
-* :mod:`~delaysyn.verify.report`: :func:`verify`, the consistency check of a certified gamma.
+* :mod:`~delaysyn.verification.hinf`: the H-infinity norm ``sup_w sigma_max(G(j w))``;
+* :mod:`~delaysyn.verification.stability`: the constant-delay stability interval around ``[r1, r2]``;
+* :mod:`~delaysyn.verification.report`: :func:`verify`, the consistency check of a certified gamma.
 
 scipy is imported only inside the functions that need it.
 """
 
 from __future__ import annotations
 
-from delaysyn.verify.hinf import HinfResult, frequency_response, hinf_norm
-from delaysyn.verify.loop import ConstantDelayLoop
-from delaysyn.verify.report import (
+from delaysyn.verification.hinf import HinfResult, frequency_response, hinf_norm
+from delaysyn.verification.loop import ConstantDelayLoop
+from delaysyn.verification.report import (
     CONSISTENT,
     INCONSISTENT,
     NOT_CHECKED,
@@ -30,8 +30,8 @@ from delaysyn.verify.report import (
     read_result,
     verify,
 )
-from delaysyn.verify.spectrum import Spectrum, spectrum
-from delaysyn.verify.stability import StabilityInterval, stability_interval
+from delaysyn.verification.spectrum import Spectrum, spectrum
+from delaysyn.verification.stability import StabilityInterval, stability_interval
 
 __all__ = [
     "CONSISTENT",

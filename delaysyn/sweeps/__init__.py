@@ -3,29 +3,29 @@
 A sweep runs Theorem 1 (``analyse``) or Theorem 2 + Algorithm 1 (``synthesise``) on many
 ``(problem file, [r1, r2])`` pairs.  One idea per module, pure where possible:
 
-* :mod:`~delaysyn.sweep.grid` (pure): :func:`parse_values` (``"0.8:1.32:0.04"``,
+* :mod:`~delaysyn.sweeps.grid` (pure): :func:`parse_values` (``"0.8:1.32:0.04"``,
   ``"0.8,1,1.2"``), :func:`parse_intervals` (``"0.98,1.25;1,1.23"``), :func:`grid`
   (``r2 = r1 + width`` or a full ``r1 x r2`` grid with ``r2 >= r1``) and
   :func:`section_options` (the problem file's ``sweep:``).
-* :mod:`~delaysyn.sweep.tasks`: a :class:`Task` carries the YAML text, the interval and the
+* :mod:`~delaysyn.sweeps.tasks`: a :class:`Task` carries the YAML text, the interval and the
   options; its :attr:`Task.key` is the row's identity.
-* :mod:`~delaysyn.sweep.rows`: the typed row :class:`SweepRow`, its dict (JSON) form and its
+* :mod:`~delaysyn.sweeps.rows`: the typed row :class:`SweepRow`, its dict (JSON) form and its
   CSV line (the same columns in every mode: ``gamma_lower`` and the gain's cells ``K_i_j``).
-* :mod:`~delaysyn.sweep.worker`: :func:`run_task` computes one row and never raises, with the
+* :mod:`~delaysyn.sweeps.worker`: :func:`run_task` computes one row and never raises, with the
   parsed problems kept in the worker's own :class:`ProblemCache`.
-* :mod:`~delaysyn.sweep.executors`: :class:`InProcess`, :class:`LocalPool` (spawned processes,
+* :mod:`~delaysyn.sweeps.executors`: :class:`InProcess`, :class:`LocalPool` (spawned processes,
   BLAS pinned to one thread, a dead worker retried once) and :class:`DaskExecutor`.
-* :mod:`~delaysyn.sweep.output`: :class:`SweepOutput` appends and fsyncs one CSV line (and one
+* :mod:`~delaysyn.sweeps.output`: :class:`SweepOutput` appends and fsyncs one CSV line (and one
   journal line) per finished row under a lock, recovers from a kill at any point and writes the
   JSON report; no output or side file may be an input, and a side file another output wrote is
   never replaced without ``overwrite``.
-* :mod:`~delaysyn.sweep.checkpoint`: reading an earlier run for ``--resume``: the settings and
+* :mod:`~delaysyn.sweeps.checkpoint`: reading an earlier run for ``--resume``: the settings and
   the key beside every CSV row, damaged lines skipped and reported.
-* :mod:`~delaysyn.sweep.summary` (pure): :func:`summarise`.
-* :mod:`~delaysyn.sweep.session`: :class:`SweepSession` runs tasks through an executor, skips
+* :mod:`~delaysyn.sweeps.summary` (pure): :func:`summarise`.
+* :mod:`~delaysyn.sweeps.session`: :class:`SweepSession` runs tasks through an executor, skips
   finished rows and reports each new row to a progress callback; :func:`run_chained` passes the
   gain found at one r2 to the next.
-* :mod:`~delaysyn.sweep.search` (pure search, then its driver): :func:`search_largest`,
+* :mod:`~delaysyn.sweeps.search` (pure search, then its driver): :func:`search_largest`,
   bracketing then bisection (k-section with k workers) of a monotone predicate;
   :func:`run_search` uses it for the largest r2 or width.
 
@@ -34,8 +34,8 @@ See ``docs/sweep.md`` for the file formats and the command line.
 
 from __future__ import annotations
 
-from delaysyn.sweep.checkpoint import STAMP_COLUMNS, row_key, settings_text
-from delaysyn.sweep.executors import (
+from delaysyn.sweeps.checkpoint import STAMP_COLUMNS, row_key, settings_text
+from delaysyn.sweeps.executors import (
     BLAS_ENV,
     DaskExecutor,
     InProcess,
@@ -45,7 +45,7 @@ from delaysyn.sweep.executors import (
     default_workers,
     make_executor,
 )
-from delaysyn.sweep.grid import (
+from delaysyn.sweeps.grid import (
     DIGITS,
     MAX_INTERVALS,
     MODES,
@@ -59,8 +59,8 @@ from delaysyn.sweep.grid import (
     round_delay,
     section_options,
 )
-from delaysyn.sweep.output import SIDE_SUFFIXES, SweepOutput
-from delaysyn.sweep.rows import (
+from delaysyn.sweeps.output import SIDE_SUFFIXES, SweepOutput
+from delaysyn.sweeps.rows import (
     COLUMNS,
     SweepRow,
     base_record,
@@ -74,7 +74,7 @@ from delaysyn.sweep.rows import (
     parse_csv_text,
     record_from_csv,
 )
-from delaysyn.sweep.search import (
+from delaysyn.sweeps.search import (
     MAX_SEARCH_DELAY,
     MIN_SEARCH_STEP,
     SEARCH_BOUNDS,
@@ -84,10 +84,10 @@ from delaysyn.sweep.search import (
     run_search,
     search_largest,
 )
-from delaysyn.sweep.session import Progress, SweepSession, run_chained
-from delaysyn.sweep.summary import summarise
-from delaysyn.sweep.tasks import Key, Task, make_tasks
-from delaysyn.sweep.worker import ProblemCache, Runner, is_bad_input, run_task, safe_run, without_status
+from delaysyn.sweeps.session import Progress, SweepSession, run_chained
+from delaysyn.sweeps.summary import summarise
+from delaysyn.sweeps.tasks import Key, Task, make_tasks
+from delaysyn.sweeps.worker import ProblemCache, Runner, is_bad_input, run_task, safe_run, without_status
 
 __all__ = [
     "BLAS_ENV",

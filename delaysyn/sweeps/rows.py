@@ -17,7 +17,7 @@ from dataclasses import dataclass, fields
 from typing import Any
 
 from delaysyn.status import Status
-from delaysyn.sweep.tasks import Key, Task
+from delaysyn.sweeps.tasks import Key, Task
 
 #: CSV columns, in order, in every mode; the gain's cells ``K_i_j`` (:func:`gain_columns`) follow.
 COLUMNS = (

@@ -8,9 +8,9 @@ from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 from delaysyn.errors import DelaysynError
-from delaysyn.sweep.output import SweepOutput
-from delaysyn.sweep.summary import summarise
-from delaysyn.sweep.tasks import Key, Task
+from delaysyn.sweeps.output import SweepOutput
+from delaysyn.sweeps.summary import summarise
+from delaysyn.sweeps.tasks import Key, Task
 
 #: ``progress(event, record, done, total)``: see :class:`SweepSession`.
 Progress = Callable[[str, Mapping[str, Any] | None, int, int | None], None]

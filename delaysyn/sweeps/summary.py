@@ -6,7 +6,7 @@ from collections import Counter
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from delaysyn.sweep.grid import round_delay as _round
+from delaysyn.sweeps.grid import round_delay as _round
 
 
 def _where(rec: Mapping[str, Any]) -> dict[str, Any]:

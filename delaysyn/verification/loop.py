@@ -16,8 +16,8 @@ never sampled), on panels that start from the breakpoints of
 any uniform grid (a pulse) has panels of its own.  A delay below ``r1`` uses ``near`` only; one above ``r2``
 uses the ``far`` formula's continuation (it must be finite there).
 
-This module only samples; :mod:`delaysyn.verify.spectrum` and
-:mod:`delaysyn.verify.hinf` do the mathematics.
+This module only samples; :mod:`delaysyn.verification.spectrum` and
+:mod:`delaysyn.verification.hinf` do the mathematics.
 """
 
 from __future__ import annotations
@@ -128,7 +128,7 @@ class ConstantDelayLoop:
     """The closed loop for one constant delay ``r`` (see the module docstring).
 
     Rules are built on demand and cached by their panel scale, so that the
-    frequency sweep of :mod:`delaysyn.verify.hinf` evaluates the kernels once
+    frequency sweep of :mod:`delaysyn.verification.hinf` evaluates the kernels once
     per band of frequencies, not once per frequency.
 
     Attributes

@@ -1,7 +1,7 @@
 """Characteristic roots of the closed loop for a constant delay (Breda, Maset & Vermiglio).
 
 For a constant delay ``r`` the closed loop of (1) under ``u = K x`` (see
-:mod:`delaysyn.verify.loop`) is the retarded functional differential equation
+:mod:`delaysyn.verification.loop`) is the retarded functional differential equation
 ``x' = A0 x + int_{-r}^0 Ak(tau) x(t + tau) dtau``, with characteristic matrix
 
     Delta(s) = s I - A(s),     A(s) = A0 + int_{-r}^0 Ak(tau) e^{s tau} dtau,
@@ -24,7 +24,7 @@ Method
    (``A0 delta_{j0} + int Ak(tau) l_j(tau) dtau``) and whose block rows
    ``i >= 1`` are the Chebyshev differentiation matrix ``D[i, j] I_n``.  The
    integrals are done by composite Gauss-Legendre quadrature split at ``-r1``
-   (:class:`~delaysyn.verify.loop.ConstantDelayLoop`), so a kernel that jumps
+   (:class:`~delaysyn.verification.loop.ConstantDelayLoop`), so a kernel that jumps
    there costs no accuracy.  Its eigenvalues converge to the rightmost
    characteristic roots with spectral (faster than any power of ``1/N``) accuracy.
 2. **Newton refinement** of the rightmost eigenvalues on the exact equation
@@ -60,7 +60,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from delaysyn.blas import single_thread
-from delaysyn.verify.loop import ConstantDelayLoop, Rule
+from delaysyn.verification.loop import ConstantDelayLoop, Rule
 
 #: Default degree N of the Chebyshev collocation (N + 1 points).
 DEFAULT_DEGREE = 32

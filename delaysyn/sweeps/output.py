@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from delaysyn.errors import DelaysynError
-from delaysyn.sweep.checkpoint import (
+from delaysyn.sweeps.checkpoint import (
     STAMP_COLUMNS,
     check_row_settings,
     check_settings,
@@ -25,8 +25,8 @@ from delaysyn.sweep.checkpoint import (
     settings_text,
     stamped,
 )
-from delaysyn.sweep.rows import csv_line
-from delaysyn.sweep.tasks import Key
+from delaysyn.sweeps.rows import csv_line
+from delaysyn.sweeps.tasks import Key
 
 #: The suffixes added to the CSV's name for its side files.
 SIDE_SUFFIXES = (".journal", ".json", ".lock", ".tmp")
@@ -67,7 +67,7 @@ class SweepOutput:
     Every finished row is appended as one line to the journal (the full record) and then to the
     CSV, each flushed and fsynced, so a kill at any point leaves at most one incomplete last line
     (cut off on ``--resume``).  The CSV carries, beside every row, the settings and the row's key
-    (:mod:`~delaysyn.sweep.checkpoint`); a resumed sweep must have the same settings, and a line
+    (:mod:`~delaysyn.sweeps.checkpoint`); a resumed sweep must have the same settings, and a line
     that does not parse or whose key does not match is reported in :attr:`damaged` and computed
     again.  A lock (``NAME.lock``, ``flock``) makes a second sweep on the same output refuse.
     :meth:`finish` rewrites the CSV in task order (atomically) and writes ``NAME.json``.

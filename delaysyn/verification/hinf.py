@@ -6,7 +6,7 @@ For a constant delay ``r`` the transfer matrix from ``w`` to ``z`` of (1) under
     G(s) = C(s) (s I - A(s))^{-1} D1 + D2,
     A(s) = A0 + int_{-r}^0 Ak(tau) e^{s tau} dtau,   C(s) = C0 + int_{-r}^0 Ck(tau) e^{s tau} dtau
 
-(notation of :mod:`delaysyn.verify.loop`), and for a stable loop its L2 gain is
+(notation of :mod:`delaysyn.verification.loop`), and for a stable loop its L2 gain is
 ``||G||_inf = sup_w sigma_max(G(j w))``.  A constant delay is one admissible
 ``r(.)``, so the gamma certified by Theorem 1 (the L2 supply (73), (77)) on
 ``[r1, r2]`` can never be below ``||G||_inf`` at any constant ``r`` in
@@ -29,7 +29,7 @@ Method
 * The integrals use composite Gauss-Legendre panels whose number grows with
   ``w`` (``|w| h <= 6`` per 16-node panel), split at ``-r1``; frequencies are
   processed in bands that share one rule
-  (:meth:`~delaysyn.verify.loop.ConstantDelayLoop.rule`).
+  (:meth:`~delaysyn.verification.loop.ConstantDelayLoop.rule`).
 """
 
 from __future__ import annotations
@@ -42,8 +42,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from delaysyn.blas import single_thread
-from delaysyn.verify.loop import ConstantDelayLoop
-from delaysyn.verify.spectrum import Spectrum, spectrum
+from delaysyn.verification.loop import ConstantDelayLoop
+from delaysyn.verification.spectrum import Spectrum, spectrum
 
 #: Log-grid density (points per decade).
 GRID_PER_DECADE = 50

@@ -4,7 +4,7 @@ Every executor has ``run(tasks)``, yielding ``(index, record)`` as rows finish, 
 ``close()``.  :class:`InProcess` computes in this process, :class:`LocalPool` in spawned
 processes (BLAS pinned to one thread; a worker that dies is retried once, then recorded) and
 :class:`DaskExecutor` on an existing Dask distributed cluster.  Each worker owns its
-:class:`~delaysyn.sweep.worker.ProblemCache`.
+:class:`~delaysyn.sweeps.worker.ProblemCache`.
 """
 
 from __future__ import annotations
@@ -21,9 +21,9 @@ from typing import Any
 
 from delaysyn.errors import DelaysynError
 from delaysyn.status import Status
-from delaysyn.sweep.rows import error_record
-from delaysyn.sweep.tasks import Task
-from delaysyn.sweep.worker import ProblemCache, Runner, run_task, safe_run
+from delaysyn.sweeps.rows import error_record
+from delaysyn.sweeps.tasks import Task
+from delaysyn.sweeps.worker import ProblemCache, Runner, run_task, safe_run
 
 #: Environment variables that set the number of BLAS / OpenMP threads of a worker process.
 BLAS_ENV = (
