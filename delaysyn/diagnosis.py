@@ -9,12 +9,14 @@ admissible r(t)):
 * ``unstable_delay``: the closed loop is unstable for some constant delay in
   [r1, r2]; no certificate can exist for this gain, whatever the basis.
 * ``basis``: stable at every constant delay checked; the basis of f is too poor
-  for Theorem 1 (raise ``basis.degree``, ``--refine``).
+  for Theorem 1 (raise ``basis.degree``; :func:`delaysyn.refine.auto_refine` does it
+  by itself, and :func:`refined` then says which degree to try next).
 * ``solver``: the solver failed or ran out of time; the LMIs were not decided.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -125,4 +127,49 @@ def diagnose(
         f"{worst:.3g} at r = {worst_r:g}): the basis of f is too poor for Theorem 1"
     )
     degree = problem.basis.degree
-    return Diagnosis(BASIS, msg, f"delaysyn analyse {name} --degree {degree + 1} (or --refine)", checked)
+    return Diagnosis(BASIS, msg, f"delaysyn analyse {name} --degree {degree + 1}", checked)
+
+
+def refined(
+    diagnosis: Diagnosis,
+    degrees: list[int],
+    *,
+    file: str,
+    limit: int,
+    budget_spent: bool = False,
+) -> Diagnosis:
+    """A ``basis`` diagnosis after the degrees ``degrees`` were tried without a certificate.
+
+    Parameters
+    ----------
+    diagnosis
+        The diagnosis at the first degree (its kind is kept unless it is ``basis``).
+    degrees
+        The degrees tried, in order.
+    file
+        The problem file, for the suggested command.
+    limit
+        The largest degree the basis takes (``basis.degree`` is at most this).
+    budget_spent
+        The time budget stopped the refinement before the max degree.
+
+    Returns
+    -------
+    Diagnosis
+        The same kind, the message ending with the degrees tried, and ``next`` the command
+        with the next larger degree (or a larger ``--refine-budget`` when the time ran out).
+    """
+    if diagnosis.kind != BASIS or not degrees:
+        return diagnosis
+    lo, hi = degrees[0], degrees[-1]
+    tried = f"degree {lo}" if lo == hi else f"degrees {lo} to {hi}"
+    if budget_spent:
+        msg = f"{diagnosis.message}; {tried} tried before the time budget ran out"
+        nxt = f"delaysyn analyse {file} --degree {hi + 1} (or a larger --refine-budget)"
+    elif hi < limit:
+        msg = f"{diagnosis.message}; {tried} not enough: try degree {hi + 1} or more"
+        nxt = f"delaysyn analyse {file} --degree {hi + 1}"
+    else:
+        msg = f"{diagnosis.message}; {tried} not enough, and {limit} is the largest degree"
+        nxt = ""
+    return dataclasses.replace(diagnosis, message=msg, next=nxt)

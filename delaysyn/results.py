@@ -17,12 +17,15 @@ import tempfile
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from delaysyn.lmi.names import LMI_35
 from delaysyn.status import Status
+
+if TYPE_CHECKING:
+    from delaysyn.diagnosis import Diagnosis
 
 
 def jsonable(x: Any) -> Any:
@@ -125,6 +128,7 @@ class AnalysisResult:
     refinement_stop: str = ""
     farkas: dict[str, Any] | None = None  # the re-checked infeasibility certificate (certificate.Farkas)
     decomposition: dict[str, Any] | None = None  # panels, gram_error, reconstruction_error (Proposition 1)
+    diagnosis: Diagnosis | None = None  # why it is not certified and what to run next (delaysyn.diagnosis)
 
     @property
     def certified(self) -> bool:
@@ -153,6 +157,10 @@ class AnalysisResult:
         lines.append(f"  SDP: {self.sdp.get('n_vars')} unknowns; solver {self.solver.get('name')}")
         if self.farkas:
             lines.append(f"  Farkas certificate verified: {self.farkas.get('verified')}")
+        if self.diagnosis is not None:
+            lines.append(f"  diagnosis: {self.diagnosis.message}")
+            if self.diagnosis.next:
+                lines.append(f"  next: {self.diagnosis.next}")
         return "\n".join(lines)
 
     def to_dict(self) -> dict[str, Any]:
@@ -166,6 +174,8 @@ class AnalysisResult:
             extra["farkas"] = self.farkas
         if self.decomposition is not None:
             extra["decomposition"] = self.decomposition
+        if self.diagnosis is not None:
+            extra["diagnosis"] = self.diagnosis.to_dict()
         return jsonable(
             {
                 "problem": self.problem,

@@ -63,3 +63,138 @@ def test_a_solver_failure_is_not_blamed_on_the_system(status: str) -> None:
     d = diagnose(pb, status, 1.0, 1.0)
     assert d.kind == SOLVER
     assert d.abscissae == ()
+
+
+# --- the diagnosis in results and on the command line, the automatic refinement ---
+
+NEWCOMER_YAML = """\
+name: newcomer
+delay: {r1: 0.2, r2: 0.6}
+system:
+  A1: [[0, 1], [1, -0.5]]
+  B2: [[0], ["exp(tau)"]]
+  C1: [[1, 0]]
+  D1: [[0], [1]]
+"""
+
+
+def _cli(*args: str):
+    from click.testing import CliRunner
+
+    from delaysyn.cli import main
+
+    return CliRunner().invoke(main, list(args), env={"COLUMNS": "400"})
+
+
+def test_the_cli_certifies_gu_at_r_1_with_no_flag(tmp_path: Path) -> None:
+    out = tmp_path / "gu.json"
+    res = _cli("analyse", str(ROOT / "problems" / "gu_constant_kernel.yaml"), "--r1", "1", "--r2", "1",
+               "-o", str(out))  # fmt: skip
+    assert res.exit_code == 0, res.output
+    assert "certified" in res.output
+    assert "raised the basis degree" in res.output  # the line saying so
+    data = __import__("json").loads(out.read_text())
+    assert data["status"] == "certified"
+    assert data["basis"]["degree"] == 1
+    assert [s["degree"] for s in data["refinement"]["steps"]] == [0, 1]
+    assert "automatic" in data["refinement"]["stop"]
+
+
+def test_the_open_loop_unstable_plant_gets_the_unstable_delay_diagnosis(tmp_path: Path) -> None:
+    plant = tmp_path / "plant.yaml"
+    plant.write_text(NEWCOMER_YAML)
+    out = tmp_path / "plant.json"
+    res = _cli("analyse", str(plant), "-o", str(out))
+    assert res.exit_code == 1, res.output
+    assert "unstable at every constant delay in [0.2, 0.6]" in res.output
+    assert f"delaysyn synthesise {plant}" in res.output
+    data = __import__("json").loads(out.read_text())
+    assert data["diagnosis"]["kind"] == UNSTABLE_DELAY
+    assert data["diagnosis"]["next"] == f"delaysyn synthesise {plant}"
+    assert "refinement" not in data  # no basis can help: nothing was refined
+
+
+@pytest.mark.parametrize("flags", [["--refine", "off"], ["--degree", "0"]])
+def test_refine_off_and_an_explicit_degree_keep_the_basis(flags: list[str], tmp_path: Path) -> None:
+    out = tmp_path / "gu.json"
+    res = _cli("analyse", str(ROOT / "problems" / "gu_constant_kernel.yaml"), *flags, "-o", str(out))
+    assert res.exit_code == 1, res.output
+    data = __import__("json").loads(out.read_text())
+    assert data["status"] == "infeasible" and data["basis"]["degree"] == 0
+    assert "refinement" not in data
+    assert data["diagnosis"]["kind"] == BASIS
+    assert "--degree 1" in data["diagnosis"]["next"]
+    assert "--degree 1" in res.output
+
+
+def test_refine_alone_means_on() -> None:
+    res = _cli("analyse", str(ROOT / "problems" / "pietools_constant_kernel.yaml"), "--refine")
+    assert res.exit_code == 0, res.output
+    assert "improved by" in res.output  # refine(): on until gamma stops improving
+
+
+def test_the_library_analyse_keeps_the_papers_basis() -> None:
+    res = delaysyn.analyse(delaysyn.load_problem(ROOT / "problems" / "gu_constant_kernel.yaml"))
+    assert res.status == "infeasible" and res.refinement is None and res.diagnosis is None
+
+
+def test_auto_refine_stops_at_the_max_degree_and_names_a_larger_one() -> None:
+    from delaysyn.refine import auto_refine, with_degree
+
+    pb = with_degree(delaysyn.load_problem(ROOT / "problems" / "gkc_piecewise_r1_5.yaml"), 0)
+    res = auto_refine(pb, max_degree=2, file="gkc.yaml")
+    assert res.status == "infeasible"
+    assert [s["degree"] for s in res.refinement] == [0, 1, 2]
+    assert "max degree 2" in res.refinement_stop
+    assert res.diagnosis.kind == BASIS
+    assert "--degree 3" in res.diagnosis.next
+    assert "gkc.yaml" in res.diagnosis.next
+    assert res.to_dict()["diagnosis"]["kind"] == BASIS
+
+
+def test_auto_refine_respects_its_time_budget() -> None:
+    from delaysyn.refine import auto_refine, with_degree
+
+    pb = with_degree(delaysyn.load_problem(ROOT / "problems" / "gkc_piecewise_r1_5.yaml"), 0)
+    res = auto_refine(pb, budget=0.0, file="gkc.yaml")
+    assert [s["degree"] for s in res.refinement] == [0]
+    assert "budget" in res.refinement_stop
+    assert "--refine-budget" in res.diagnosis.next
+
+
+def test_auto_refine_certifies_the_shipped_gkc_family_from_the_papers_basis() -> None:
+    from delaysyn.refine import auto_refine, with_degree
+
+    pb = with_degree(delaysyn.load_problem(ROOT / "problems" / "gkc_piecewise_r1_5.yaml"), 0)
+    res = auto_refine(pb)
+    assert res.certified and res.diagnosis is None
+    assert res.refinement[-1]["status"] == "certified"
+
+
+def test_a_failed_theorem2_tries_the_alpha_grid_and_reports_every_alpha(tmp_path: Path) -> None:
+    from delaysyn.synthesis import ALPHA_GRID
+
+    plant = tmp_path / "plant.yaml"
+    plant.write_text(NEWCOMER_YAML)
+    out = tmp_path / "k.json"
+    # alpha_{3hat} = -1 is refused by Theorem 2: the grid is tried by itself
+    res = _cli("synthesise", str(plant), "--method", "algorithm1", "--alpha3", "-1", "--iterations", "0",
+               "-o", str(out))  # fmt: skip
+    assert res.exit_code == 0, res.output
+    data = __import__("json").loads(out.read_text())
+    tried = [e["alpha3"] for e in data["theorem2"]["tried"]]
+    assert tried[0] == -1 and set(tried[1:]) == set(ALPHA_GRID)
+    assert data["theorem2"]["grid"] == "tried because the given alpha failed"
+    for a in ALPHA_GRID:
+        assert f"alpha3 = {a:g}:" in res.output
+    assert "alpha3 = -1: unverified" in res.output
+
+
+def test_no_alpha_search_keeps_the_given_alpha(tmp_path: Path) -> None:
+    plant = tmp_path / "plant.yaml"
+    plant.write_text(NEWCOMER_YAML)
+    res = _cli("synthesise", str(plant), "--method", "algorithm1", "--alpha3", "-1", "--iterations", "0",
+               "--no-alpha-search")  # fmt: skip
+    assert res.exit_code == 1, res.output
+    assert "alpha3 = -1: unverified" in res.output
+    assert "--alpha-search" in res.output  # the hint

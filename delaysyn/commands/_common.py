@@ -108,3 +108,43 @@ def _fmt(x: Any, digits: int = 6) -> str:
     if isinstance(x, float):
         return f"{x:.{digits}g}"
     return str(x)
+
+
+def console(*, stderr: bool = False) -> Any:
+    """A rich console that prints text as written: no markup, so brackets in names and messages survive.
+
+    Colours are given as :func:`coloured` text, never as markup in a string.
+    """
+    from rich.console import Console
+
+    return Console(markup=False, stderr=stderr)
+
+
+def coloured(word: str, colour: str, rest: str = "") -> Any:
+    """``word`` in ``colour`` followed by ``rest`` (plain), as a rich Text (not markup)."""
+    from rich.text import Text
+
+    return Text.assemble((word, colour), rest)
+
+
+def hidden_alias(old: str, name: str, **kwargs: Any) -> Any:
+    """A hidden option ``old``, the former spelling of the parameter ``name``.
+
+    The decorated command receives ``name`` only: when ``old`` is given, its value replaces
+    that of ``name``.  ``kwargs`` (e.g. ``type``) are those of the new option, without a default.
+    """
+    import functools
+
+    dest = f"{name}__alias"
+
+    def decorate(f: Any) -> Any:
+        @functools.wraps(f)
+        def wrapper(*args: Any, **params: Any) -> Any:
+            value = params.pop(dest, None)
+            if value is not None:
+                params[name] = value
+            return f(*args, **params)
+
+        return click.option(old, dest, hidden=True, default=None, **kwargs)(wrapper)
+
+    return decorate

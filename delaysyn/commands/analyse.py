@@ -18,6 +18,8 @@ from delaysyn.commands._common import (
     _fmt,
     _load,
     _parse_gain,
+    coloured,
+    console,
     integer_range,
     solver_option,
 )
@@ -47,10 +49,29 @@ from delaysyn.lmi.names import LMI_35
 @click.option(
     "--time-limit", type=POSITIVE_NUMBER, help="Seconds for each SDP solve; then the status is 'timeout'."
 )
-@click.option("--degree", type=integer_range(0, 20), help="Add Legendre polynomials of degree 1..N to f.")
-@click.option("--refine", is_flag=True, help="Raise the degree until certified and gamma stops improving.")
 @click.option(
-    "--max-degree", type=integer_range(0, 20), default=4, show_default=True, help="Limit of --refine."
+    "--degree",
+    type=integer_range(0, 20),
+    help="Add Legendre polynomials of degree 1..N to f; given, the basis is kept as asked (0: the paper's).",
+)
+@click.option(
+    "--refine",
+    type=click.Choice(["auto", "on", "off"]),
+    is_flag=False,
+    flag_value="on",
+    default=None,
+    help="auto (default; off with --degree): when stable but not certified, raise the degree until "
+    "certified; on (also --refine alone): raise it until gamma stops improving; off: the basis as given.",
+)
+@click.option(
+    "--max-degree", type=integer_range(0, 20), default=8, show_default=True, help="Limit of --refine."
+)
+@click.option(
+    "--refine-budget",
+    type=NON_NEGATIVE_NUMBER,
+    default=60.0,
+    show_default=True,
+    help="Seconds for --refine's extra degrees.",
 )
 @click.option(
     "--verify", "run_verify", is_flag=True, help="Check the result with `delaysyn verify` (exit 1 if not ok)."
@@ -74,8 +95,9 @@ def analyse(
     max_gamma: float | None,
     time_limit: float | None,
     degree: int | None,
-    refine: bool,
+    refine: str | None,
     max_degree: int,
+    refine_budget: float,
     run_verify: bool,
     tv_bound: bool,
     no_conservatism: bool,
@@ -95,32 +117,15 @@ def analyse(
             t0 = time.perf_counter()
             pb = _load(path)
             t_load = time.perf_counter() - t0
-            from delaysyn.analysis import analyse as run
+            from delaysyn.refine import analyse_refined, with_degree
 
             if degree is not None:
-                from delaysyn.refine import with_degree
-
                 pb = with_degree(pb, degree)
-            if refine:
-                from delaysyn.refine import refine as run_refine
-
-                res = run_refine(
-                    pb,
-                    r1,
-                    r2,
-                    K,
-                    max_degree=max_degree,
-                    solver=solver,
-                    margin=margin,
-                    gamma=gamma,
-                    time_limit=time_limit,
-                    conservatism=not no_conservatism,
-                )
-            else:
-                res = run(
-                    pb, r1, r2, K, solver=solver, margin=margin, gamma=gamma, time_limit=time_limit,
-                    conservatism=not no_conservatism,
-                )
+            res = analyse_refined(
+                pb, r1, r2, K, policy=refine or ("off" if degree is not None else "auto"),
+                max_degree=max_degree, budget=refine_budget, file=path, solver=solver, margin=margin,
+                gamma=gamma, time_limit=time_limit, conservatism=not no_conservatism,
+            )  # fmt: skip
             res = res.with_load_time(t_load)
         except DelaysynError as err:
             _fail(err.with_context(file=path))
@@ -162,23 +167,26 @@ def analyse(
     sys.exit(code)
 
 
+_VERDICTS = {
+    "certified": ("certified", "green", ": stable and dissipative for every r(t) in the interval"),
+    "infeasible": ("infeasible", "red", ": Theorem 1 finds no certificate (proves nothing either way)"),
+    "unverified": ("unverified", "yellow", ": the solver's answer violates an LMI when re-checked"),
+    "solver_error": ("solver_error", "red", ": the solver failed"),
+    "timeout": ("timeout", "red", ": the solver ran out of time (--time-limit)"),
+}
+
+
 def _print_analysis(res: Any) -> None:
-    from rich.console import Console
+    """The result as a rich table (text printed as written), the refinement and the diagnosis."""
     from rich.table import Table
 
-    verdict = {
-        "certified": "[green]certified[/green]: stable and dissipative for every r(t) in the interval",
-        "infeasible": "[red]infeasible[/red]: Theorem 1 finds no certificate (proves nothing either way)",
-        "unverified": "[yellow]unverified[/yellow]: the solver's answer violates an LMI when re-checked",
-        "solver_error": "[red]solver_error[/red]: the solver failed",
-        "timeout": "[red]timeout[/red]: the solver ran out of time (--time-limit)",
-    }[res.status]
     t = Table(title=f"{res.problem}: Theorem 1", show_header=False)
-    t.add_row("status", verdict)
+    t.add_row("status", coloured(*_VERDICTS[res.status]))
     t.add_row("gamma", _fmt(res.gamma))
     t.add_row("delay", f"[{res.r1:g}, {res.r2:g}] ({res.case})")
     b = res.basis
-    t.add_row("basis", f"d1={b['d1']} delta1={b['delta1']} d2={b['d2']} delta2={b['delta2']}")
+    degree = f" degree={b['degree']}" if "degree" in b else ""
+    t.add_row("basis", f"d1={b['d1']} delta1={b['delta1']} d2={b['d2']} delta2={b['delta2']}{degree}")
     t.add_row("SDP", f"{res.sdp['n_vars']} variables, LMI (35) of size {res.sdp['lmi_sizes'].get(LMI_35)}")
     if res.conservatism:
         c = res.conservatism
@@ -197,19 +205,38 @@ def _print_analysis(res: Any) -> None:
         t.add_row("tried", f"{said}; used {res.solver['name']}")
     if res.solver.get("hint"):
         t.add_row("hint", res.solver["hint"])
+    diag = getattr(res, "diagnosis", None)
+    if diag is not None:
+        t.add_row("diagnosis", coloured(diag.kind.replace("_", " "), "yellow", f": {diag.message}"))
+        if diag.next:
+            t.add_row("next", diag.next)
     t.add_row("time", ", ".join(f"{k} {v:.2f}s" for k, v in res.timing.items()))
-    Console().print(t)
+    con = console()
+    con.print(t)
     if res.refinement:
-        r = Table(title=f"refinement ({res.refinement_stop})")
-        for col in ("degree", "status", "gamma", "scalar unknowns", "LMI (35)", "time"):
-            r.add_column(col)
-        for st in res.refinement:
-            r.add_row(
-                str(st["degree"]),
-                st["status"],
-                _fmt(st["gamma"]),
-                str(st["n_vars"]),
-                str(st["lmi_size"]),
-                f"{st['time_s']:.2f}s",
-            )
-        Console().print(r)
+        _print_refinement(con, res)
+
+
+def _print_refinement(con: Any, res: Any) -> None:
+    """The refinement table, and one line saying that the degree was raised."""
+    from rich.table import Table
+
+    r = Table(title=f"refinement ({res.refinement_stop})")
+    for col in ("degree", "status", "gamma", "scalar unknowns", "LMI (35)", "time"):
+        r.add_column(col)
+    for st in res.refinement:
+        r.add_row(
+            str(st["degree"]),
+            str(st["status"]),
+            _fmt(st["gamma"]),
+            str(st["n_vars"]),
+            str(st["lmi_size"]),
+            f"{st['time_s']:.2f}s",
+        )
+    con.print(r)
+    first, last = res.refinement[0]["degree"], res.refinement[-1]["degree"]
+    if last > first:
+        con.print(
+            f"raised the basis degree from {first} to {last} by itself ({res.refinement_stop}); "
+            "--refine off keeps the basis as given"
+        )
