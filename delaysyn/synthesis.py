@@ -31,6 +31,7 @@ from delaysyn.synthesis_stages import (
     Context,
     SynthesisResult,
     final_result,
+    grid_mode,
     infeasible_result,
     make_context,
     solve_theorem2,
@@ -56,7 +57,7 @@ def synthesise(
     method: str | None = None,
     alpha: dict[int, float] | None = None,
     alpha3: float | None = None,
-    alpha_search: bool = False,
+    alpha_search: bool | None = None,
     iterations: int | None = None,
     starts: int | None = None,
     time_limit: float | None = None,
@@ -90,9 +91,13 @@ def synthesise(
     alpha3
         alpha_{3hat} (the x(t) block), overriding ``alpha`` at that index.
     alpha_search
-        Algorithm 1: when Theorem 2 is infeasible at the given alpha, try alpha_{3hat} in
-        :data:`ALPHA_GRID` and keep the one with the smallest Theorem 1 gamma.  Direct
-        method: Theorem 2 at every alpha_{3hat} of the grid, each gain a start.
+        The alpha_{3hat} grid :data:`ALPHA_GRID` of Theorem 2.  None (the default): Algorithm 1
+        tries the grid when the given alpha gives no certified start, and keeps the alpha with
+        the smallest Theorem 1 gamma; the direct method tries it when no start at all is
+        certified.  True: the same for Algorithm 1; the direct method solves Theorem 2 at
+        every alpha_{3hat} of the grid, each gain a start.  False: the given alpha only.
+        ``theorem2["tried"]`` has every alpha solved and its outcome, ``theorem2["grid"]``
+        whether the grid was tried and why.
     iterations, starts, time_limit, rho1, rho2, epsilon, gamma_tol, w_gamma
         The constants of the synthesis (:class:`delaysyn.options.SynthesisOptions`, which has
         the defaults); None: ``problem.synthesis``, then the default.
@@ -137,11 +142,11 @@ def _start_point(ctx: Context, good: list[dict[str, Any]]) -> tuple[AnalysisResu
 
 
 def _run_algorithm1(
-    ctx: Context, options: SynthesisOptions, alpha3: float | None, alpha_search: bool,
+    ctx: Context, options: SynthesisOptions, alpha3: float | None, alpha_search: bool | None,
     callback: Callable[[dict[str, Any]], None] | None,
 ) -> SynthesisResult:  # fmt: skip
     """Theorem 2 (the start, else the problem's K), Algorithm 1 (71), the final verified analysis."""
-    theorem2, good = theorem2_stage(ctx, options, alpha3, "if_infeasible" if alpha_search else "never")
+    theorem2, good = theorem2_stage(ctx, options, alpha3, grid_mode(alpha_search, "algorithm1"))
     settings = ctx.settings(options, alpha_search)
     start_an, source = _start_point(ctx, good)
     if start_an is None:

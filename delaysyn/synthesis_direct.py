@@ -3,7 +3,8 @@
 The starts (each certified by Theorem 1 at its gain before it counts):
 
 * Theorem 2 (47)-(49) at the given alpha, and with ``alpha_search`` at every alpha_{3hat}
-  of :data:`delaysyn.synthesis_stages.ALPHA_GRID` (the gain ``K = V X^-1``);
+  of :data:`delaysyn.synthesis_stages.ALPHA_GRID` (the gain ``K = V X^-1``); with
+  ``alpha_search`` None, the grid is tried when no other start is certified;
 * the problem's ``controller.K`` (when the file gives one) and any ``start_gains`` (a sweep's
   gain of the neighbouring interval);
 * :func:`delaysyn.hinf_start.hinf_gain`: the gain with the smallest worst constant-delay
@@ -27,6 +28,7 @@ from delaysyn.synthesis_stages import (
     Context,
     SynthesisResult,
     final_result,
+    grid_mode,
     infeasible_result,
     theorem2_stage,
 )
@@ -77,7 +79,7 @@ def _distinct(points: list[tuple[str, Point]], count: int) -> list[tuple[str, Po
 
 
 def run_direct(
-    ctx: Context, options: SynthesisOptions, alpha3: float | None, alpha_search: bool,
+    ctx: Context, options: SynthesisOptions, alpha3: float | None, alpha_search: bool | None,
     start_gains: list[np.ndarray], callback: Callable[[dict[str, Any]], None] | None,
 ) -> SynthesisResult:  # fmt: skip
     """The direct method (module docstring) with the options' iterations, starts and time_limit."""
@@ -89,13 +91,17 @@ def run_direct(
     deadline = None if limit is None else ctx.t0 + limit
     f = Objective(ctx.problem, ctx.dec, ctx.cl, ctx.J_of, ctx.solver, ctx.margin,
                   deadline=deadline, ipm_options=ctx.ipm_options)  # fmt: skip
-    theorem2, good = theorem2_stage(ctx, options, alpha3, "always" if alpha_search else "never", report)
+    theorem2, good = theorem2_stage(ctx, options, alpha3, grid_mode(alpha_search, "direct"), report)
     settings = ctx.settings(options, alpha_search)
     t = time.perf_counter()
     points = collect_starts(ctx, f, good, start_gains, report)
+    chosen = _distinct(points, max(1, options.starts))
+    if not chosen and alpha_search is None:  # no certified start: the alpha grid before giving up
+        theorem2, good = theorem2_stage(ctx, options, alpha3, "if_infeasible", report, theorem2["tried"])
+        points = collect_starts(ctx, f, good, start_gains, report) if good else points
+        chosen = _distinct(points, max(1, options.starts))
     ctx.timing["starts"] = time.perf_counter() - t
     starts = [_start_row(s, p) for s, p in points]
-    chosen = _distinct(points, max(1, options.starts))
     if not chosen:
         return infeasible_result(ctx, theorem2, settings, method="direct", starts=starts)
     t = time.perf_counter()

@@ -222,7 +222,7 @@ class Context:
             decomposition=self.dec, conservatism=conservatism, ipm_options=self.ipm_options,
         )  # fmt: skip
 
-    def settings(self, options: SynthesisOptions, alpha_search: bool) -> dict[str, Any]:
+    def settings(self, options: SynthesisOptions, alpha_search: bool | None) -> dict[str, Any]:
         """The ``settings`` section of the result."""
         chain = {"solver": self.solver, "margin": self.margin, "alpha_search": alpha_search}
         return {**options.settings(), **chain}
@@ -256,53 +256,88 @@ def make_context(
     )  # fmt: skip
 
 
+#: What ``theorem2["grid"]`` says about the alpha_{3hat} grid.
+GRID_NOT_TRIED = "not tried"
+GRID_NOT_NEEDED = "not needed: the given alpha gave a certified start"
+GRID_AFTER_FAILURE = "tried because the given alpha failed"
+GRID_ALWAYS = "tried at every alpha (alpha_search)"
+
+
+def _theorem2_at(ctx: Context, a: np.ndarray, alpha3: float) -> tuple[dict[str, Any], dict[str, Any] | None]:
+    """Theorem 2 at ``a``, and Theorem 1 at its gain: (the ``tried`` entry, the start or None)."""
+    res = solve_theorem2(ctx.cl, ctx.supply, a, ctx.solvers)
+    entry = {
+        "alpha3": alpha3, "status": res["status"], "gamma_theorem2": res["gamma_theorem2"],
+        "K": res["K"], "gamma": None, "solve_time": res["solve_time"],
+    }  # fmt: skip
+    if res["status"] != "certified":
+        return entry, None
+    an = ctx.analyse(res["K"])
+    entry.update(gamma=an.gamma, analysis_status=an.status)
+    return entry, ({"alpha": a, "alpha3": alpha3, "res": res, "analysis": an} if an.certified else None)
+
+
 def theorem2_stage(
     ctx: Context,
     options: SynthesisOptions,
     alpha3: float | None,
     grid: str,
     report: Callable[[dict[str, Any]], None] | None = None,
+    tried: list[dict[str, Any]] | None = None,
 ) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     """Theorem 2 at the given alpha, then (``grid``) at the other alpha_{3hat} of :data:`ALPHA_GRID`.
 
-    ``grid`` is ``"never"``, ``"if_infeasible"`` (Algorithm 1's ``--alpha-search``) or ``"always"``.
-    Returns (the ``theorem2`` JSON section, the certified starts as {alpha, res, analysis}, best first).
+    ``grid`` is ``"never"``, ``"if_infeasible"`` (the grid when the given alpha gives no
+    certified start) or ``"always"``.  ``tried``: the entries of an earlier call at the same
+    alpha (none of them certified); their alpha_{3hat} are not solved again.
+    Returns (the ``theorem2`` JSON section, the certified starts as {alpha, res, analysis}, best first);
+    the section's ``tried`` has every alpha_{3hat} solved and its outcome, ``grid`` what was done.
     """
     t = time.perf_counter()
     lay = ctx.cl.layout
     a_given = th2.alpha_vector(lay, options.alpha, alpha3)
     i3 = th2.hat3(lay)
     candidates = [float(a_given[i3 - 1])]
+    grid_values = [g for g in ALPHA_GRID if not np.isclose(g, candidates[0])]
     if grid == "always":
-        candidates += [g for g in ALPHA_GRID if not np.isclose(g, candidates[0])]
-    tried: list[dict[str, Any]] = []
+        candidates += grid_values
+    tried = list(tried or [])
     good: list[dict[str, Any]] = []
     k = 0
     while k < len(candidates):
         a = a_given.copy()
         a[i3 - 1] = candidates[k]
-        res = solve_theorem2(ctx.cl, ctx.supply, a, ctx.solvers)
-        entry = {
-            "alpha3": candidates[k], "status": res["status"], "gamma_theorem2": res["gamma_theorem2"],
-            "K": res["K"], "gamma": None, "solve_time": res["solve_time"],
-        }  # fmt: skip
-        if res["status"] == "certified":
-            an = ctx.analyse(res["K"])
-            entry.update(gamma=an.gamma, analysis_status=an.status)
-            if an.certified:
-                good.append({"alpha": a, "alpha3": candidates[k], "res": res, "analysis": an})
-        tried.append(entry)
-        if report:
-            report({"phase": "theorem2", **entry})
+        if not any(np.isclose(e["alpha3"], candidates[k]) for e in tried):
+            entry, start = _theorem2_at(ctx, a, candidates[k])
+            good += [start] if start is not None else []
+            tried.append(entry)
+            if report:
+                report({"phase": "theorem2", **entry})
         if k == 0 and not good and grid == "if_infeasible":
-            candidates += [g for g in ALPHA_GRID if not np.isclose(g, candidates[0])]
+            candidates += grid_values
         k += 1
-    ctx.timing["theorem2"] = time.perf_counter() - t
+    ctx.timing["theorem2"] = ctx.timing.get("theorem2", 0.0) + time.perf_counter() - t
     good.sort(key=lambda c: np.inf if c["analysis"].gamma is None else c["analysis"].gamma)
+    return _theorem2_section(a_given, i3, tried, good, _grid_note(grid, len(candidates) > 1)), good
+
+
+def _grid_note(grid: str, searched: bool) -> str:
+    """``theorem2["grid"]``: whether the alpha_{3hat} grid was tried, and why."""
+    if grid == "always":
+        return GRID_ALWAYS
+    if searched:
+        return GRID_AFTER_FAILURE
+    return GRID_NOT_NEEDED if grid == "if_infeasible" else GRID_NOT_TRIED
+
+
+def _theorem2_section(
+    a_given: np.ndarray, i3: int, tried: list[dict[str, Any]], good: list[dict[str, Any]], note: str
+) -> dict[str, Any]:
+    """The ``theorem2`` JSON section: the best certified start's alpha, else the given alpha's outcome."""
     theorem2: dict[str, Any] = {
         "alpha": {i + 1: float(x) for i, x in enumerate(a_given)}, "hat3": i3,
         "status": tried[0]["status"], "K": tried[0]["K"], "gamma_theorem2": tried[0]["gamma_theorem2"],
-        "gamma": tried[0]["gamma"], "tried": tried,
+        "gamma": tried[0]["gamma"], "tried": tried, "grid": note,
     }  # fmt: skip
     if good:
         best = good[0]
@@ -310,7 +345,22 @@ def theorem2_stage(
             alpha={i + 1: float(x) for i, x in enumerate(best["alpha"])}, status=best["res"]["status"],
             K=best["res"]["K"], gamma_theorem2=best["res"]["gamma_theorem2"], gamma=best["analysis"].gamma,
         )  # fmt: skip
-    return theorem2, good
+    return theorem2
+
+
+def grid_mode(alpha_search: bool | None, method: str) -> str:
+    """The ``grid`` of :func:`theorem2_stage` for ``alpha_search`` (None: automatic) and ``method``.
+
+    Algorithm 1 starts from Theorem 2: unless ``alpha_search`` is False, the grid is tried
+    when the given alpha fails.  The direct method has other starts: ``True`` tries every
+    alpha of the grid, None the grid only when no start at all is certified (see
+    :func:`delaysyn.synthesis_direct.run_direct`), False never.
+    """
+    if alpha_search is False:
+        return "never"
+    if method == "algorithm1":
+        return "if_infeasible"
+    return "always" if alpha_search else "never"
 
 
 def infeasible_result(
@@ -321,8 +371,14 @@ def infeasible_result(
     return SynthesisResult(
         problem=ctx.problem.name, status=Status.INFEASIBLE, K=None, gamma=None, r1=ctx.r1, r2=ctx.r2,
         case=ctx.cl.layout.case, theorem2=theorem2, iterations=[], timing=ctx.timing, final=None,
-        settings=settings, stop="Theorem 2 infeasible and the problem's K is not certified", **extra,
+        settings=settings, stop=_no_start(theorem2), **extra,
     )  # fmt: skip
+
+
+def _no_start(theorem2: dict[str, Any]) -> str:
+    """Why there is no start gain: every alpha_{3hat} tried and its outcome."""
+    said = ", ".join(f"{e['alpha3']:g} {e['status']}" for e in theorem2.get("tried", []))
+    return f"Theorem 2 gave no certified start (alpha3 {said}) and the problem's K is not certified"
 
 
 def final_result(ctx: Context, K: np.ndarray, **fields: Any) -> SynthesisResult:

@@ -108,5 +108,6 @@ def test_synthesise_prints_a_bracketed_name(plant: Path) -> None:
 
 
 def test_bound_and_decompose_print_a_bracketed_name(stable: Path) -> None:
-    assert f"{NAME}: worst-case L2 gain" in _run("bound", str(stable), "--budget", "1", "--iterations", "1", "--horizon", "1")
+    out = _run("bound", str(stable), "--budget", "1", "--iterations", "1", "--horizon", "1")
+    assert f"{NAME}: worst-case L2 gain" in out
     assert f"{NAME}: delay [0.5, 1]" in _run("decompose", str(stable))

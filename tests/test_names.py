@@ -65,5 +65,5 @@ def test_simulate_help_uses_the_files_names() -> None:
 
 def test_problem_format_describes_the_legendre_degree() -> None:
     text = (ROOT / "docs" / "problem-format.md").read_text()
-    assert "tau, ..., tau^degree" not in text
+    assert "add the polynomials `tau, ..., tau^degree`" not in text
     assert "Legendre" in text

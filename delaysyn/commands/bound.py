@@ -100,9 +100,10 @@ def _plot(res: Any, path: str) -> None:
 
 
 def print_bound(res: Any, gamma: float | None = None) -> None:
-    """The bound as a rich table."""
-    from rich.console import Console
+    """The bound as a rich table (text printed as written)."""
     from rich.table import Table
+
+    from delaysyn.commands._common import console
 
     t = Table(
         title=f"{res.problem}: worst-case L2 gain over r(t) in [{res.r1:g}, {res.r2:g}]", show_header=False
@@ -127,7 +128,7 @@ def print_bound(res: Any, gamma: float | None = None) -> None:
     s = res.settings
     t.add_row("settings", f"h {s['h']:g}, horizon {s['horizon']:g}, budget {s['budget']}")
     t.add_row("time", ", ".join(f"{k} {v:.2f}s" for k, v in res.timing.items()))
-    Console().print(t)
+    console().print(t)
 
 
 def tv_lower(pb: Any, res: Any, path: str) -> dict[str, Any]:

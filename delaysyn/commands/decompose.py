@@ -24,12 +24,16 @@ def decompose(problem: str, output: str | None, r1: float | None, r2: float | No
     except DelaysynError as err:
         _fail(err.with_context(file=problem))
     data = decomposition_dict(dec)
-    from rich.console import Console
     from rich.table import Table
+    from rich.text import Text
 
-    con = Console()
+    from delaysyn.commands._common import console
+
+    con = console()
     con.print(
-        f"[bold]{pb.name}[/bold]: delay [{dec.r1:g}, {dec.r2:g}], n={dec.n} p={dec.p} q={dec.q} m={dec.m}"
+        Text.assemble(
+            (pb.name, "bold"), f": delay [{dec.r1:g}, {dec.r2:g}], n={dec.n} p={dec.p} q={dec.q} m={dec.m}"
+        )
     )
     for seg in data["segments"]:
         t = Table(

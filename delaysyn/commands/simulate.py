@@ -21,6 +21,7 @@ from delaysyn.commands._common import (
     _fmt,
     _load,
     _parse_gain,
+    console,
 )
 from delaysyn.errors import DelaysynError
 
@@ -73,7 +74,10 @@ def simulate(
     summary: str | None,
     plot: str | None,
 ) -> None:
-    """Simulate x' = A0 x + int_{-r(t)}^0 Ak x(t+tau) dtau + D1 w with u = K x (fixed step)."""
+    """Simulate (1) with u = K x: x' = A1 x + int_{-r(t)}^0 A2(tau) x(t+tau) dtau + B1 u + ... + D1 w.
+
+    The matrices are the file's (A1, A2, B1, B2, D1, ...); fixed step, delay r(t) given by --delay.
+    """
     from delaysyn.results import write_csv, write_json
     from delaysyn.simulate import l2_gain_estimate
     from delaysyn.simulate import simulate as run
@@ -117,7 +121,6 @@ def simulate(
 
 
 def _print(info: dict[str, Any]) -> None:
-    from rich.console import Console
     from rich.table import Table
 
     t = Table(title=f"{info['problem']}: simulation", show_header=False)
@@ -135,4 +138,4 @@ def _print(info: dict[str, Any]) -> None:
     )
     tm = info["timing"]
     t.add_row("time", f"{tm['integrate']:.2f}s ({tm['steps_per_second']:.3g} steps/s)")
-    Console().print(t)
+    console().print(t)

@@ -19,6 +19,7 @@ from delaysyn.commands._common import (
     _fail,
     _fmt,
     _load,
+    console,
     solver_option,
 )
 from delaysyn.commands.verify import verify_json, verify_ok, verify_result
@@ -51,9 +52,11 @@ from delaysyn.options import DEFAULTS, SynthesisOptions
 @click.option("--time-limit", type=POSITIVE_NUMBER, help="Direct: seconds for the synthesis.")
 @click.option("--alpha3", type=FINITE_NUMBER, help="alpha_{3hat} of Theorem 2 (Remark 7; default 0.5).")
 @click.option(
-    "--alpha-search",
-    is_flag=True,
-    help="Theorem 2 on a grid of alpha_{3hat} (algorithm1: only if the given alpha is infeasible).",
+    "--alpha-search/--no-alpha-search",
+    default=None,
+    help="Theorem 2 on the grid of alpha_{3hat}.  Default: tried when the given alpha gives no "
+    "certified start (direct: when no start at all is certified); --alpha-search: direct tries "
+    "every alpha; --no-alpha-search: the given alpha only.",
 )
 @click.option("--rho1", type=NON_NEGATIVE_NUMBER, help="Weight of ||H - H~||_F^2 in Algorithm 1.")
 @click.option("--rho2", type=NON_NEGATIVE_NUMBER, help="Weight of ||K - K~||_F^2 in Algorithm 1.")
@@ -63,6 +66,7 @@ from delaysyn.options import DEFAULTS, SynthesisOptions
 @click.option(
     "--verify", "run_verify", is_flag=True, help="Check the result with `delaysyn verify` (exit 1 if not ok)."
 )
+@click.option("--no-conservatism", is_flag=True, help="Skip the final gain's constant-delay lower bound.")
 def synthesise(
     problem: str,
     output: str | None,
@@ -74,21 +78,20 @@ def synthesise(
     starts: int | None,
     time_limit: float | None,
     alpha3: float | None,
-    alpha_search: bool,
+    alpha_search: bool | None,
     rho1: float | None,
     rho2: float | None,
     epsilon: float | None,
     solver: str | None,
     margin: float | None,
     run_verify: bool,
+    no_conservatism: bool,
 ) -> None:
     """A state-feedback gain K and its certified gamma (the direct method, or Theorem 2 and Algorithm 1)."""
-    from rich.console import Console
-
     from delaysyn.results import write_csv, write_json
     from delaysyn.synthesis import synthesise as run
 
-    con = Console(stderr=True)
+    con = console(stderr=True)
     try:
         t0 = time.perf_counter()
         pb = _load(problem)
@@ -111,6 +114,7 @@ def synthesise(
                 solver=solver,
                 margin=margin,
                 callback=progress,
+                conservatism=not no_conservatism,
             )
         res = res.with_load_time(t_load)
     except DelaysynError as err:
@@ -165,8 +169,28 @@ class _progress:
             click.echo(f"{what}: gamma {_fmt(g)} (best {_fmt(self.best)})", err=True)
 
 
+def _theorem2_lines(th2: dict[str, Any]) -> list[tuple[str, str]]:
+    """The rows for Theorem 2: every alpha_{3hat} tried and its outcome, the one used, a hint."""
+    rows = []
+    hat3 = th2.get("hat3")
+    alpha = th2.get("alpha") or {}
+    others = {k: v for k, v in alpha.items() if v and str(k) != str(hat3)}
+    for e in th2.get("tried") or []:
+        said = str(e["status"])
+        if e.get("gamma_theorem2") is not None:
+            said += f", its bound {_fmt(e['gamma_theorem2'])}"
+        if e.get("analysis_status") is not None:
+            said += f"; Theorem 1 at its K {e['analysis_status']} gamma {_fmt(e.get('gamma'))}"
+        rows.append(("Theorem 2", f"alpha3 = {e['alpha3']:g}: {said}"))
+    used = alpha.get(hat3, alpha.get(str(hat3)))
+    fixed = f"; other alphas {others}" if others else "; other alphas 0"
+    rows.append(("alpha grid", f"{th2.get('grid', '-')}; used alpha3 = {_fmt(used)}{fixed}"))
+    if th2.get("grid") == "not tried" and all(e["status"] != "certified" for e in th2.get("tried") or []):
+        rows.append(("hint", "Theorem 2 failed at the given alpha: try the alpha grid (--alpha-search)"))
+    return rows
+
+
 def _print(res: Any) -> None:
-    from rich.console import Console
     from rich.table import Table
 
     t = Table(title=f"{res.problem}: synthesis", show_header=False)
@@ -180,9 +204,8 @@ def _print(res: Any) -> None:
             f"{_fmt(cons.get('gamma_lower'))} at r = {_fmt(cons.get('at_r'))}, "
             f"ratio {_fmt(cons.get('ratio'), 5)}",
         )
-    th2 = res.theorem2
-    alpha = {k: v for k, v in (th2.get("alpha") or {}).items() if v}
-    t.add_row("Theorem 2", f"alpha {alpha} (others 0)  gamma at its K {_fmt(th2.get('gamma'))}")
+    for name, text in _theorem2_lines(res.theorem2):
+        t.add_row(name, text)
     if res.method == "direct":
         t.add_row("starts", ", ".join(f"{s['source']} {_fmt(s.get('gamma'))}" for s in res.starts) or "-")
         seq = " > ".join(_fmt(g, 7) for g in res.gammas)
@@ -192,4 +215,4 @@ def _print(res: Any) -> None:
         t.add_row("Algorithm 1", f"{len(res.iterations)} iterations, stop: {res.stop}")
     t.add_row("delay", f"[{res.r1:g}, {res.r2:g}] ({res.case})")
     t.add_row("time", ", ".join(f"{k} {v:.2f}s" for k, v in res.timing.items() if isinstance(v, float)))
-    Console().print(t)
+    console().print(t)

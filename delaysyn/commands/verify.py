@@ -21,6 +21,9 @@ from delaysyn.commands._common import (
     _fmt,
     _load,
     _parse_gain,
+    coloured,
+    console,
+    hidden_alias,
     integer_range,
 )
 from delaysyn.errors import DelaysynError
@@ -46,12 +49,13 @@ from delaysyn.errors import DelaysynError
     help="Constant delays in [r1, r2].",
 )
 @click.option(
-    "--degree",
+    "--collocation-degree",
     type=integer_range(2, 1000),
     default=32,
     show_default=True,
-    help="Chebyshev collocation degree.",
+    help="Chebyshev collocation degree of the spectra.",
 )
+@hidden_alias("--degree", "collocation_degree", type=integer_range(2, 1000))
 @click.option("--interval/--no-interval", default=True, help="Search the stability interval around [r1, r2].")
 @click.option("-o", "--output", type=click.Path(dir_okay=False), help="Write the report as JSON.")
 @click.option("--plot", type=click.Path(dir_okay=False), help="Spectral abscissa and H-inf over r (PNG).")
@@ -63,7 +67,7 @@ def verify(
     r1: float | None,
     r2: float | None,
     points: int,
-    degree: int,
+    collocation_degree: int,
     interval: bool,
     output: str | None,
     plot: str | None,
@@ -91,7 +95,10 @@ def verify(
             src = f"{source} (status {got['status']})"
         elif gamma is not None:
             src = "--gamma"
-        report = run(pb, r1, r2, K, gamma=gamma, points=points, degree=degree, interval=interval, source=src)
+        report = run(
+            pb, r1, r2, K, gamma=gamma, points=points, degree=collocation_degree, interval=interval,
+            source=src,
+        )  # fmt: skip
         if plot:
             from delaysyn.plots import plot_verify
 
@@ -126,10 +133,10 @@ def verify_result(pb: Any, res: Any, path: str, *, points: int = 21) -> Any:
 
 
 def print_report(rep: Any) -> None:
-    from rich.console import Console
+    """The report as rich tables (text printed as written)."""
     from rich.table import Table
 
-    con = Console()
+    con = console()
     t = Table(title=f"{rep.problem}: constant delays r in [{rep.r1:g}, {rep.r2:g}] (u = K x)")
     for col in ("r", "spectral abscissa", "stable", "H-inf", "peak w"):
         t.add_column(col, justify="right")
@@ -140,7 +147,7 @@ def print_report(rep: Any) -> None:
             if not h.stable
             else ("inf (||D2||)" if h.peak_frequency == float("inf") else _fmt(h.peak_frequency, 5))
         )
-        stable = "[green]yes[/green]" if p.spectrum.stable else "[red]no[/red]"
+        stable = coloured("yes", "green") if p.spectrum.stable else coloured("no", "red")
         t.add_row(
             f"{p.r:.6g}", f"{p.spectrum.abscissa:.6g}", stable, _fmt(h.value if h.stable else None), peak
         )
@@ -152,11 +159,11 @@ def print_report(rep: Any) -> None:
     if iv is not None:
         lo = _fmt(iv.lower, 7) if iv.lower is not None else "?"
         hi = _fmt(iv.upper, 7) if iv.upper is not None else "none found"
-        s.add_row("stability interval", f"[{lo}, {hi}]  ({iv.lower_note}; {iv.upper_note})")
+        s.add_row("stability interval", f"[{lo}, {hi}]  ({iv.notes})")
     chk = rep.check
     colour = {"consistent": "green", "inconsistent": "red"}.get(chk["verdict"], "white")
     ratio = "" if chk["ratio"] is None else f", ratio gamma / max H-inf = {chk['ratio']:.6g}"
-    s.add_row("gamma check", f"[{colour}]{chk['verdict']}[/{colour}]: {chk['reason']}{ratio}")
+    s.add_row("gamma check", coloured(str(chk["verdict"]), colour, f": {chk['reason']}{ratio}"))
     if rep.source:
         s.add_row("gamma from", rep.source)
     s.add_row("time", ", ".join(f"{k} {v:.2f}s" for k, v in rep.timing.items()))

@@ -60,6 +60,11 @@ class StabilityInterval:
     upper_note: str
     evaluations: int
 
+    @property
+    def notes(self) -> str:
+        """The two notes in words, once each (``"; "`` between them when they differ)."""
+        return "; ".join(dict.fromkeys(n for n in (self.lower_note, self.upper_note) if n))
+
     def to_dict(self) -> dict[str, object]:
         return {
             "lower": self.lower,
@@ -93,6 +98,7 @@ def _march(
 ) -> tuple[float | None, bool, str]:
     """Step from ``start`` (stable) towards ``limit`` until unstable; then locate the crossing."""
     direction = 1.0 if limit > start else -1.0
+    side = "above r2" if direction > 0 else "below r1"
     prev = start
     while True:
         r = prev + direction * step
@@ -102,7 +108,7 @@ def _march(
         except DelaysynError as err:
             return None, False, f"stopped at r = {r:.6g}: {err}"
         if a >= 0:
-            return _crossing(alpha, prev, r, xtol), True, "crossing located"
+            return _crossing(alpha, prev, r, xtol), True, f"crossing {side} located"
         if r == limit:
             if direction < 0:
                 return limit, False, f"stable down to r = {limit:g}"
