@@ -2,7 +2,7 @@
 
 No mathematics here; each subcommand lives in its own module under
 :mod:`delaysyn.commands`.  Exit codes: 0 certified (or done), 1 a completed
-run that is not certified (or above ``--max-gamma``), 2 bad input (one line
+run that is not certified (or above ``--gamma-max``), 2 bad input (one line
 on stderr, no traceback).
 """
 

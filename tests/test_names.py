@@ -67,3 +67,15 @@ def test_problem_format_describes_the_legendre_degree() -> None:
     text = (ROOT / "docs" / "problem-format.md").read_text()
     assert "add the polynomials `tau, ..., tau^degree`" not in text
     assert "Legendre" in text
+
+
+@pytest.mark.parametrize("flag", ["--gamma-max", "--max-gamma"])
+def test_analyse_gamma_max_like_sweep_and_its_old_spelling(flag: str) -> None:
+    res = _run("analyse", str(PROBLEMS / "constant_delay.yaml"), flag, "0.01")
+    assert res.exit_code == 1, res.output
+    assert "certified" in res.output
+
+
+def test_analyse_and_sweep_list_the_same_gamma_bound() -> None:
+    assert "--gamma-max" in _help("analyse") and "--gamma-max" in _help("sweep")
+    assert "--max-gamma" not in _help("analyse")

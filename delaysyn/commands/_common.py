@@ -1,7 +1,7 @@
 """Shared helpers of the command modules: errors, loading, gain parsing, formatting.
 
 No mathematics here.  Exit codes: 0 certified (or done), 1 a completed run that
-is not certified (or above ``--max-gamma``), 2 bad input (one line on stderr,
+is not certified (or above ``--gamma-max``), 2 bad input (one line on stderr,
 no traceback).
 """
 

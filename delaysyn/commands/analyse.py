@@ -20,6 +20,7 @@ from delaysyn.commands._common import (
     _parse_gain,
     coloured,
     console,
+    hidden_alias,
     integer_range,
     solver_option,
 )
@@ -42,10 +43,11 @@ from delaysyn.lmi.names import LMI_35
 )
 @click.option("--certificate", type=click.Path(dir_okay=False), help="Save the decision matrices (.npz).")
 @click.option(
-    "--max-gamma",
+    "--gamma-max",
     type=NON_NEGATIVE_NUMBER,
     help="Exit 1 when a certified gamma exceeds this level (CI gate).",
 )
+@hidden_alias("--max-gamma", "gamma_max", type=NON_NEGATIVE_NUMBER)
 @click.option(
     "--time-limit", type=POSITIVE_NUMBER, help="Seconds for each SDP solve; then the status is 'timeout'."
 )
@@ -92,7 +94,7 @@ def analyse(
     solver: str | None,
     margin: float | None,
     certificate: str | None,
-    max_gamma: float | None,
+    gamma_max: float | None,
     time_limit: float | None,
     degree: int | None,
     refine: str | None,
@@ -158,7 +160,7 @@ def analyse(
         results[-1][1].save_certificate(certificate)
     code = EXIT_OK
     for path, res in results:
-        if not res.certified or (max_gamma is not None and res.gamma is not None and res.gamma > max_gamma):
+        if not res.certified or (gamma_max is not None and res.gamma is not None and res.gamma > gamma_max):
             code = EXIT_NOT_CERTIFIED
         if not verify_ok(checks.get(path)):
             code = EXIT_NOT_CERTIFIED

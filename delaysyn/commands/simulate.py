@@ -74,9 +74,10 @@ def simulate(
     summary: str | None,
     plot: str | None,
 ) -> None:
-    """Simulate (1) with u = K x: x' = A1 x + int_{-r(t)}^0 A2(tau) x(t+tau) dtau + B1 u + ... + D1 w.
+    """Simulate (1) with u = K x and a time-varying delay r(t) (fixed step).
 
-    The matrices are the file's (A1, A2, B1, B2, D1, ...); fixed step, delay r(t) given by --delay.
+    x' = A1 x + int_{-r(t)}^0 (A2(tau) x(t+tau) + B2(tau) u(t+tau)) dtau + B1 u + D1 w, with the
+    matrices and kernels named as in the problem file (A2 on [-r1, 0] and [-r2, -r1]).
     """
     from delaysyn.results import write_csv, write_json
     from delaysyn.simulate import l2_gain_estimate
