@@ -12,6 +12,7 @@ admissible r(t)):
   for Theorem 1 (raise ``basis.degree``; :func:`delaysyn.refine.auto_refine` does it
   by itself, and :func:`refined` then says which degree to try next).
 * ``solver``: the solver failed or ran out of time; the LMIs were not decided.
+* ``unknown``: the constant-delay spectrum could not be computed (the message says why).
 """
 
 from __future__ import annotations
@@ -22,13 +23,14 @@ from typing import Any
 
 import numpy as np
 
+from delaysyn.errors import DelaysynError
 from delaysyn.model import Problem, check_gain
 from delaysyn.status import Status
 
 #: Constant delays checked across [r1, r2] (both ends included).
 POINTS = 5
 
-UNSTABLE_DELAY, BASIS, SOLVER, NONE = "unstable_delay", "basis", "solver", "none"
+UNSTABLE_DELAY, BASIS, SOLVER, UNKNOWN, NONE = "unstable_delay", "basis", "solver", "unknown", "none"
 
 
 @dataclass(frozen=True)
@@ -38,7 +40,7 @@ class Diagnosis:
     Attributes
     ----------
     kind
-        ``unstable_delay``, ``basis``, ``solver`` or ``none`` (certified).
+        ``unstable_delay``, ``basis``, ``solver``, ``unknown`` or ``none`` (certified).
     message
         One line for a person.
     next
@@ -110,7 +112,11 @@ def diagnose(
             f"delaysyn analyse {name} --solver CLARABEL (or a larger --margin)",
         )
     K = check_gain(problem, K)
-    checked = tuple(spectral_abscissae(problem, K, r1, r2, points))
+    try:
+        checked = tuple(spectral_abscissae(problem, K, r1, r2, points))
+    except (DelaysynError, np.linalg.LinAlgError) as err:
+        return Diagnosis(UNKNOWN, f"the constant-delay spectrum could not be computed: {err}",
+                         f"delaysyn verify {name}")  # fmt: skip
     worst_r, worst = max(checked, key=lambda ra: ra[1])
     if worst >= 0:
         where = "every" if all(a >= 0 for _, a in checked) else "a"

@@ -17,15 +17,12 @@ import tempfile
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from delaysyn.lmi.names import LMI_35
 from delaysyn.status import Status
-
-if TYPE_CHECKING:
-    from delaysyn.diagnosis import Diagnosis
 
 
 def jsonable(x: Any) -> Any:
@@ -128,7 +125,9 @@ class AnalysisResult:
     refinement_stop: str = ""
     farkas: dict[str, Any] | None = None  # the re-checked infeasibility certificate (certificate.Farkas)
     decomposition: dict[str, Any] | None = None  # panels, gram_error, reconstruction_error (Proposition 1)
-    diagnosis: Diagnosis | None = None  # why it is not certified and what to run next (delaysyn.diagnosis)
+    # why it is not certified and what to run next: a delaysyn.diagnosis.Diagnosis (that module
+    # imports this one's dependencies, so the type is not named here)
+    diagnosis: Any = None
 
     @property
     def certified(self) -> bool:

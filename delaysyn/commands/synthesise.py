@@ -171,6 +171,8 @@ class _progress:
 
 def _theorem2_lines(th2: dict[str, Any]) -> list[tuple[str, str]]:
     """The rows for Theorem 2: every alpha_{3hat} tried and its outcome, the one used, a hint."""
+    from delaysyn.synthesis_stages import GRID_NOT_TRIED
+
     rows = []
     hat3 = th2.get("hat3")
     alpha = th2.get("alpha") or {}
@@ -185,7 +187,7 @@ def _theorem2_lines(th2: dict[str, Any]) -> list[tuple[str, str]]:
     used = alpha.get(hat3, alpha.get(str(hat3)))
     fixed = f"; other alphas {others}" if others else "; other alphas 0"
     rows.append(("alpha grid", f"{th2.get('grid', '-')}; used alpha3 = {_fmt(used)}{fixed}"))
-    if th2.get("grid") == "not tried" and all(e["status"] != "certified" for e in th2.get("tried") or []):
+    if th2.get("grid") == GRID_NOT_TRIED and all(e["status"] != "certified" for e in th2.get("tried") or []):
         rows.append(("hint", "Theorem 2 failed at the given alpha: try the alpha grid (--alpha-search)"))
     return rows
 
