@@ -126,6 +126,9 @@ class AnalysisResult:
     farkas: dict[str, Any] | None = None  # the re-checked infeasibility certificate (certificate.Farkas)
     decomposition: dict[str, Any] | None = None  # panels, gram_error, reconstruction_error (Proposition 1)
     provenance: dict[str, Any] | None = None  # the problem's name, file and system hash (delaysyn.provenance)
+    # why it is not certified and what to run next: a delaysyn.diagnosis.Diagnosis (that module
+    # imports this one's dependencies, so the type is not named here)
+    diagnosis: Any = None
 
     @property
     def certified(self) -> bool:
@@ -154,6 +157,10 @@ class AnalysisResult:
         lines.append(f"  SDP: {self.sdp.get('n_vars')} unknowns; solver {self.solver.get('name')}")
         if self.farkas:
             lines.append(f"  Farkas certificate verified: {self.farkas.get('verified')}")
+        if self.diagnosis is not None:
+            lines.append(f"  diagnosis: {self.diagnosis.message}")
+            if self.diagnosis.next:
+                lines.append(f"  next: {self.diagnosis.next}")
         return "\n".join(lines)
 
     def to_dict(self) -> dict[str, Any]:
@@ -169,6 +176,8 @@ class AnalysisResult:
             extra["decomposition"] = self.decomposition
         if self.provenance is not None:
             extra["provenance"] = self.provenance
+        if self.diagnosis is not None:
+            extra["diagnosis"] = self.diagnosis.to_dict()
         return jsonable(
             {
                 "problem": self.problem,

@@ -161,3 +161,13 @@ def test_no_time_left_is_a_timeout_without_a_solve() -> None:
     res = solve_chain(FakeProgram(), [fast], margin=1e-7, policy=Policy(time_limit=-1.0))
     assert res.status == Status.TIMEOUT and res.tried == () and fast.margins == []
     assert res.outcome.status == SolverStatus.USER_LIMIT and res.solve_time is None
+
+
+def test_an_unverified_point_is_reported_rather_than_a_later_refusal() -> None:
+    first = FakeBackend("FAST", [answer(SolverStatus.OPTIMAL)] * 2)  # its point fails the certificate
+    refusing = FakeBackend("LICENSED", [answer(SolverStatus.SOLVER_ERROR)])
+    res = solve_chain(FakeProgram(ok=False), [first, refusing], margin=1e-7)
+    assert [(row["name"], row["verdict"]) for row in res.tried] == [
+        ("FAST", "unverified"), ("FAST", "unverified"), ("LICENSED", "solver_error")
+    ]
+    assert res.status == Status.UNVERIFIED and res.outcome.solver == "FAST"

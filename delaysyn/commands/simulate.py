@@ -21,6 +21,7 @@ from delaysyn.commands._common import (
     _fmt,
     _load,
     _parse_gain,
+    console,
 )
 from delaysyn.errors import DelaysynError
 
@@ -73,7 +74,11 @@ def simulate(
     summary: str | None,
     plot: str | None,
 ) -> None:
-    """Simulate x' = A0 x + int_{-r(t)}^0 Ak x(t+tau) dtau + D1 w with u = K x (fixed step)."""
+    """Simulate (1) with u = K x and a time-varying delay r(t) (fixed step).
+
+    x' = A1 x + int_{-r(t)}^0 (A2(tau) x(t+tau) + B2(tau) u(t+tau)) dtau + B1 u + D1 w, with the
+    matrices and kernels named as in the problem file (A2 on [-r1, 0] and [-r2, -r1]).
+    """
     from delaysyn.results import write_csv, write_json
     from delaysyn.simulation import l2_gain_estimate
     from delaysyn.simulation import simulate as run
@@ -117,7 +122,6 @@ def simulate(
 
 
 def _print(info: dict[str, Any]) -> None:
-    from rich.console import Console
     from rich.table import Table
 
     t = Table(title=f"{info['problem']}: simulation", show_header=False)
@@ -135,4 +139,4 @@ def _print(info: dict[str, Any]) -> None:
     )
     tm = info["timing"]
     t.add_row("time", f"{tm['integrate']:.2f}s ({tm['steps_per_second']:.3g} steps/s)")
-    Console().print(t)
+    console().print(t)

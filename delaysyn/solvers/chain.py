@@ -14,7 +14,9 @@ For each backend in turn:
   larger, ``policy.margin_retries`` times (not under a time limit);
 * ``infeasible`` (a verified Farkas certificate) and ``timeout`` are final;
 * with ``policy.keep_inaccurate``, a certified but inaccurate answer is the result when no
-  later backend certifies.
+  later backend certifies;
+* when every backend fails, an ``unverified`` answer (a point whose certificate fails) is
+  the result rather than a later ``solver_error`` (a licence refusal, a crash).
 
 Status translation (:func:`status_of`): a point -> certified / unverified; ``infeasible`` ->
 infeasible; ``user_limit`` under a time limit -> timeout; anything else -> solver_error (an
@@ -238,6 +240,7 @@ def solve_chain(
     log = _Log()
     result: ChainResult | None = None
     kept: ChainResult | None = None
+    unverified: ChainResult | None = None
     for backend in chain:
         result = _run_backend(program, backend, policy, margin, deadline, build_start, log)
         build_start = None
@@ -248,11 +251,15 @@ def solve_chain(
             and not result.accurate
         ):
             kept = result
+        if unverified is None and result.status == Status.UNVERIFIED:
+            unverified = result
         if result.accepted or result.status in (Status.INFEASIBLE, Status.TIMEOUT):
             break
     assert result is not None, "an empty solver chain"
     if result.status != Status.CERTIFIED and kept is not None:
         result = kept  # a valid certificate beats a failed robust solve
+    elif result.status == Status.SOLVER_ERROR and unverified is not None:
+        result = unverified  # a point that fails its certificate says more than a refusal
     return ChainResult(
         result.status, result.outcome, result.certificate, result.margin, result.accurate, tuple(log.rows),
         first=chain[0].name, build_time=log.build, solve_time=log.solve, verify_time=log.verify,

@@ -1,4 +1,4 @@
-"""``delaysyn.sweep``: many delay intervals from Python, the same rows as ``delaysyn sweep``."""
+"""``delaysyn.sweeps``: many delay intervals from Python, the same rows as ``delaysyn sweep``."""
 
 from __future__ import annotations
 

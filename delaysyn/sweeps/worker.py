@@ -129,7 +129,7 @@ def _solve(task: Task, pb: Any) -> dict[str, Any]:
 
     res = synthesise(
         pb, task.r1, task.r2, solver=opts.get("solver"), margin=opts.get("margin"),
-        method=opts.get("method"), alpha_search=bool(opts.get("alpha_search")),
+        method=opts.get("method"), alpha_search=True if opts.get("alpha_search") else None,
         starts=opts.get("starts"), iterations=opts.get("iterations"),
         start_gains=[np.asarray(K, float) for K in [*([gain] if gain is not None else []),
                                                       *(opts.get("start_gains") or [])]],
