@@ -31,7 +31,7 @@ def test_the_functions_stay_functions_after_their_modules_are_imported() -> None
 
 def test_sweep_from_python_gives_the_rows_of_the_command() -> None:
     path = ROOT / "problems" / "example_4_1.yaml"
-    rows = delaysyn.sweeps(path, [(0.98, 1.25), (0.5, 0.7)], conservatism=False)
+    rows = delaysyn.sweep(path, [(0.98, 1.25), (0.5, 0.7)], conservatism=False)
     assert [r.status for r in rows] == ["certified", "infeasible"]
     assert rows[0].gamma == pytest.approx(0.5511, rel=2e-4)
     assert (rows[0].r1, rows[0].r2) == (0.98, 1.25)
@@ -39,7 +39,7 @@ def test_sweep_from_python_gives_the_rows_of_the_command() -> None:
 
 def test_verify_and_simulate_from_python() -> None:
     pb = delaysyn.load_problem(ROOT / "problems" / "constant_delay.yaml")
-    rep = delaysyn.verification(pb, points=2, interval=False)
+    rep = delaysyn.verify(pb, points=2, interval=False)
     assert rep.stable_on_grid
-    sim = delaysyn.simulation(pb, f"{pb.r2}", t_end=0.1, h=0.01, x0=np.ones(pb.n))
+    sim = delaysyn.simulate(pb, f"{pb.r2}", t_end=0.1, h=0.01, x0=np.ones(pb.n))
     assert np.all(np.isfinite(sim.x)) and sim.x.shape[0] > 5

@@ -42,3 +42,19 @@ def test_the_quickstart_runs_and_prints_what_the_readme_shows(tmp_path: Path) ->
     assert fields["status"].startswith(result["status"])
     assert fields["gamma"] == f"{result['gamma']:.6g}"
     assert f"{result['conservatism']['gamma_lower']:.6g}" in fields["conservatism"]
+
+
+def test_the_python_section_runs_as_written() -> None:
+    import os
+
+    text = (ROOT / "README.md").read_text()
+    block = text[text.index("## From Python") :].split("```python")[1].split("```")[0]
+    here = os.getcwd()
+    os.chdir(ROOT)
+    try:
+        namespace: dict = {}
+        exec(compile(block, "README.md (From Python)", "exec"), namespace)  # noqa: S102
+    finally:
+        os.chdir(here)
+    assert namespace["res"].certified and namespace["rep"].stable_on_grid
+    assert [str(r.status) for r in namespace["rows"]] == ["certified", "certified"]
