@@ -155,7 +155,10 @@ _CHILD = textwrap.dedent(
     pb = load_problem_text(sys.argv[1], file="hostile.yaml")
     t = time.perf_counter()
     c = conservatism_report(pb, 0.3, 1.0, np.zeros((0, 2)), 1.0)
+    # the peak of this process's own memory (VmHWM; ru_maxrss would keep the forking parent's)
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    with open("/proc/self/status") as fh:
+        rss = next((int(l.split()[1]) / 1024 for l in fh if l.startswith("VmHWM:")), rss)
     print(json.dumps({"report": c, "seconds": time.perf_counter() - t, "rss_mb": rss}))
     """
 )
