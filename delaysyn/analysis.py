@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from delaysyn import ipm, solvers
+from delaysyn import budget, ipm, solvers
 from delaysyn.checks import POSITIVE, check_number
 from delaysyn.conservatism import conservatism_report
 from delaysyn.decomposition import decompose
@@ -40,6 +40,7 @@ def analyse(
     time_limit: float | None = None,
     conservatism: bool = True,
     ipm_options: ipm.Options | None = None,
+    max_memory: float | None = None,
 ) -> AnalysisResult:
     """Theorem 1 for the gain ``K`` (default: the problem's, else zero) on [r1, r2].
 
@@ -69,6 +70,9 @@ def analyse(
         gamma >= gamma_lower), and gamma / gamma_lower (near 1: the certificate is nearly tight).
     ipm_options
         Settings of delaysyn's interior-point method (None: :class:`delaysyn.ipm.Options`).
+    max_memory
+        GiB the SDP may take (None: 80% of the memory available); a larger program is
+        refused before it is built (:mod:`delaysyn.budget`).
 
     Returns
     -------
@@ -91,11 +95,16 @@ def analyse(
     scale = gamma_scale(problem, K, r1, r2, gamma)
     t_scale = time.perf_counter() - t
     t = time.perf_counter()
+    if decomposition is None:
+        budget.check_problem(problem, max_memory)
     dec = decomposition if decomposition is not None else decompose(problem, r1, r2)
     t_decompose = time.perf_counter() - t
     t = time.perf_counter()
     cl = _closed_loop(problem, dec, scale.value)
-    program = Theorem1Program(cl, K, supply_setup(problem, cl.layout, gamma, scale.value), scale.value)
+    setup = supply_setup(problem, cl.layout, gamma, scale.value)
+    size = budget.theorem1_size(cl, K, setup.J(1.0 if setup.minimise else None), setup.minimise)
+    budget.check_memory(size, max_memory, file=problem.file)
+    program = Theorem1Program(cl, K, setup, scale.value)
     chain = solvers.backends(solver, ipm_options)
     policy = solvers.Policy(time_limit=_left(time_limit, t_start))
     run = solvers.solve_chain(program, chain, margin=margin, policy=policy, build_start=t)

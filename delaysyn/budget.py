@@ -119,3 +119,48 @@ def check_memory(size: SdpSize, max_memory: float | None = None, *, file: str | 
         file=file,
         field="memory",
     )
+
+
+def kernel_terms(problem: Any) -> int:
+    """The distinct non-constant terms (atoms) of the problem's kernels, over both segments.
+
+    Proposition 1's basis spans each of them (less the few that are numerically dependent on a
+    segment), so ``n * terms`` is an estimate of the size of the functional's block.
+    """
+    from delaysyn.decomposition import _entries
+    from delaysyn.expr import expand
+
+    atoms: set[Any] = set()
+    for segment in ("near", "far"):
+        _, entries = _entries(problem, segment)
+        for entry in entries:
+            atoms.update(expand(entry.expr)[1])
+    return len(atoms)
+
+
+def kernel_size(problem: Any) -> SdpSize:
+    """An estimate, before the decomposition, of Theorem 1's program: one symmetric block of n * terms."""
+    k = problem.n * max(1, kernel_terms(problem))
+    return SdpSize(k * (k + 1) // 2, {"(35)": k})
+
+
+def check_problem(problem: Any, max_memory: float | None = None) -> None:
+    """Refuse, before the decomposition, a problem whose program cannot fit (:func:`kernel_size`).
+
+    Raises
+    ------
+    DelaysynError
+        One line with the states, the kernel terms and the estimate (as :func:`check_memory`).
+    """
+    size = kernel_size(problem)
+    limit = memory_limit(max_memory)
+    if limit is None or size.bytes <= limit:
+        return
+    raise DelaysynError(
+        f"{problem.n} states and {kernel_terms(problem)} distinct kernel terms: the SDP would need about "
+        f"{size.bytes / 2**30:.1f} GiB or more, more than the {limit / 2**30:.1f} GiB "
+        f"{'allowed' if max_memory is not None else 'available'}; reduce the states or the kernel terms, "
+        f"or raise --max-memory",
+        file=problem.file,
+        field="memory",
+    )

@@ -686,12 +686,20 @@ def _derivative_matrix(basis: _Basis, fit: _Fit, segment: str, user_given: bool)
                     f"on segment {segment} ('{to_string(missing)}' is not spanned)",
                     field=field,
                 )
-            raise NumericalError(  # pragma: no cover - the automatic phi spans f' by construction
-                f"internal: f' of '{to_string(g)}' not reconstructed on segment {segment}"
-            )
+            raise NumericalError(_unrepresentable(f"the derivative of '{to_string(g)}'", dg, fit, segment))
         fit.certify(dg, coef, f"the derivative of '{to_string(g)}'", field)
         M[i] = coef
     return M
+
+
+def _unrepresentable(what: str, g: Expr, fit: _Fit, segment: str) -> str:
+    """Why an automatic basis does not reproduce ``g``: its range of magnitudes, not a bug."""
+    return (
+        f"{what} '{to_string(g)}' cannot be represented to working precision on segment {segment} "
+        f"[{fit.grid.a:g}, {fit.grid.b:g}]: its values span more orders of magnitude than a float "
+        f"resolves (a very steep exponential, a very high power or a very long delay interval); "
+        f"rescale the kernel or shorten the delay interval"
+    )
 
 
 def _coefficient_matrices(
@@ -715,9 +723,7 @@ def _coefficient_matrices(
                             f"on segment {segment}",
                             field=field,
                         )
-                    raise NumericalError(  # pragma: no cover - automatic atoms are spanned by construction
-                        f"internal: kernel entry not reconstructed on segment {segment}", field=field
-                    )
+                    raise NumericalError(_unrepresentable("the kernel entry", e, fit, segment), field=field)
                 fit.certify(e, coef, "the kernel entry", field)
                 C[i, np.arange(kappa) * cols + j] = coef
         coeffs[name] = C

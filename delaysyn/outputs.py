@@ -21,8 +21,10 @@ The rules, the same for every command and documented in ``docs/outputs.md``:
 from __future__ import annotations
 
 import csv
+import enum
 import io
 import json
+import math
 import os
 import stat
 import sys
@@ -31,6 +33,8 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from delaysyn.errors import DelaysynError
 
@@ -194,10 +198,28 @@ def write_text(out: Target, text: str) -> None:
     write_bytes(out, text.encode("utf-8"))
 
 
+def jsonable(x: Any) -> Any:
+    """Convert numpy values, enums and mappings to JSON types; NaN and infinities become None."""
+    if isinstance(x, enum.Enum):
+        return jsonable(x.value)
+    if isinstance(x, Mapping):
+        return {str(k): jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return jsonable(x.tolist())
+    if isinstance(x, (np.floating, float)):
+        x = float(x)
+        return x if math.isfinite(x) else None
+    if isinstance(x, np.integer):
+        return int(x)
+    if isinstance(x, np.bool_):
+        return bool(x)
+    return x
+
+
 def json_text(data: Any) -> str:
     """``data`` as indented JSON text; NaN and infinities become ``null``."""
-    from delaysyn.results import jsonable
-
     return json.dumps(jsonable(data), indent=2, allow_nan=False) + "\n"
 
 

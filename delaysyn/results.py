@@ -1,50 +1,23 @@
 """Results and their views: one object per run, JSON and CSV are views of it.
 
-JSON files are written atomically (temporary file + rename) and never contain
-NaN or Infinity (they are not JSON): such numbers become ``null``.
+Files are written by :mod:`delaysyn.outputs` (checked paths, atomic, the umask); JSON
+never contains NaN or Infinity (they are not JSON): such numbers become ``null``.
 """
 
 from __future__ import annotations
 
-import csv
 import dataclasses
-import enum
 import io
-import json
-import math
 import os
-import tempfile
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from delaysyn.lmi.names import LMI_35
+from delaysyn.outputs import jsonable
 from delaysyn.status import Status
-
-
-def jsonable(x: Any) -> Any:
-    """Convert numpy values to JSON types; NaN and infinities become None."""
-    if isinstance(x, enum.Enum):
-        return jsonable(x.value)
-    if isinstance(x, _Record):
-        return jsonable(x.to_dict())
-    if isinstance(x, Mapping):
-        return {str(k): jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return jsonable(x.tolist())
-    if isinstance(x, (np.floating, float)):
-        x = float(x)
-        return x if math.isfinite(x) else None
-    if isinstance(x, (np.integer,)):
-        return int(x)
-    if isinstance(x, (np.bool_,)):
-        return bool(x)
-    return x
 
 
 class _Record(Mapping[str, Any]):
@@ -201,45 +174,25 @@ class AnalysisResult:
             }
         )
 
-    def save_certificate(self, path: str | os.PathLike) -> None:
-        """Save the decision matrices (P, Q1, R1, Q2, R2, Y, mu) as .npz, for anyone to re-check."""
-        tmp = Path(str(path) + ".tmp.npz")
-        np.savez(tmp, **{k: np.asarray(v) for k, v in self.values.items()}, K=self.K)
-        os.replace(tmp, path)
+    def certificate_bytes(self) -> bytes:
+        """The decision matrices (P, Q1, R1, Q2, R2, Y, mu) and K as the bytes of an .npz file."""
+        buf = io.BytesIO()
+        np.savez(buf, **{k: np.asarray(v) for k, v in self.values.items()}, K=self.K)
+        return buf.getvalue()
+
+    def save_certificate(self, path: str | os.PathLike[str] | Any) -> None:
+        """Save the decision matrices as .npz, for anyone to re-check (a path or an outputs.Target)."""
+        from delaysyn import outputs
+
+        out = path if isinstance(path, outputs.Target) else outputs.target(path, field="--certificate")
+        outputs.write_bytes(out, self.certificate_bytes())
 
 
-def write_json(path: str | os.PathLike, data: Any) -> None:
-    """Write ``data`` as JSON atomically: a temporary file in the same folder, then rename."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    text = json.dumps(jsonable(data), indent=2, allow_nan=False) + "\n"
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+def write_json(path: str | os.PathLike[str], data: Any) -> None:
+    """Write ``data`` as JSON through :mod:`delaysyn.outputs` (checked, atomic; NaN as null)."""
+    from delaysyn import outputs
 
-
-def write_csv(path: str | os.PathLike, rows: list[dict[str, Any]]) -> None:
-    """Write rows (dicts with the same keys) as CSV, atomically."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    buf = io.StringIO()
-    if rows:
-        w = csv.DictWriter(buf, fieldnames=list(rows[0].keys()))
-        w.writeheader()
-        for r in rows:
-            w.writerow({k: ("" if v is None else v) for k, v in r.items()})
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
-    with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
-        fh.write(buf.getvalue())
-    os.replace(tmp, path)
+    outputs.write_json(outputs.target(path, stdout=False), data)
 
 
 def decomposition_dict(dec: Any) -> dict[str, Any]:

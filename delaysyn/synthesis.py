@@ -72,6 +72,7 @@ def synthesise(
     decomposition: Decomposition | None = None,
     conservatism: bool = True,
     ipm_options: ipm.Options | None = None,
+    max_memory: float | None = None,
 ) -> SynthesisResult:
     """Synthesise a state-feedback gain K for [r1, r2]: the direct method, or Theorem 2 then Algorithm 1.
 
@@ -109,6 +110,9 @@ def synthesise(
         Compute the final gain's constant-delay lower bound (``final.conservatism``, seconds).
     ipm_options
         Settings of delaysyn's interior-point method (None: :class:`delaysyn.ipm.Options`).
+    max_memory
+        GiB a Theorem 1 program may take (None: 80% of the memory available): a larger
+        problem is refused before it is built (:mod:`delaysyn.budget`).
 
     Returns
     -------
@@ -121,7 +125,7 @@ def synthesise(
         problem, method=method, alpha=alpha, iterations=iterations, starts=starts, time_limit=time_limit,
         rho1=rho1, rho2=rho2, epsilon=epsilon, gamma_tol=gamma_tol, w_gamma=w_gamma,
     )  # fmt: skip
-    ctx = make_context(problem, r1, r2, solver, margin, decomposition, ipm_options)
+    ctx = make_context(problem, r1, r2, solver, margin, decomposition, ipm_options, max_memory)
     ctx.conservatism = conservatism
     if options.method == "direct":
         return run_direct(ctx, options, alpha3, alpha_search, start_gains or [], callback)

@@ -45,7 +45,8 @@ def collect_starts(
     gains += [(f"given {i + 1}", np.asarray(K, float).reshape(shape)) for i, K in enumerate(extra)]
     for source, K in gains:
         out.append((source, f(K)))
-        report({"phase": "start", "source": source, "gamma": out[-1][1].gamma})
+        report({"phase": "start", "source": source, "gamma": out[-1][1].gamma, "K": K,
+                "certified": out[-1][1].certified})  # fmt: skip
     certified = [p for _, p in out if p.certified]
     if certified and ctx.minimise:  # (an H-infinity norm says nothing about another supply rate)
         best = min(certified, key=lambda p: p.mu)
@@ -53,7 +54,8 @@ def collect_starts(
         K, _ = hinf_gain(ctx.problem, best.K, ctx.r1, ctx.r2)
         ctx.timing["hinf_start"] = time.perf_counter() - t
         out.append(("hinf", f(K)))
-        report({"phase": "start", "source": "hinf", "gamma": out[-1][1].gamma})
+        report({"phase": "start", "source": "hinf", "gamma": out[-1][1].gamma, "K": K,
+                "certified": out[-1][1].certified})  # fmt: skip
     return out
 
 

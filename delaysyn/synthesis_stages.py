@@ -194,6 +194,7 @@ class Context:
     timing: dict[str, float]
     t0: float
     conservatism: bool = True  # the final analysis computes the constant-delay lower bound
+    max_memory: float | None = None  # GiB a Theorem 1 program may take (delaysyn.budget)
 
     @property
     def minimise(self) -> bool:
@@ -220,6 +221,7 @@ class Context:
         return analyse(
             self.problem, self.r1, self.r2, K, solver=self.solver, margin=self.margin,
             decomposition=self.dec, conservatism=conservatism, ipm_options=self.ipm_options,
+            max_memory=self.max_memory,
         )  # fmt: skip
 
     def settings(self, options: SynthesisOptions, alpha_search: bool) -> dict[str, Any]:
@@ -231,8 +233,15 @@ class Context:
 def make_context(
     problem: Problem, r1: float | None, r2: float | None, solver: str | None, margin: float | None,
     decomposition: Decomposition | None, ipm_options: ipm.Options | None = None,
+    max_memory: float | None = None,
 ) -> Context:  # fmt: skip
-    """Decompose (unless given) and build the closed loop; refuse a problem without an input."""
+    """Decompose (unless given) and build the closed loop; refuse a problem without an input.
+
+    A problem whose Theorem 1 program cannot fit in ``max_memory`` GiB (default: a share of the
+    memory available) is refused before the decomposition or the closed loop (:mod:`delaysyn.budget`).
+    """
+    from delaysyn import budget
+
     t_all = time.perf_counter()
     r1 = problem.r1 if r1 is None else float(r1)
     r2 = problem.r2 if r2 is None else float(r2)
@@ -243,6 +252,8 @@ def make_context(
             field="system",
         )
     t = time.perf_counter()
+    if decomposition is None:
+        budget.check_problem(problem, max_memory)
     dec = decomposition if decomposition is not None else decompose(problem, r1, r2)
     timing = {"decompose": time.perf_counter() - t}
     try:
@@ -250,9 +261,13 @@ def make_context(
     except DelaysynError as err:
         raise err.with_context(file=problem.file) from None
     gamma = problem.supply.gamma if problem.supply.kind == "l2_gain" else None
+    supply = supply_setup(problem, cl.layout, gamma)
+    K0 = np.zeros((problem.p, problem.n))
+    size = budget.theorem1_size(cl, K0, supply.J(1.0 if supply.minimise else None), supply.minimise)
+    budget.check_memory(size, max_memory, file=problem.file)
     return Context(
-        problem=problem, r1=r1, r2=r2, dec=dec, cl=cl, supply=supply_setup(problem, cl.layout, gamma),
-        solvers=SolverOptions.of(solver, margin, ipm_options), timing=timing, t0=t_all,
+        problem=problem, r1=r1, r2=r2, dec=dec, cl=cl, supply=supply,
+        solvers=SolverOptions.of(solver, margin, ipm_options), timing=timing, t0=t_all, max_memory=max_memory,
     )  # fmt: skip
 
 

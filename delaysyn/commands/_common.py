@@ -1,13 +1,19 @@
 """Shared helpers of the command modules: errors, loading, gain parsing, formatting.
 
 No mathematics here.  Exit codes: 0 certified (or done), 1 a completed run that
-is not certified (or above ``--max-gamma``), 2 bad input (one line on stderr,
-no traceback).
+is not certified (or above ``--max-gamma``) or an output that failed to be written,
+2 bad input (one line on stderr, no traceback), 130 interrupted (Ctrl-C).
+
+Every output path goes through :func:`checked` before the work starts and is written
+with :func:`write` (the rules are :mod:`delaysyn.outputs`' and ``docs/outputs.md``).
+When an output is standard output (``-o -``) the human tables go to stderr.
 """
 
 from __future__ import annotations
 
+import os
 import sys
+from collections.abc import Callable, Iterable
 from typing import Any
 
 import click
@@ -16,6 +22,13 @@ from delaysyn.checks import AT_LEAST_ONE, COUNT, FINITE, NON_NEGATIVE, POSITIVE,
 from delaysyn.errors import DelaysynError
 
 EXIT_OK, EXIT_NOT_CERTIFIED, EXIT_BAD_INPUT = 0, 1, 2
+#: Exit code of a command stopped by Ctrl-C (SIGINT), as a shell reports it (128 + 2).
+EXIT_INTERRUPTED = 130
+#: A failed write after the work (the work's result is lost, the input was fine).
+EXIT_WRITE_FAILED = 1
+
+#: True once an output is standard output: the human tables then go to stderr.
+_STDOUT_TAKEN = [False]
 
 
 class OptionError(click.UsageError):
@@ -79,6 +92,80 @@ def _fail(err: DelaysynError) -> None:
     sys.exit(EXIT_BAD_INPUT)
 
 
+def shown(path: str | os.PathLike[str]) -> str:
+    """A path printable on any terminal (undecodable bytes as U+FFFD)."""
+    return os.fsencode(os.fspath(path)).decode("utf-8", "replace")
+
+
+def checked(
+    path: str | None,
+    field: str,
+    inputs: Iterable[str | None] = (),
+    *,
+    folder: bool = False,
+    stdout: bool = True,
+) -> Any:
+    """:func:`delaysyn.outputs.target` for an option's path before the work, or exit 2 with one line.
+
+    Returns None when ``path`` is None.  A standard-output target sends the human tables to stderr.
+    """
+    from delaysyn.outputs import target
+
+    if path is None:
+        return None
+    try:
+        out = target(path, field=field, inputs=[p for p in inputs if p], folder=folder, stdout=stdout)
+    except DelaysynError as err:
+        _fail(err)
+    if out.is_stdout:
+        _STDOUT_TAKEN[0] = True
+    return out
+
+
+def distinct(*targets: Any) -> None:
+    """Exit 2 when two checked outputs name the same file (one would replace the other)."""
+    seen: dict[Any, str] = {}
+    for t in targets:
+        if t is None or t.path is None:
+            continue
+        if t.path in seen:
+            _fail(DelaysynError(f"{t.shown}: is also the path of {seen[t.path]}", field=t.field))
+        seen[t.path] = t.field
+
+
+def write(fn: Callable[..., None], *args: Any) -> None:
+    """Run an :mod:`delaysyn.outputs` writer; a failed write is one line and exit 1."""
+    from delaysyn.outputs import OutputError
+
+    try:
+        fn(*args)
+    except OutputError as err:
+        click.echo(f"error: {err}", err=True)
+        sys.exit(EXIT_WRITE_FAILED)
+
+
+def console() -> Any:
+    """The rich console of the human tables: stdout, or stderr when an output is stdout."""
+    from rich.console import Console
+
+    return Console(stderr=_STDOUT_TAKEN[0])
+
+
+def interrupted(what: str = "") -> None:
+    """Ctrl-C: one line on stderr (what was kept) and exit 130."""
+    click.echo(f"interrupted{': ' + what if what else ''}", err=True)
+    sys.exit(EXIT_INTERRUPTED)
+
+
+#: ``--max-memory``, the same for analyse, synthesise and sweep (delaysyn.budget.check_memory).
+max_memory_option = click.option(
+    "--max-memory",
+    type=Number(POSITIVE),
+    default=None,
+    help="GiB an SDP may take (default: 80% of the memory available); larger programs are refused.",
+)
+
+
 def _load(path: str):
     from delaysyn.problem import load_problem
 
@@ -108,3 +195,32 @@ def _fmt(x: Any, digits: int = 6) -> str:
     if isinstance(x, float):
         return f"{x:.{digits}g}"
     return str(x)
+
+
+def plot_to(draw: Callable[[Any, str], None], data: Any, fig: Any) -> None:
+    """``draw(data, path)`` into a temporary file beside the checked target ``fig``, then written through.
+
+    The format follows the target's suffix (matplotlib); the figure appears whole or not at all.
+
+    Raises
+    ------
+    OutputError
+        When the figure cannot be written (no temporary file is left).
+    """
+    import tempfile
+    from pathlib import Path
+
+    from delaysyn.outputs import OutputError, write_bytes
+
+    folder = fig.path.parent
+    try:
+        fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{fig.path.name}.", suffix=fig.path.suffix or ".png")
+    except OSError as exc:
+        raise OutputError(f"{fig.shown}: {exc.strerror}", field=fig.field) from None
+    os.close(fd)
+    try:
+        draw(data, tmp)
+        write_bytes(fig, Path(tmp).read_bytes())
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)

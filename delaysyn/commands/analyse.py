@@ -4,27 +4,38 @@ from __future__ import annotations
 
 import sys
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import click
 
 from delaysyn.commands._common import (
+    EXIT_BAD_INPUT,
     EXIT_NOT_CERTIFIED,
     EXIT_OK,
+    EXIT_WRITE_FAILED,
     NON_NEGATIVE_NUMBER,
     POSITIVE_NUMBER,
     _fail,
     _fmt,
     _load,
     _parse_gain,
+    checked,
+    console,
+    distinct,
     integer_range,
+    interrupted,
+    max_memory_option,
+    shown,
     solver_option,
+    write,
 )
 from delaysyn.commands.bound import tv_lower, tv_lower_ok
 from delaysyn.commands.verify import verify_json, verify_ok, verify_result
 from delaysyn.errors import DelaysynError
 from delaysyn.lmi.names import LMI_35
+from delaysyn.outputs import Target, unique_names, write_csv, write_json
 
 
 @click.command()
@@ -61,6 +72,7 @@ from delaysyn.lmi.names import LMI_35
     help="Add tv_lower, a lower bound over r(t) (`delaysyn bound`); exit 1 if above gamma.",
 )
 @click.option("--no-conservatism", is_flag=True, help="Skip the constant-delay lower bound gamma_lower.")
+@max_memory_option
 def analyse(
     problems: tuple[str, ...],
     output: str | None,
@@ -79,91 +91,206 @@ def analyse(
     run_verify: bool,
     tv_bound: bool,
     no_conservatism: bool,
+    max_memory: float | None,
 ) -> None:
     """Theorem 1: stability and dissipativity for every r(t) in [r1, r2]."""
-    from delaysyn.results import write_csv, write_json
-
     try:
         K = _parse_gain(gain)
     except DelaysynError as err:
         _fail(err)
-    results = []
-    checks: dict[str, Any] = {}  # --verify: path -> VerifyReport
-    bounds: dict[str, Any] = {}  # --tv-bound: path -> {"tv_lower": ...}
-    for path in problems:
-        try:
-            t0 = time.perf_counter()
-            pb = _load(path)
-            t_load = time.perf_counter() - t0
-            from delaysyn.analysis import analyse as run
+    settings = Settings(
+        r1=r1, r2=r2, K=K, gamma=gamma, solver=solver, margin=margin, time_limit=time_limit,
+        degree=degree, refine=refine, max_degree=max_degree, conservatism=not no_conservatism,
+        max_memory=max_memory, run_verify=run_verify, tv_bound=tv_bound,
+    )  # fmt: skip
+    batch = Batch(problems, output, certificate)
+    try:
+        for path in problems:
+            batch.add(run_file(path, settings, batch.single))
+    except KeyboardInterrupt:
+        batch.finish()
+        interrupted(batch.kept())
+    batch.finish()
+    sys.exit(batch.exit_code(max_gamma))
 
-            if degree is not None:
-                from delaysyn.refine import with_degree
 
-                pb = with_degree(pb, degree)
-            if refine:
-                from delaysyn.refine import refine as run_refine
+@dataclass(frozen=True)
+class Settings:
+    """The options applied to every problem file of an ``analyse`` run."""
 
-                res = run_refine(
-                    pb,
-                    r1,
-                    r2,
-                    K,
-                    max_degree=max_degree,
-                    solver=solver,
-                    margin=margin,
-                    gamma=gamma,
-                    time_limit=time_limit,
-                    conservatism=not no_conservatism,
-                )
-            else:
-                res = run(
-                    pb, r1, r2, K, solver=solver, margin=margin, gamma=gamma, time_limit=time_limit,
-                    conservatism=not no_conservatism,
-                )
-            res = res.with_load_time(t_load)
-        except DelaysynError as err:
-            _fail(err.with_context(file=path))
-        results.append((path, res))
+    r1: float | None = None
+    r2: float | None = None
+    K: Any = None
+    gamma: float | None = None
+    solver: str | None = None
+    margin: float | None = None
+    time_limit: float | None = None
+    degree: int | None = None
+    refine: bool = False
+    max_degree: int = 4
+    conservatism: bool = True
+    max_memory: float | None = None
+    run_verify: bool = False
+    tv_bound: bool = False
+
+
+@dataclass
+class Item:
+    """One problem file of a run: its result and the checks on it, or the error that stopped it."""
+
+    path: str
+    result: Any = None  # AnalysisResult
+    extra: dict[str, Any] = field(default_factory=dict)  # {"verify": ...}, {"tv_lower": ...}
+    checks_ok: bool = True  # --verify and --tv-bound found nothing wrong
+    error: str | None = None
+
+    def json(self) -> dict[str, Any]:
+        return {**self.result.to_dict(), **self.extra}
+
+    def row(self) -> dict[str, Any]:
+        """The summary.csv row (an error row: the file, status ``error`` and the message)."""
+        if self.result is None:
+            return {
+                "problem": Path(self.path).stem,
+                "status": "error",
+                "file": self.path,
+                "message": self.error,
+            }
+        return {**self.result.csv_row(), "file": self.path, "message": ""}
+
+
+def analyse_file(path: str, s: Settings) -> tuple[Any, Any]:
+    """Load one problem file and run Theorem 1 (or the refinement) on it; (problem, result).
+
+    Raises
+    ------
+    DelaysynError
+        A bad file or option, or a program too large for the memory (``--max-memory``).
+    """
+    from delaysyn.analysis import analyse as run
+
+    t0 = time.perf_counter()
+    pb = _load(path)
+    t_load = time.perf_counter() - t0
+    if s.degree is not None:
+        from delaysyn.refine import with_degree
+
+        pb = with_degree(pb, s.degree)
+    common = dict(solver=s.solver, margin=s.margin, gamma=s.gamma, time_limit=s.time_limit)
+    if s.refine:
+        from delaysyn.refine import refine as run_refine
+
+        res = run_refine(
+            pb, s.r1, s.r2, s.K, max_degree=s.max_degree, conservatism=s.conservatism,
+            max_memory=s.max_memory, **common,
+        )  # fmt: skip
+    else:
+        res = run(pb, s.r1, s.r2, s.K, conservatism=s.conservatism, max_memory=s.max_memory, **common)
+    return pb, res.with_load_time(t_load)
+
+
+def run_file(path: str, s: Settings, single: bool) -> Item:
+    """One file: the analysis, its table, ``--verify`` and ``--tv-bound``.
+
+    A bad file is exit 2 when it is the only one; in a batch it is an error row (one line on stderr).
+    """
+    try:
+        pb, res = analyse_file(path, s)
         _print_analysis(res)
-        if run_verify:
-            checks[path] = verify_result(pb, res, path)
-        if tv_bound:
-            bounds[path] = tv_lower(pb, res, path)
-    if output:
-        if len(results) == 1 and not Path(output).is_dir() and output.endswith(".json"):
-            write_json(
-                output,
-                {
-                    **results[0][1].to_dict(),
-                    **verify_json(checks.get(results[0][0])),
-                    **bounds.get(results[0][0], {}),
-                },
-            )
-        else:
-            out = Path(output)
-            out.mkdir(parents=True, exist_ok=True)
-            for path, res in results:
-                write_json(
-                    out / (Path(path).stem + ".json"),
-                    {**res.to_dict(), **verify_json(checks.get(path)), **bounds.get(path, {})},
-                )
-            write_csv(out / "summary.csv", [r.csv_row() for _, r in results])
-    if certificate:
-        results[-1][1].save_certificate(certificate)
-    code = EXIT_OK
-    for path, res in results:
-        if not res.certified or (max_gamma is not None and res.gamma is not None and res.gamma > max_gamma):
-            code = EXIT_NOT_CERTIFIED
-        if not verify_ok(checks.get(path)):
-            code = EXIT_NOT_CERTIFIED
-        if not tv_lower_ok(bounds.get(path)):
-            code = EXIT_NOT_CERTIFIED
-    sys.exit(code)
+        item = Item(path, res)
+        if s.run_verify:
+            report = verify_result(pb, res, path)
+            item.extra.update(verify_json(report))
+            item.checks_ok = verify_ok(report)
+        if s.tv_bound:
+            entry = tv_lower(pb, res, path)
+            item.extra.update(entry)
+            item.checks_ok = item.checks_ok and tv_lower_ok(entry)
+    except DelaysynError as err:
+        err = err.with_context(file=path)
+        if single:
+            _fail(err)
+        click.echo(f"error: {err}", err=True)
+        return Item(path, error=str(err))
+    return item
+
+
+class Batch:
+    """The outputs of a run, checked before the work and written as each result is finished.
+
+    One problem with ``-o x.json`` (or ``-o -``) writes that file; otherwise ``-o`` is a folder
+    with one JSON per problem (:func:`delaysyn.outputs.unique_names`) and ``summary.csv``.
+    """
+
+    def __init__(self, problems: tuple[str, ...], output: str | None, certificate: str | None) -> None:
+        self.problems, self.items = problems, []  # type: list[Item]
+        self.single = len(problems) == 1
+        to_file = output == "-" or (
+            self.single and output is not None and output.endswith(".json") and not Path(output).is_dir()
+        )
+        self.out = checked(output, "--output", problems, folder=not to_file)
+        self.cert = checked(certificate, "--certificate", problems, stdout=False)
+        distinct(self.out, self.cert)
+        self.names = unique_names(problems, ".json")
+        self.folder = None if to_file else self.out  # made when the first result is written
+
+    def add(self, item: Item) -> None:
+        """Keep ``item`` and write its JSON and the summary so far."""
+        self.items.append(item)
+        if self.folder is None:
+            return
+        folder = make_folder_or_exit(self.folder)
+        if item.result is not None:
+            name = self.names[len(self.items) - 1]
+            write(write_json, Target(f"{self.folder.shown}/{name}", folder / name, "--output"), item.json())
+        summary = Target(f"{self.folder.shown}/summary.csv", folder / "summary.csv", "--output")
+        write(write_csv, summary, [it.row() for it in self.items], SUMMARY_COLUMNS)
+
+    def finish(self) -> None:
+        """The outputs written at the end: ``-o x.json`` (or ``-o -``) and ``--certificate``."""
+        done = [it for it in self.items if it.result is not None]
+        if self.out is not None and self.folder is None and done:
+            data = done[0].json() if self.single else [it.json() for it in done]
+            write(write_json, self.out, data)
+        if self.cert is not None and done:
+            write(done[-1].result.save_certificate, self.cert)
+
+    def kept(self) -> str:
+        where = f" in {shown(self.folder.shown)}" if self.folder is not None else ""
+        done = sum(it.result is not None for it in self.items)
+        return f"{done} of {len(self.problems)} results kept{where}"
+
+    def exit_code(self, max_gamma: float | None) -> int:
+        """2 if a file was bad, else 1 if a result is not certified (or above ``--max-gamma``), else 0."""
+        if any(it.error is not None for it in self.items):
+            return EXIT_BAD_INPUT
+        for it in self.items:
+            res = it.result
+            above = max_gamma is not None and res.gamma is not None and res.gamma > max_gamma
+            if not res.certified or above or not it.checks_ok:
+                return EXIT_NOT_CERTIFIED
+        return EXIT_OK
+
+
+#: The columns of summary.csv: AnalysisResult.csv_row, the file and an error's message.
+SUMMARY_COLUMNS = (
+    "problem", "r1", "r2", "status", "gamma", "solve_time_s", "total_time_s", "n_vars", "lmi_size",
+    "gamma_lower", "file", "message",
+)  # fmt: skip
+
+
+def make_folder_or_exit(out: Target) -> Path:
+    """The output folder, created on first use; a failure is one line and exit 1."""
+    from delaysyn.outputs import OutputError, make_folder
+
+    try:
+        return make_folder(out)
+    except OutputError as err:
+        click.echo(f"error: {err}", err=True)
+        sys.exit(EXIT_WRITE_FAILED)
 
 
 def _print_analysis(res: Any) -> None:
-    from rich.console import Console
     from rich.table import Table
 
     verdict = {
@@ -198,7 +325,7 @@ def _print_analysis(res: Any) -> None:
     if res.solver.get("hint"):
         t.add_row("hint", res.solver["hint"])
     t.add_row("time", ", ".join(f"{k} {v:.2f}s" for k, v in res.timing.items()))
-    Console().print(t)
+    console().print(t)
     if res.refinement:
         r = Table(title=f"refinement ({res.refinement_stop})")
         for col in ("degree", "status", "gamma", "scalar unknowns", "LMI (35)", "time"):
@@ -212,4 +339,4 @@ def _print_analysis(res: Any) -> None:
                 str(st["lmi_size"]),
                 f"{st['time_s']:.2f}s",
             )
-        Console().print(r)
+        console().print(r)

@@ -12,7 +12,19 @@ from typing import Any
 
 import click
 
-from delaysyn.commands._common import EXIT_NOT_CERTIFIED, EXIT_OK, _fail, _fmt, _load, _parse_gain
+from delaysyn.commands._common import (
+    EXIT_NOT_CERTIFIED,
+    EXIT_OK,
+    _fail,
+    _fmt,
+    _load,
+    _parse_gain,
+    checked,
+    console,
+    distinct,
+    plot_to,
+    write,
+)
 from delaysyn.errors import DelaysynError
 
 
@@ -60,10 +72,14 @@ def bound(
     plot: str | None,
 ) -> None:
     """Lower bound on the worst-case L2 gain over r(t) in [r1, r2] (search over switching r(t))."""
-    from delaysyn.results import write_json
+    from delaysyn.outputs import write_json
     from delaysyn.tvbound import SearchSettings, tv_bound
 
     gamma = None
+    inputs = (problem, source)
+    out = checked(output, "--output", inputs)
+    fig = checked(plot, "--plot", inputs, stdout=False)
+    distinct(out, fig)
     try:
         if gain is not None and source is not None:
             raise DelaysynError("give --gain or --from, not both", field="--gain")
@@ -80,28 +96,27 @@ def bound(
         res = tv_bound(pb, r1, r2, K, h=step, horizon=horizon, settings=settings)
     except DelaysynError as err:
         _fail(err.with_context(file=problem))
-    if plot:
-        _plot(res, plot)
+    if fig is not None:
+        _plot(res, fig)
     print_bound(res, gamma)
-    if output:
-        write_json(output, res.to_dict(gamma))
+    if out is not None:
+        write(write_json, out, res.to_dict(gamma))
     bracket = res.bracket(gamma)
     sys.exit(EXIT_NOT_CERTIFIED if bracket and bracket["verdict"] != "consistent" else EXIT_OK)
 
 
-def _plot(res: Any, path: str) -> None:
+def _plot(res: Any, fig: Any) -> None:
     """The figure, or one line saying why it is skipped (matplotlib missing, nothing to draw)."""
     from delaysyn.tvbound.plot import plot_bound
 
     try:
-        plot_bound(res, path)
+        write(plot_to, plot_bound, res, fig)  # (a failed write: one line, exit 1)
     except DelaysynError as err:
         click.echo(f"plot skipped: {err.message}", err=True)
 
 
 def print_bound(res: Any, gamma: float | None = None) -> None:
     """The bound as a rich table."""
-    from rich.console import Console
     from rich.table import Table
 
     t = Table(
@@ -127,11 +142,17 @@ def print_bound(res: Any, gamma: float | None = None) -> None:
     s = res.settings
     t.add_row("settings", f"h {s['h']:g}, horizon {s['horizon']:g}, budget {s['budget']}")
     t.add_row("time", ", ".join(f"{k} {v:.2f}s" for k, v in res.timing.items()))
-    Console().print(t)
+    console().print(t)
 
 
 def tv_lower(pb: Any, res: Any, path: str) -> dict[str, Any]:
-    """``{"tv_lower": ...}``: :func:`delaysyn.tvbound.tv_bound` on the result's gain and interval, printed."""
+    """``{"tv_lower": ...}``: :func:`delaysyn.tvbound.tv_bound` on the result's gain and interval, printed.
+
+    Raises
+    ------
+    DelaysynError
+        A bad input, naming ``path``.
+    """
     from delaysyn.tvbound import tv_bound
 
     if res.K is None or pb.m == 0 or pb.q == 0:
@@ -140,7 +161,7 @@ def tv_lower(pb: Any, res: Any, path: str) -> dict[str, Any]:
     try:
         b = tv_bound(pb, res.r1, res.r2, res.K)
     except DelaysynError as err:
-        _fail(err.with_context(file=path))
+        raise err.with_context(file=path) from None
     print_bound(b, gamma)
     return {"tv_lower": b.to_dict(gamma)}
 

@@ -4,7 +4,16 @@ from __future__ import annotations
 
 import click
 
-from delaysyn.commands._common import NON_NEGATIVE_NUMBER, POSITIVE_NUMBER, _fail, _load
+from delaysyn.commands._common import (
+    NON_NEGATIVE_NUMBER,
+    POSITIVE_NUMBER,
+    _fail,
+    _load,
+    checked,
+    console,
+    shown,
+    write,
+)
 from delaysyn.errors import DelaysynError
 
 
@@ -15,19 +24,20 @@ from delaysyn.errors import DelaysynError
 @click.option("--r2", type=POSITIVE_NUMBER, help="Override the upper delay bound.")
 def decompose(problem: str, output: str | None, r1: float | None, r2: float | None) -> None:
     """Proposition 1: print the basis f, phi, M, coefficient and Gram matrices."""
+    out = checked(output, "--output", (problem,))
     try:
         from delaysyn.decomposition import decompose as run
-        from delaysyn.results import decomposition_dict, write_json
+        from delaysyn.outputs import write_json
+        from delaysyn.results import decomposition_dict
 
         pb = _load(problem)
         dec = run(pb, r1, r2)
     except DelaysynError as err:
         _fail(err.with_context(file=problem))
     data = decomposition_dict(dec)
-    from rich.console import Console
     from rich.table import Table
 
-    con = Console()
+    con = console()
     con.print(
         f"[bold]{pb.name}[/bold]: delay [{dec.r1:g}, {dec.r2:g}], n={dec.n} p={dec.p} q={dec.q} m={dec.m}"
     )
@@ -48,6 +58,7 @@ def decompose(problem: str, output: str | None, r1: float | None, r2: float | No
             f"  {len(seg['breakpoints']) - 1} panels; Gram error {seg['gram_error']:.1e}; "
             f"reconstruction error <= {seg['reconstruction_error']:.1e}"
         )
-    if output:
-        write_json(output, data)
-        con.print(f"written: {output}")
+    if out is not None:
+        write(write_json, out, data)
+        if not out.is_stdout:
+            con.print(f"written: {shown(out.shown)}", markup=False)

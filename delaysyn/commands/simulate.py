@@ -21,6 +21,11 @@ from delaysyn.commands._common import (
     _fmt,
     _load,
     _parse_gain,
+    checked,
+    console,
+    distinct,
+    plot_to,
+    write,
 )
 from delaysyn.errors import DelaysynError
 
@@ -74,7 +79,7 @@ def simulate(
     plot: str | None,
 ) -> None:
     """Simulate x' = A0 x + int_{-r(t)}^0 Ak x(t+tau) dtau + D1 w with u = K x (fixed step)."""
-    from delaysyn.results import write_csv, write_json
+    from delaysyn.outputs import write_csv, write_json
     from delaysyn.simulate import l2_gain_estimate
     from delaysyn.simulate import simulate as run
 
@@ -84,6 +89,11 @@ def simulate(
         w = _parse_list(disturbance, "--disturbance")
     except DelaysynError as err:
         _fail(err)
+    out = checked(output, "--output", (problem,))
+    dest = summary or (str(Path(output).with_suffix(".json")) if output and output != "-" else None)
+    info_out = checked(dest, "--summary", (problem,))
+    fig = checked(plot, "--plot", (problem,), stdout=False)
+    distinct(out, info_out, fig)
     try:
         pb = _load(problem)
         r = delay if delay is not None else repr(pb.r2)
@@ -96,17 +106,16 @@ def simulate(
             )
         else:
             info["l2_ratio_zero_state"] = None
-        if plot:
+        if fig is not None:
             from delaysyn.plots import plot_trajectory
 
-            plot_trajectory(sim, plot)
+            write(plot_to, plot_trajectory, sim, fig)
     except DelaysynError as err:
         _fail(err.with_context(file=problem))
-    if output:
-        write_csv(output, sim.rows(every))
-    dest = summary or (str(Path(output).with_suffix(".json")) if output else None)
-    if dest:
-        write_json(dest, info)
+    if out is not None:
+        write(write_csv, out, sim.rows(every))
+    if info_out is not None:
+        write(write_json, info_out, info)
     _print(info)
     import numpy as np
 
@@ -117,7 +126,6 @@ def simulate(
 
 
 def _print(info: dict[str, Any]) -> None:
-    from rich.console import Console
     from rich.table import Table
 
     t = Table(title=f"{info['problem']}: simulation", show_header=False)
@@ -135,4 +143,4 @@ def _print(info: dict[str, Any]) -> None:
     )
     tm = info["timing"]
     t.add_row("time", f"{tm['integrate']:.2f}s ({tm['steps_per_second']:.3g} steps/s)")
-    Console().print(t)
+    console().print(t)

@@ -19,7 +19,14 @@ from delaysyn.commands._common import (
     _fail,
     _fmt,
     _load,
+    checked,
+    console,
+    distinct,
+    interrupted,
+    max_memory_option,
+    shown,
     solver_option,
+    write,
 )
 from delaysyn.commands.verify import verify_json, verify_ok, verify_result
 from delaysyn.errors import DelaysynError
@@ -63,6 +70,7 @@ from delaysyn.options import DEFAULTS, SynthesisOptions
 @click.option(
     "--verify", "run_verify", is_flag=True, help="Check the result with `delaysyn verify` (exit 1 if not ok)."
 )
+@max_memory_option
 def synthesise(
     problem: str,
     output: str | None,
@@ -81,47 +89,124 @@ def synthesise(
     solver: str | None,
     margin: float | None,
     run_verify: bool,
+    max_memory: float | None,
 ) -> None:
     """A state-feedback gain K and its certified gamma (the direct method, or Theorem 2 and Algorithm 1)."""
     from rich.console import Console
 
-    from delaysyn.results import write_csv, write_json
+    from delaysyn.outputs import write_csv, write_json
     from delaysyn.synthesis import synthesise as run
 
+    out = checked(output, "--output", (problem,))
+    log_out = checked(log, "--log", (problem,))
+    distinct(out, log_out)
     con = Console(stderr=True)
+    record = _Record(problem, out, log_out)
     try:
         t0 = time.perf_counter()
         pb = _load(problem)
         t_load = time.perf_counter() - t0
         planned = SynthesisOptions.resolve(pb, method=method, iterations=iterations, starts=starts)
         with _progress(con, planned.planned_steps()) as progress:
+            record.progress = progress
             res = run(
-                pb,
-                r1,
-                r2,
-                method=method,
-                alpha3=alpha3,
-                alpha_search=alpha_search,
-                iterations=iterations,
-                starts=starts,
-                time_limit=time_limit,
-                rho1=rho1,
-                rho2=rho2,
-                epsilon=epsilon,
-                solver=solver,
-                margin=margin,
-                callback=progress,
-            )
+                pb, r1, r2, method=method, alpha3=alpha3, alpha_search=alpha_search, iterations=iterations,
+                starts=starts, time_limit=time_limit, rho1=rho1, rho2=rho2, epsilon=epsilon, solver=solver,
+                margin=margin, callback=record, max_memory=max_memory,
+            )  # fmt: skip
         res = res.with_load_time(t_load)
+        _print(res)
+        check = verify_result(pb, res, problem) if run_verify else None
+    except KeyboardInterrupt:
+        interrupted(record.keep())
     except DelaysynError as err:
         _fail(err.with_context(file=problem))
-    _print(res)
-    check = verify_result(pb, res, problem) if run_verify else None
-    if output:
-        write_json(output, {**res.to_dict(), **verify_json(check)})
-    if log:
-        write_csv(log, res.iteration_rows())
+    if out is not None:
+        write(write_json, out, {**res.to_dict(), **verify_json(check)})
+    if log_out is not None:
+        write(write_csv, log_out, res.iteration_rows())
     sys.exit(EXIT_OK if res.certified and verify_ok(check) else EXIT_NOT_CERTIFIED)
+
+
+class _Record:
+    """The synthesis callback: the progress, the ``--log`` rows written as they come, the best gain.
+
+    On Ctrl-C :meth:`keep` writes the best certified gain found so far to ``-o``, marked
+    ``"status": "interrupted"`` (not re-verified by a final analysis).
+    """
+
+    def __init__(self, problem: str, out: Any, log: Any) -> None:
+        self.problem, self.out, self.log = problem, out, log
+        self.rows: list[dict[str, Any]] = []
+        self.best: dict[str, Any] | None = None
+        self.progress: Any = None
+
+    def __call__(self, row: dict[str, Any]) -> None:
+        if self.progress is not None:
+            self.progress(row)
+        phase = row.get("phase", "iteration")
+        certified = bool(row.get("certified")) or row.get("analysis_status") == "certified"
+        gamma, K = row.get("gamma"), row.get("K")
+        if certified and gamma is not None and K is not None:
+            if self.best is None or gamma < self.best["gamma"]:
+                self.best = {
+                    "gamma": gamma,
+                    "K": K,
+                    "phase": phase,
+                    "source": row.get("source", row.get("start")),
+                }
+        if phase in ("start", "iteration"):
+            self.rows.append(_log_row(row, phase))
+            if self.log is not None:
+                from delaysyn.outputs import csv_text, write_text
+
+                columns = list(dict.fromkeys(k for r in self.rows for k in r))
+                write(write_text, self.log, csv_text(self.rows, columns))
+
+    def keep(self) -> str:
+        """Write what is kept after an interruption; the line that says so."""
+        from delaysyn.outputs import write_json
+
+        said = [f"{len(self.rows)} steps"]
+        if self.log is not None and self.rows:
+            said[0] += f" in {shown(self.log.shown)}"
+        if self.out is not None and self.best is not None:
+            data = {
+                "problem": self.problem,
+                "status": "interrupted",
+                "interrupted": True,
+                **self.best,
+                "note": "the best certified gain when interrupted; not re-verified by a final analysis",
+            }
+            write(write_json, self.out, data)
+            said.append(f"best certified gamma {_fmt(self.best['gamma'])} in {shown(self.out.shown)}")
+        elif self.out is not None:
+            said.append(f"no certified gain yet ({shown(self.out.shown)} not written)")
+        return "; ".join(said) + " kept"
+
+
+def _log_row(row: dict[str, Any], phase: str) -> dict[str, Any]:
+    """A callback row in the columns of :meth:`SynthesisResult.iteration_rows` (``won`` unknown yet)."""
+    import numpy as np
+
+    from delaysyn.results import jsonable
+
+    start = phase == "start"
+    flat = {
+        "iteration": 0 if start else row.get("iteration"),
+        "gamma": row.get("gamma"),
+        "step": row.get("step"),
+        "relative_improvement": row.get("relative_improvement"),
+        "certified": row.get("certified"),
+        "status": "start" if start else row.get("status"),
+        "solve_time_s": row.get("solve_time"),
+        "start": row.get("source") if start else row.get("start"),
+        "won": None,
+    }
+    if row.get("K") is not None:
+        for (i, j), val in np.ndenumerate(np.atleast_2d(np.asarray(row["K"], float))):
+            flat[f"K_{i}_{j}"] = val
+    return jsonable(flat)
 
 
 class _progress:
@@ -166,7 +251,6 @@ class _progress:
 
 
 def _print(res: Any) -> None:
-    from rich.console import Console
     from rich.table import Table
 
     t = Table(title=f"{res.problem}: synthesis", show_header=False)
@@ -192,4 +276,4 @@ def _print(res: Any) -> None:
         t.add_row("Algorithm 1", f"{len(res.iterations)} iterations, stop: {res.stop}")
     t.add_row("delay", f"[{res.r1:g}, {res.r2:g}] ({res.case})")
     t.add_row("time", ", ".join(f"{k} {v:.2f}s" for k, v in res.timing.items() if isinstance(v, float)))
-    Console().print(t)
+    console().print(t)

@@ -21,7 +21,12 @@ from delaysyn.commands._common import (
     _fmt,
     _load,
     _parse_gain,
+    checked,
+    console,
+    distinct,
     integer_range,
+    plot_to,
+    write,
 )
 from delaysyn.errors import DelaysynError
 
@@ -69,7 +74,7 @@ def verify(
     plot: str | None,
 ) -> None:
     """Constant-delay checks: spectral abscissa, H-inf norm, stability interval, gamma >= max H-inf."""
-    from delaysyn.results import write_json
+    from delaysyn.outputs import write_json
     from delaysyn.verify import read_result
     from delaysyn.verify import verify as run
 
@@ -79,6 +84,10 @@ def verify(
         K = _parse_gain(gain)
     except DelaysynError as err:
         _fail(err)
+    inputs = (problem, source)
+    out = checked(output, "--output", inputs)
+    fig = checked(plot, "--plot", inputs, stdout=False)
+    distinct(out, fig)
     try:
         pb = _load(problem)
         src = None
@@ -95,12 +104,12 @@ def verify(
         if plot:
             from delaysyn.plots import plot_verify
 
-            plot_verify(report, plot)
+            write(plot_to, plot_verify, report, fig)
     except DelaysynError as err:
         _fail(err.with_context(file=problem))
     print_report(report)
-    if output:
-        write_json(output, report.to_dict())
+    if out is not None:
+        write(write_json, out, report.to_dict())
     sys.exit(EXIT_OK if report.ok else EXIT_NOT_CERTIFIED)
 
 
@@ -108,7 +117,11 @@ def verify_result(pb: Any, res: Any, path: str, *, points: int = 21) -> Any:
     """Run :func:`delaysyn.verify.verify` on an analyse/synthesise result, print it, return the report.
 
     Used by ``analyse --verify`` and ``synthesise --verify``; None when the result has no gain.
-    A bad input (e.g. a kernel not finite at a delay of the grid) exits 2 naming ``path``.
+
+    Raises
+    ------
+    DelaysynError
+        A bad input (e.g. a kernel not finite at a delay of the grid), naming ``path``.
     """
     from delaysyn.verify import verify as run
 
@@ -120,16 +133,15 @@ def verify_result(pb: Any, res: Any, path: str, *, points: int = 21) -> Any:
     try:
         report = run(pb, res.r1, res.r2, res.K, gamma=gamma, points=points, source=f"this run ({res.status})")
     except DelaysynError as err:
-        _fail(err.with_context(file=path))
+        raise err.with_context(file=path) from None
     print_report(report)
     return report
 
 
 def print_report(rep: Any) -> None:
-    from rich.console import Console
     from rich.table import Table
 
-    con = Console()
+    con = console()
     t = Table(title=f"{rep.problem}: constant delays r in [{rep.r1:g}, {rep.r2:g}] (u = K x)")
     for col in ("r", "spectral abscissa", "stable", "H-inf", "peak w"):
         t.add_column(col, justify="right")

@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from delaysyn.errors import DelaysynError
 from delaysyn.solvers.base import (
     ACCEPT_GAP,
     ACCEPT_GAP_STEP,
@@ -104,12 +105,31 @@ def solver_chain(name: str | None) -> list[str]:
     goes on).  Any other name forces that one solver.
     """
     name = (name or DEFAULT_SOLVER).upper()
+    if name == IPM:
+        return [name]
     if name != "AUTO":
+        known = available_solvers()
+        if name not in known:
+            raise DelaysynError(
+                f"unknown solver '{name}'; available: {', '.join(['AUTO', *known])}", field="--solver"
+            )
         return [name]
     chain = [IPM]
     if importlib.util.find_spec("mosek") is not None:  # without importing cvxpy (0.7 s)
         chain.append("MOSEK")
     return [*chain, ROBUST_SOLVER]
+
+
+def available_solvers() -> list[str]:
+    """The names ``--solver`` accepts besides AUTO: IPM and the SDP solvers installed for cvxpy."""
+    import cvxpy as cp
+    from cvxpy.reductions.solvers.defines import SOLVER_MAP_CONIC
+
+    def sdp(name: str) -> bool:
+        cones = getattr(SOLVER_MAP_CONIC.get(name), "SUPPORTED_CONSTRAINTS", ())
+        return any("PSD" in c.__name__ for c in cones)
+
+    return [IPM, *sorted(s for s in cp.installed_solvers() if sdp(s))]
 
 
 def backends(name: str | None, ipm_options: Any = None) -> list[Backend]:
