@@ -40,7 +40,7 @@ from delaysyn.outputs import Target, unique_names, write_csv, write_json
 
 @click.command()
 @click.argument("problems", nargs=-1, required=True, type=click.Path(dir_okay=False))
-@click.option("-o", "--output", type=click.Path(), help="JSON file (one problem) or folder (several).")
+@click.option("-o", "--output", type=str, help="JSON file (one problem) or folder (several).")
 @click.option("--r1", type=NON_NEGATIVE_NUMBER, help="Override the lower delay bound.")
 @click.option("--r2", type=POSITIVE_NUMBER, help="Override the upper delay bound.")
 @click.option("--gain", help="State-feedback gain K as a matrix, e.g. '[[0.65, -2.6]]'.")
@@ -49,7 +49,7 @@ from delaysyn.outputs import Target, unique_names, write_csv, write_json
 @click.option(
     "--margin", type=POSITIVE_NUMBER, default=None, help="Margin of the strict LMIs (default 1e-7)."
 )
-@click.option("--certificate", type=click.Path(dir_okay=False), help="Save the decision matrices (.npz).")
+@click.option("--certificate", type=str, help="Save the decision matrices (.npz).")
 @click.option(
     "--max-gamma",
     type=NON_NEGATIVE_NUMBER,

@@ -55,8 +55,8 @@ from delaysyn.errors import DelaysynError
     help="Power iterations per screened signal.",
 )
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the start disturbance.")
-@click.option("-o", "--output", type=click.Path(dir_okay=False), help="Write the result as JSON.")
-@click.option("--plot", type=click.Path(dir_okay=False), help="The worst r(t), w(t) and z(t) (PNG).")
+@click.option("-o", "--output", type=str, help="Write the result as JSON.")
+@click.option("--plot", type=str, help="The worst r(t), w(t) and z(t) (PNG).")
 def bound(
     problem: str,
     gain: str | None,

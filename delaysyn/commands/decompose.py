@@ -19,7 +19,7 @@ from delaysyn.errors import DelaysynError
 
 @click.command()
 @click.argument("problem", type=click.Path(dir_okay=False))
-@click.option("-o", "--output", type=click.Path(dir_okay=False), help="Write the decomposition as JSON.")
+@click.option("-o", "--output", type=str, help="Write the decomposition as JSON.")
 @click.option("--r1", type=NON_NEGATIVE_NUMBER, help="Override the lower delay bound.")
 @click.option("--r2", type=POSITIVE_NUMBER, help="Override the upper delay bound.")
 def decompose(problem: str, output: str | None, r1: float | None, r2: float | None) -> None:

@@ -57,13 +57,13 @@ def _parse_list(text: str | None, what: str) -> Any:
     "--h", "h", type=POSITIVE_NUMBER, default=1e-3, show_default=True, help="Fixed step (Heun, order 2)."
 )
 @click.option("--gain", help="State-feedback gain K (default: the problem's controller.K).")
-@click.option("-o", "--output", type=click.Path(dir_okay=False), help="Trajectory CSV: t, x, u, z, r, w.")
+@click.option("-o", "--output", type=str, help="Trajectory CSV: t, x, u, z, r, w.")
 @click.option(
     "--every", type=AT_LEAST_ONE_NUMBER, default=1, show_default=True, help="Write every N-th step."
 )
-@click.option("--summary", type=click.Path(dir_okay=False), help="JSON summary (default: next to -o, .json).")
+@click.option("--summary", type=str, help="JSON summary (default: next to -o, .json).")
 @click.option(
-    "--plot", type=click.Path(dir_okay=False), help="Trajectories like the paper's Figures 1-3 (PNG)."
+    "--plot", type=str, help="Trajectories like the paper's Figures 1-3 (PNG)."
 )
 def simulate(
     problem: str,

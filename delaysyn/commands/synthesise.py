@@ -35,8 +35,8 @@ from delaysyn.options import DEFAULTS, SynthesisOptions
 
 @click.command()
 @click.argument("problem", type=click.Path(dir_okay=False))
-@click.option("-o", "--output", type=click.Path(dir_okay=False), help="Write the result as JSON.")
-@click.option("--log", "log", type=click.Path(dir_okay=False), help="Write the iterations as CSV.")
+@click.option("-o", "--output", type=str, help="Write the result as JSON.")
+@click.option("--log", "log", type=str, help="Write the iterations as CSV.")
 @click.option("--r1", type=NON_NEGATIVE_NUMBER, help="Override the lower delay bound.")
 @click.option("--r2", type=POSITIVE_NUMBER, help="Override the upper delay bound.")
 @click.option(

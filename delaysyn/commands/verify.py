@@ -58,8 +58,8 @@ from delaysyn.errors import DelaysynError
     help="Chebyshev collocation degree.",
 )
 @click.option("--interval/--no-interval", default=True, help="Search the stability interval around [r1, r2].")
-@click.option("-o", "--output", type=click.Path(dir_okay=False), help="Write the report as JSON.")
-@click.option("--plot", type=click.Path(dir_okay=False), help="Spectral abscissa and H-inf over r (PNG).")
+@click.option("-o", "--output", type=str, help="Write the report as JSON.")
+@click.option("--plot", type=str, help="Spectral abscissa and H-inf over r (PNG).")
 def verify(
     problem: str,
     gain: str | None,
