@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 
-.PHONY: install test lint bench bench-solvers bench-scaling reference fuzz clean
+.PHONY: install test lint bench bench-solvers bench-scaling reference fuzz soak clean
 
 install:
 	$(PYTHON) -m venv $(VENV)
@@ -37,6 +37,13 @@ reference:
 FUZZ_EXAMPLES ?= 10000
 fuzz:
 	FUZZ_EXAMPLES=$(FUZZ_EXAMPLES) $(BIN)/python tests/fuzz_front_door.py
+
+# Soak campaign of the command line: hostile files, options and outputs, kill -9 / SIGINT of
+# analyse batches, synthesise and sweep, then a rerun or --resume (bench/results/soak.json).
+SOAK_MINUTES ?= 30
+SOAK_SEED ?= 0
+soak:
+	SOAK_MINUTES=$(SOAK_MINUTES) SOAK_SEED=$(SOAK_SEED) $(BIN)/python tests/soak.py
 
 clean:
 	rm -rf $(VENV) .venv-gmp build dist *.egg-info .pytest_cache .ruff_cache
