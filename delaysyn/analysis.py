@@ -71,8 +71,7 @@ def analyse(
     ipm_options
         Settings of delaysyn's interior-point method (None: :class:`delaysyn.ipm.Options`).
     max_memory
-        GiB the SDP may take (None: 80% of the memory available); a larger program is
-        refused before it is built (:mod:`delaysyn.budget`).
+        GiB the SDP may take (None: 80% of the memory available; :mod:`delaysyn.budget`).
 
     Returns
     -------
@@ -89,38 +88,52 @@ def analyse(
     """
     t_start = time.perf_counter()
     r1, r2, K, gamma = _arguments(problem, r1, r2, K, gamma)
-    margin = solvers.DEFAULT_MARGIN if margin is None else float(margin)
     # the output z is divided by s (gamma's scale), so the margin is relative to it (delaysyn.normalise)
+    margin = solvers.DEFAULT_MARGIN if margin is None else float(margin)
+    chain = solvers.backends(solver, ipm_options)  # (an unknown solver: refused before any work)
     t = time.perf_counter()
     scale = gamma_scale(problem, K, r1, r2, gamma)
-    t_scale = time.perf_counter() - t
-    t = time.perf_counter()
-    if decomposition is None:
-        budget.check_problem(problem, max_memory)
-    dec = decomposition if decomposition is not None else decompose(problem, r1, r2)
+    t, t_scale = time.perf_counter(), time.perf_counter() - t
+    dec = decomposition if decomposition is not None else _decompose(problem, r1, r2, max_memory)
     t_decompose = time.perf_counter() - t
     t = time.perf_counter()
     cl = _closed_loop(problem, dec, scale.value)
-    setup = supply_setup(problem, cl.layout, gamma, scale.value)
-    size = budget.theorem1_size(cl, K, setup.J(1.0 if setup.minimise else None), setup.minimise)
-    budget.check_memory(size, max_memory, file=problem.file)
-    program = Theorem1Program(cl, K, setup, scale.value)
-    chain = solvers.backends(solver, ipm_options)
+    program = _program(problem, cl, K, gamma, scale.value, max_memory)
     policy = solvers.Policy(time_limit=_left(time_limit, t_start))
     run = solvers.solve_chain(program, chain, margin=margin, policy=policy, build_start=t)
     gamma_out = program.gamma(run.outcome.values) if run.status == Status.CERTIFIED else None
-    has_kernels = all(k in problem.kernels for k in KERNEL_NAMES)  # (not for hand-built decompositions)
-    report = None
-    if conservatism and has_kernels and gamma_out is not None and gamma_out > 0:
-        limit = _left(time_limit, t_start)
-        report = conservatism_report(
-            problem, r1, r2, K, gamma_out, **({} if limit is None else {"time_limit": limit})
-        )
-    timing = Timing(
-        scale=t_scale, decompose=t_decompose,
-        build=run.build_time, solve=run.solve_time, verify=run.verify_time,
-    )  # fmt: skip
+    report = _lower_bound(problem, (r1, r2), K, gamma_out, _left(time_limit, t_start), conservatism)
+    timing = Timing(scale=t_scale, decompose=t_decompose, build=run.build_time, solve=run.solve_time,
+                    verify=run.verify_time)  # fmt: skip
     return _result(problem, program, dec, scale, run, (r1, r2), gamma_out, report, timing)
+
+
+def _decompose(problem: Problem, r1: float, r2: float, max_memory: float | None) -> Decomposition:
+    """Proposition 1, after the size guard's estimate from the kernels' terms (delaysyn.budget)."""
+    budget.check_problem(problem, max_memory)
+    return decompose(problem, r1, r2)
+
+
+def _program(
+    problem: Problem, cl: Any, K: Any, gamma: float | None, s: float, max_memory: float | None
+) -> Theorem1Program:
+    """Theorem 1's program, refused before it is built when it cannot fit (delaysyn.budget)."""
+    setup = supply_setup(problem, cl.layout, gamma, s)
+    size = budget.theorem1_size(cl, K, setup.J(1.0 if setup.minimise else None), setup.minimise)
+    budget.check_memory(size, max_memory, file=problem.file)
+    return Theorem1Program(cl, K, setup, s)
+
+
+def _lower_bound(
+    problem: Problem, interval: tuple[float, float], K: Any, gamma: float | None, limit: float | None,
+    wanted: bool,
+) -> dict[str, Any] | None:  # fmt: skip
+    """The constant-delay lower bound of a certified positive gamma (not for hand-built decompositions)."""
+    if not wanted or gamma is None or gamma <= 0 or not all(k in problem.kernels for k in KERNEL_NAMES):
+        return None
+    return conservatism_report(
+        problem, *interval, K, gamma, **({} if limit is None else {"time_limit": limit})
+    )
 
 
 def _left(time_limit: float | None, t_start: float) -> float | None:

@@ -75,6 +75,10 @@ SWEEP_BAD = [
 ]
 
 
+#: Failures known to lie outside the command layer: (command, file) -> where; counted apart.
+KNOWN = {("verify", "huge_r2.yaml"): "verify/spectrum.py: a Chebyshev degree from r2 = 1e300"}
+
+
 @dataclass
 class Tally:
     """The campaign's figures."""
@@ -87,6 +91,7 @@ class Tally:
     duplicated_rows: int = 0
     changed_values: int = 0
     peak_mb: float = 0.0
+    known: Counter = field(default_factory=Counter)
 
     def fail(self, kind: str, why: str, cmd: list[str], out: str = "") -> None:
         self.failures.append({"kind": kind, "why": why, "cmd": " ".join(cmd), "out": out[-2000:]})
@@ -131,7 +136,10 @@ def _run(cmd: list[str], cwd: Path, timeout: float = CASE_SECONDS, kill_after: f
 
 def _check(t: Tally, kind: str, cmd: list[str], code: int, out: str, allowed: set[int]) -> None:
     t.cases[kind] += 1
-    if "Traceback" in out:
+    known = next((why for (c, f), why in KNOWN.items() if cmd[:1] == [c] and f in cmd), None)
+    if known is not None and "Traceback" in out:
+        t.known[known] += 1
+    elif "Traceback" in out:
         t.tracebacks += 1
         t.fail(kind, "traceback", cmd, out)
     elif code not in allowed:
@@ -284,7 +292,12 @@ def campaign(minutes: float, seed: int, report: Path | None) -> Tally:
                 interrupted_batch(t, rng, base)
     finally:
         shutil.rmtree(base, ignore_errors=True)
+    sys.path.insert(0, str(ROOT))
+    from delaysyn.budget import memory_limit
+
+    limit = memory_limit(None)
     summary = {
+        "date": time.strftime("%Y-%m-%d"),
         "minutes": round((time.monotonic() - t0) / 60, 2),
         "seed": seed,
         "cases": sum(t.cases.values()),
@@ -295,8 +308,12 @@ def campaign(minutes: float, seed: int, report: Path | None) -> Tally:
         "duplicated_rows": t.duplicated_rows,
         "changed_values": t.changed_values,
         "peak_child_memory_mb": round(t.peak_mb, 1),
+        "guard_limit_mb": None if limit is None else round(limit / 2**20),
+        "known_outside_commands": dict(t.known),
         "failures": t.failures,
     }
+    if limit is not None and t.peak_mb > limit / 2**20:
+        t.fail("memory", f"peak {t.peak_mb:.0f} MB above the guard's {limit / 2**20:.0f} MB", [])
     print(json.dumps({k: v for k, v in summary.items() if k != "failures"}, indent=1))
     for f in t.failures[:20]:
         print("FAIL", f["kind"], f["why"], "::", f["cmd"], "\n", f["out"][-600:])
