@@ -100,8 +100,10 @@ class Tally:
 def _hash_tree(folder: Path, skip: Path) -> dict[str, str]:
     """Path -> content hash (or link target) of every file under ``folder`` outside ``skip``."""
     out = {}
+    ro = folder / "ro"
+    writable = os.access(ro, os.W_OK)  # (as root: not read-only, an output folder like out/)
     for p in sorted(folder.rglob("*")):
-        if skip in p.parents or p == skip or p.name == "outlink.json":
+        if skip in p.parents or p == skip or p.name == "outlink.json" or (writable and ro in p.parents):
             continue
         if p.is_symlink():
             out[str(p)] = "link:" + os.readlink(p)

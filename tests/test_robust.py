@@ -263,3 +263,10 @@ def test_a_kernel_beyond_working_precision_says_why(work: Path) -> None:
     line = one_line(res)
     assert res.returncode == 2 and "internal" not in line
     assert "system.A2[0][0]" in line and "cannot be represented to working precision" in line
+
+
+def test_a_delay_too_long_to_simulate_is_one_line(work: Path) -> None:  # (found by the soak)
+    (work / "huge.yaml").write_text("delay: {r1: 0, r2: 1e300}\nsystem: {A1: [[-1]]}\n")
+    res = run("simulate", "huge.yaml", "--t-end", "0.5", "--h", "0.01", cwd=work)
+    line = one_line(res)
+    assert res.returncode == 2 and "--h" in line and "steps of h" in line

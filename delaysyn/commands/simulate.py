@@ -29,6 +29,19 @@ from delaysyn.commands._common import (
 )
 from delaysyn.errors import DelaysynError
 
+#: Steps of h the history of the longest delay may span (its quadrature holds one cell per step).
+MAX_HISTORY_STEPS = 10_000_000
+
+
+def _check_history(r2: float, h: float) -> None:
+    """Refuse a delay bound r2 whose history is more steps of ``h`` than can be held."""
+    if r2 / h > MAX_HISTORY_STEPS:
+        raise DelaysynError(
+            f"the history of the delay r2 = {r2:g} is {r2 / h:.3g} steps of h = {h:g} (more than "
+            f"{MAX_HISTORY_STEPS:.0e}); use a larger --h or a smaller delay bound",
+            field="--h",
+        )
+
 
 def _parse_list(text: str | None, what: str) -> Any:
     """``--x0 '[50, 30]'`` or ``--disturbance '[sin(t), 0]'``: a YAML list (yaml.safe_load); else the text."""
@@ -96,6 +109,7 @@ def simulate(
     distinct(out, info_out, fig)
     try:
         pb = _load(problem)
+        _check_history(pb.r2, h)
         r = delay if delay is not None else repr(pb.r2)
         sim = run(pb, r, w, x0=x0_v, t_end=t_end, h=h, K=K)
         info = sim.summary()
