@@ -21,9 +21,26 @@ from delaysyn.commands._common import (
     _fmt,
     _load,
     _parse_gain,
+    checked,
     console,
+    distinct,
+    plot_to,
+    write,
 )
 from delaysyn.errors import DelaysynError
+
+#: Steps of h the history of the longest delay may span (its quadrature holds one cell per step).
+MAX_HISTORY_STEPS = 10_000_000
+
+
+def _check_history(r2: float, h: float) -> None:
+    """Refuse a delay bound r2 whose history is more steps of ``h`` than can be held."""
+    if r2 / h > MAX_HISTORY_STEPS:
+        raise DelaysynError(
+            f"the history of the delay r2 = {r2:g} is {r2 / h:.3g} steps of h = {h:g} (more than "
+            f"{MAX_HISTORY_STEPS:.0e}); use a larger --h or a smaller delay bound",
+            field="--h",
+        )
 
 
 def _parse_list(text: str | None, what: str) -> Any:
@@ -53,13 +70,13 @@ def _parse_list(text: str | None, what: str) -> Any:
     "--h", "h", type=POSITIVE_NUMBER, default=1e-3, show_default=True, help="Fixed step (Heun, order 2)."
 )
 @click.option("--gain", help="State-feedback gain K (default: the problem's controller.K).")
-@click.option("-o", "--output", type=click.Path(dir_okay=False), help="Trajectory CSV: t, x, u, z, r, w.")
+@click.option("-o", "--output", type=str, help="Trajectory CSV: t, x, u, z, r, w.")
 @click.option(
     "--every", type=AT_LEAST_ONE_NUMBER, default=1, show_default=True, help="Write every N-th step."
 )
-@click.option("--summary", type=click.Path(dir_okay=False), help="JSON summary (default: next to -o, .json).")
+@click.option("--summary", type=str, help="JSON summary (default: next to -o, .json).")
 @click.option(
-    "--plot", type=click.Path(dir_okay=False), help="Trajectories like the paper's Figures 1-3 (PNG)."
+    "--plot", type=str, help="Trajectories like the paper's Figures 1-3 (PNG)."
 )
 def simulate(
     problem: str,
@@ -79,7 +96,7 @@ def simulate(
     x' = A1 x + int_{-r(t)}^0 (A2(tau) x(t+tau) + B2(tau) u(t+tau)) dtau + B1 u + D1 w, with the
     matrices and kernels named as in the problem file (A2 on [-r1, 0] and [-r2, -r1]).
     """
-    from delaysyn.results import write_csv, write_json
+    from delaysyn.outputs import write_csv, write_json
     from delaysyn.simulation import l2_gain_estimate
     from delaysyn.simulation import simulate as run
 
@@ -89,8 +106,14 @@ def simulate(
         w = _parse_list(disturbance, "--disturbance")
     except DelaysynError as err:
         _fail(err)
+    out = checked(output, "--output", (problem,))
+    dest = summary or (str(Path(output).with_suffix(".json")) if output and output != "-" else None)
+    info_out = checked(dest, "--summary", (problem,))
+    fig = checked(plot, "--plot", (problem,), stdout=False)
+    distinct(out, info_out, fig)
     try:
         pb = _load(problem)
+        _check_history(pb.r2, h)
         r = delay if delay is not None else repr(pb.r2)
         sim = run(pb, r, w, x0=x0_v, t_end=t_end, h=h, K=K)
         info = sim.summary()
@@ -101,17 +124,16 @@ def simulate(
             )
         else:
             info["l2_ratio_zero_state"] = None
-        if plot:
+        if fig is not None:
             from delaysyn.plots import plot_trajectory
 
-            plot_trajectory(sim, plot)
+            write(plot_to, plot_trajectory, sim, fig)
     except DelaysynError as err:
         _fail(err.with_context(file=problem))
-    if output:
-        write_csv(output, sim.rows(every))
-    dest = summary or (str(Path(output).with_suffix(".json")) if output else None)
-    if dest:
-        write_json(dest, info)
+    if out is not None:
+        write(write_csv, out, sim.rows(every))
+    if info_out is not None:
+        write(write_json, info_out, info)
     _print(info)
     import numpy as np
 

@@ -21,10 +21,14 @@ from delaysyn.commands._common import (
     _fmt,
     _load,
     _parse_gain,
+    checked,
     coloured,
     console,
+    distinct,
     hidden_alias,
     integer_range,
+    plot_to,
+    write,
 )
 from delaysyn.errors import DelaysynError
 
@@ -57,8 +61,8 @@ from delaysyn.errors import DelaysynError
 )
 @hidden_alias("--degree", "collocation_degree", type=integer_range(2, 1000))
 @click.option("--interval/--no-interval", default=True, help="Search the stability interval around [r1, r2].")
-@click.option("-o", "--output", type=click.Path(dir_okay=False), help="Write the report as JSON.")
-@click.option("--plot", type=click.Path(dir_okay=False), help="Spectral abscissa and H-inf over r (PNG).")
+@click.option("-o", "--output", type=str, help="Write the report as JSON.")
+@click.option("--plot", type=str, help="Spectral abscissa and H-inf over r (PNG).")
 def verify(
     problem: str,
     gain: str | None,
@@ -73,7 +77,7 @@ def verify(
     plot: str | None,
 ) -> None:
     """Constant-delay checks: spectral abscissa, H-inf norm, stability interval, gamma >= max H-inf."""
-    from delaysyn.results import write_json
+    from delaysyn.outputs import write_json
     from delaysyn.verification import read_result
     from delaysyn.verification import verify as run
 
@@ -83,6 +87,10 @@ def verify(
         K = _parse_gain(gain)
     except DelaysynError as err:
         _fail(err)
+    inputs = (problem, source)
+    out = checked(output, "--output", inputs)
+    fig = checked(plot, "--plot", inputs, stdout=False)
+    distinct(out, fig)
     try:
         pb = _load(problem)
         src = None
@@ -102,12 +110,12 @@ def verify(
         if plot:
             from delaysyn.plots import plot_verify
 
-            plot_verify(report, plot)
+            write(plot_to, plot_verify, report, fig)
     except DelaysynError as err:
         _fail(err.with_context(file=problem))
     print_report(report)
-    if output:
-        write_json(output, report.to_dict())
+    if out is not None:
+        write(write_json, out, report.to_dict())
     sys.exit(EXIT_OK if report.ok else EXIT_NOT_CERTIFIED)
 
 
@@ -115,7 +123,11 @@ def verify_result(pb: Any, res: Any, path: str, *, points: int = 21) -> Any:
     """Run :func:`delaysyn.verification.verify` on an analyse/synthesise result, print it, return the report.
 
     Used by ``analyse --verify`` and ``synthesise --verify``; None when the result has no gain.
-    A bad input (e.g. a kernel not finite at a delay of the grid) exits 2 naming ``path``.
+
+    Raises
+    ------
+    DelaysynError
+        A bad input (e.g. a kernel not finite at a delay of the grid), naming ``path``.
     """
     from delaysyn.verification import verify as run
 
@@ -127,7 +139,7 @@ def verify_result(pb: Any, res: Any, path: str, *, points: int = 21) -> Any:
     try:
         report = run(pb, res.r1, res.r2, res.K, gamma=gamma, points=points, source=f"this run ({res.status})")
     except DelaysynError as err:
-        _fail(err.with_context(file=path))
+        raise err.with_context(file=path) from None
     print_report(report)
     return report
 

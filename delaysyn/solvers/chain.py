@@ -117,22 +117,29 @@ def solver_chain(name: str | None) -> list[str]:
     :class:`delaysyn.errors.DelaysynError` that lists the available ones.
     """
     name = (name or DEFAULT_SOLVER).upper()
+    if name == IPM:
+        return [name]
     if name != "AUTO":
-        if name not in (IPM, ROBUST_SOLVER, *DIRECT):
-            _check_cvxpy_solver(name)
+        known = available_solvers()
+        if name not in known:
+            raise DelaysynError(
+                f"unknown solver '{name}'; available: {', '.join(['AUTO', *known])}", field="--solver"
+            )
         return [name]
     return [n for n in AUTO_ORDER if n not in DIRECT or DIRECT[n]().available()]
 
 
-def _check_cvxpy_solver(name: str) -> None:
-    """Raise a :class:`DelaysynError` unless cvxpy has a solver called ``name``."""
+def available_solvers() -> list[str]:
+    """The names ``--solver`` accepts besides AUTO: IPM, the direct backends, the SDP solvers of cvxpy."""
     import cvxpy as cp
+    from cvxpy.reductions.solvers.defines import SOLVER_MAP_CONIC
 
-    if name in cp.installed_solvers():
-        return
-    names = ["AUTO", IPM, *DIRECT, *(s for s in cp.installed_solvers() if s not in DIRECT)]
-    listed = ", ".join(dict.fromkeys(names))
-    raise DelaysynError(f"unknown solver {name!r}; available: {listed}", field="--solver")
+    def sdp(name: str) -> bool:
+        cones = getattr(SOLVER_MAP_CONIC.get(name), "SUPPORTED_CONSTRAINTS", ())
+        return any("PSD" in c.__name__ for c in cones)
+
+    cvx = sorted(s for s in cp.installed_solvers() if sdp(s))
+    return list(dict.fromkeys([IPM, *DIRECT, ROBUST_SOLVER, *cvx]))
 
 
 def backends(name: str | None, ipm_options: Any = None) -> list[Backend]:
