@@ -108,11 +108,9 @@ def synthesise(
         A precomputed Proposition 1 decomposition for [r1, r2].
     conservatism
         Compute the final gain's constant-delay lower bound (``final.conservatism``, seconds).
-    ipm_options
-        Settings of delaysyn's interior-point method (None: :class:`delaysyn.ipm.Options`).
-    max_memory
-        GiB a Theorem 1 program may take (None: 80% of the memory available): a larger
-        problem is refused before it is built (:mod:`delaysyn.budget`).
+    ipm_options, max_memory
+        Settings of delaysyn's interior-point method (None: :class:`delaysyn.ipm.Options`); the GiB
+        a Theorem 1 program may take (None: 80% of the memory available; :mod:`delaysyn.budget`).
 
     Returns
     -------
@@ -125,8 +123,7 @@ def synthesise(
         problem, method=method, alpha=alpha, iterations=iterations, starts=starts, time_limit=time_limit,
         rho1=rho1, rho2=rho2, epsilon=epsilon, gamma_tol=gamma_tol, w_gamma=w_gamma,
     )  # fmt: skip
-    ctx = make_context(problem, r1, r2, solver, margin, decomposition, ipm_options, max_memory)
-    ctx.conservatism = conservatism
+    ctx = make_context(problem, r1, r2, solver, margin, decomposition, ipm_options, max_memory, conservatism)
     if options.method == "direct":
         return run_direct(ctx, options, alpha3, alpha_search, start_gains or [], callback)
     return _run_algorithm1(ctx, options, alpha3, alpha_search, callback)

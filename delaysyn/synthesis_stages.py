@@ -233,7 +233,7 @@ class Context:
 def make_context(
     problem: Problem, r1: float | None, r2: float | None, solver: str | None, margin: float | None,
     decomposition: Decomposition | None, ipm_options: ipm.Options | None = None,
-    max_memory: float | None = None,
+    max_memory: float | None = None, conservatism: bool = True,
 ) -> Context:  # fmt: skip
     """Decompose (unless given) and build the closed loop; refuse a problem without an input.
 
@@ -268,6 +268,7 @@ def make_context(
     return Context(
         problem=problem, r1=r1, r2=r2, dec=dec, cl=cl, supply=supply,
         solvers=SolverOptions.of(solver, margin, ipm_options), timing=timing, t0=t_all, max_memory=max_memory,
+        conservatism=conservatism,
     )  # fmt: skip
 
 
