@@ -41,6 +41,11 @@ class _Group(click.Group):
     """The command group: Ctrl-C is exit 130 with one line, running out of memory one line too."""
 
     def invoke(self, ctx: click.Context) -> Any:
+        import warnings
+
+        # numpy's overflow and invalid-value warnings are not for a user: every number that is
+        # reported is checked (the certificate, the enclosures), and a failure is one line
+        warnings.filterwarnings("ignore", category=RuntimeWarning)
         _common._STDOUT_TAKEN[0] = False
         if signal.getsignal(signal.SIGINT) is _interrupted_at_start:
             signal.signal(signal.SIGINT, signal.default_int_handler)  # KeyboardInterrupt from now on

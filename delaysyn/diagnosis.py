@@ -114,7 +114,7 @@ def diagnose(
     K = check_gain(problem, K)
     try:
         checked = tuple(spectral_abscissae(problem, K, r1, r2, points))
-    except (DelaysynError, np.linalg.LinAlgError) as err:
+    except (DelaysynError, np.linalg.LinAlgError, ValueError, MemoryError, FloatingPointError) as err:
         return Diagnosis(UNKNOWN, f"the constant-delay spectrum could not be computed: {err}",
                          f"delaysyn verify {name}")  # fmt: skip
     worst_r, worst = max(checked, key=lambda ra: ra[1])

@@ -76,7 +76,7 @@ SWEEP_BAD = [
 
 
 #: Failures known to lie outside the command layer: (command, file) -> where; counted apart.
-KNOWN = {("verify", "huge_r2.yaml"): "verify/spectrum.py: a Chebyshev degree from r2 = 1e300"}
+KNOWN: dict[tuple[str, str], str] = {}
 
 
 @dataclass

@@ -44,9 +44,7 @@ COMMANDS = {
 
 
 #: Known failures outside this test's modules: (command, file) -> where.
-KNOWN = {
-    ("verify", "huge_r2.yaml"): "verify/spectrum.py: a Chebyshev degree from r2 = 1e300 (ValueError)",
-}
+KNOWN: dict[tuple[str, str], str] = {}
 
 
 @pytest.mark.parametrize("command", sorted(COMMANDS))

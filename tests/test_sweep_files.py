@@ -135,3 +135,21 @@ def test_an_edited_key_field_leaves_no_phantom_row(tmp_path: Path) -> None:
         code, printed = _sweep(*_args(out, "--resume"))
         assert code == 0 and "damaged" in printed, printed
         assert _values(out) == full  # three rows, the original values
+
+
+def test_an_output_that_is_a_fifo_is_refused_at_once(tmp_path) -> None:
+    import os
+    import subprocess
+    import sys
+
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    problem = Path(__file__).resolve().parents[1] / "problems" / "r1_zero.yaml"
+    run = subprocess.run(
+        [sys.executable, "-m", "delaysyn.cli", "sweep", str(problem), "--intervals", "0,0.3", "-o", str(fifo),
+         "--workers", "0", "--no-conservatism"],
+        capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert run.returncode == 2, run.stderr
+    assert "is not a regular file" in run.stderr and "Traceback" not in run.stderr
+    assert not (tmp_path / "fifo.lock").exists()

@@ -110,6 +110,8 @@ class SweepOutput:
             for p in (self.csv, self.journal, self.json, self.lockfile, self.tmp):
                 if _same_file(p, Path(inp)):
                     raise DelaysynError(f"is the input problem file {inp}: choose another -o", file=str(p))
+        if os.path.lexists(self.csv) and not self.csv.is_file():  # a FIFO would block, a device too
+            raise DelaysynError(f"{self.csv}: is not a regular file: choose another -o", field="--output")
         if self.csv.name.endswith(SIDE_SUFFIXES):
             raise DelaysynError(
                 f"must not end with {', '.join(SIDE_SUFFIXES)} (use e.g. results.csv)", field="--output"

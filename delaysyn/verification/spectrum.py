@@ -60,6 +60,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from delaysyn.blas import single_thread
+from delaysyn.errors import DelaysynError
 from delaysyn.verification.loop import ConstantDelayLoop, Rule
 
 #: Default degree N of the Chebyshev collocation (N + 1 points).
@@ -246,6 +247,10 @@ def effective_degree(loop: ConstantDelayLoop, degree: int) -> int:
     return max(degree, math.ceil(loop.r * (2 * _scale(loop, loop.rule()) + 1)))
 
 
+#: The largest collocation degree N of a spectrum (an eigenvalue problem of size (N + 1) n).
+MAX_COLLOCATION = 1000
+
+
 @single_thread
 def spectrum(loop: ConstantDelayLoop, degree: int = DEFAULT_DEGREE, roots: int = DEFAULT_ROOTS) -> Spectrum:
     """The rightmost characteristic roots of the constant-delay closed loop (see the module docstring).
@@ -262,8 +267,20 @@ def spectrum(loop: ConstantDelayLoop, degree: int = DEFAULT_DEGREE, roots: int =
     Returns
     -------
     Spectrum
+
+    Raises
+    ------
+    DelaysynError
+        When the delay needs a collocation degree above :data:`MAX_COLLOCATION` (a delay
+        far longer than the system's time scale).
     """
     degree = effective_degree(loop, degree)
+    if degree > MAX_COLLOCATION:
+        raise DelaysynError(
+            f"the constant-delay spectrum at r = {loop.r:g} needs collocation degree {float(degree):.3g} "
+            f"(at most {MAX_COLLOCATION}): the delay is too long against the system's time scale",
+            field="delay",
+        )
     radius = degree / loop.r if loop.r > 0 else math.inf
     eigs = np.linalg.eigvals(generator_matrix(loop, degree))
     seeds = _rightmost_seeds(eigs, roots, radius)
