@@ -67,3 +67,49 @@ def test_results_have_a_short_repr_and_a_summary() -> None:
         assert res.summary().startswith(pb.name)
     assert "K = " in syn.summary()
     assert "largest H-inf norm" in ver.summary()
+
+
+@pytest.fixture(scope="module")
+def example_result(tmp_path_factory) -> Path:
+    from click.testing import CliRunner
+
+    from delaysyn.cli import main
+
+    out = tmp_path_factory.mktemp("from") / "k.json"
+    res = CliRunner().invoke(
+        main, ["analyse", str(ROOT / "problems" / "example_4_1.yaml"), "--no-conservatism", "-o", str(out)]
+    )
+    assert res.exit_code == 0, res.output
+    return out
+
+
+@pytest.mark.parametrize("command", ["analyse", "synthesise", "verify", "simulate"])
+def test_from_refuses_a_result_of_another_problem_naming_both(example_result: Path, command: str) -> None:
+    from click.testing import CliRunner
+
+    from delaysyn.cli import main
+
+    other = ROOT / "problems" / "constant_delay.yaml"
+    res = CliRunner().invoke(main, [command, str(other), "--from", str(example_result)])
+    assert res.exit_code == 2, res.output
+    lines = [ln for ln in res.output.splitlines() if ln.startswith("error:")]
+    assert len(lines) == 1 and "example_4_1" in lines[0] and "constant_delay" in lines[0], res.output
+    assert "Traceback" not in res.output
+
+
+def test_from_takes_the_gain_and_interval_of_a_result_of_this_problem(example_result: Path) -> None:
+    import json
+
+    from click.testing import CliRunner
+
+    from delaysyn.cli import main
+
+    out = example_result.with_name("again.json")
+    problem = str(ROOT / "problems" / "example_4_1.yaml")
+    res = CliRunner().invoke(
+        main, ["analyse", problem, "--from", str(example_result), "--no-conservatism", "-o", str(out)]
+    )
+    assert res.exit_code == 0, res.output
+    first, again = json.loads(example_result.read_text()), json.loads(out.read_text())
+    assert again["K"] == first["K"] and again["delay"] == first["delay"]
+    assert again["gamma"] == pytest.approx(first["gamma"], rel=1e-9)

@@ -182,6 +182,30 @@ def _parse_gain(text: str | None) -> Any:
     return K
 
 
+def result_of(source: str, problem: Any) -> dict[str, Any]:
+    """``--from RESULT``: the gain, gamma and interval of an analyse/synthesise JSON result.
+
+    Raises
+    ------
+    DelaysynError
+        When the file is not such a result, or is a result of another problem (one line that
+        names both: :func:`delaysyn.provenance.check_same_problem`).
+    """
+    from delaysyn.provenance import check_same_problem
+    from delaysyn.verification import read_result
+
+    got = read_result(source)
+    check_same_problem(problem, got, f"--from {source}")
+    return got
+
+
+#: ``--from``, the same for analyse, synthesise, verify and simulate.
+from_option = click.option(
+    "--from", "source", type=str, default=None,
+    help="An analyse/synthesise JSON result of this problem: its gain K (and its delay interval).",
+)  # fmt: skip
+
+
 def _fmt(x: Any, digits: int = 6) -> str:
     if x is None:
         return "-"

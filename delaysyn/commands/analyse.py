@@ -25,10 +25,12 @@ from delaysyn.commands._common import (
     coloured,
     console,
     distinct,
+    from_option,
     hidden_alias,
     integer_range,
     interrupted,
     max_memory_option,
+    result_of,
     shown,
     solver_option,
     write,
@@ -95,6 +97,7 @@ from delaysyn.outputs import Target, unique_names, write_csv, write_json
 )
 @click.option("--no-conservatism", is_flag=True, help="Skip the constant-delay lower bound gamma_lower.")
 @max_memory_option
+@from_option
 def analyse(
     problems: tuple[str, ...],
     output: str | None,
@@ -115,17 +118,20 @@ def analyse(
     tv_bound: bool,
     no_conservatism: bool,
     max_memory: float | None,
+    source: str | None,
 ) -> None:
     """Theorem 1: stability and dissipativity for every r(t) in [r1, r2]."""
     try:
         K = _parse_gain(gain)
+        if gain is not None and source is not None:
+            raise DelaysynError("give --gain or --from, not both", field="--gain")
     except DelaysynError as err:
         _fail(err)
     settings = Settings(
         r1=r1, r2=r2, K=K, gamma=gamma, solver=solver, margin=margin, time_limit=time_limit,
         degree=degree, refine=refine or ("off" if degree is not None else "auto"), max_degree=max_degree,
         refine_budget=refine_budget, conservatism=not no_conservatism,
-        max_memory=max_memory, run_verify=run_verify, tv_bound=tv_bound,
+        max_memory=max_memory, run_verify=run_verify, tv_bound=tv_bound, source=source,
     )  # fmt: skip
     batch = Batch(problems, output, certificate)
     try:
@@ -157,6 +163,7 @@ class Settings:
     max_memory: float | None = None
     run_verify: bool = False
     tv_bound: bool = False
+    source: str | None = None  # --from: a result of this problem (its gain and interval)
 
 
 @dataclass
@@ -199,8 +206,12 @@ def analyse_file(path: str, s: Settings) -> tuple[Any, Any]:
     t_load = time.perf_counter() - t0
     if s.degree is not None:
         pb = with_degree(pb, s.degree)
+    r1, r2, K = s.r1, s.r2, s.K
+    if s.source is not None:  # --from: that result's gain, and its interval unless given
+        got = result_of(s.source, pb)
+        K, r1, r2 = got["K"], got["r1"] if r1 is None else r1, got["r2"] if r2 is None else r2
     res = analyse_refined(
-        pb, s.r1, s.r2, s.K, policy=s.refine, max_degree=s.max_degree, budget=s.refine_budget, file=path,
+        pb, r1, r2, K, policy=s.refine, max_degree=s.max_degree, budget=s.refine_budget, file=path,
         solver=s.solver, margin=s.margin, gamma=s.gamma, time_limit=s.time_limit,
         conservatism=s.conservatism, max_memory=s.max_memory,
     )  # fmt: skip

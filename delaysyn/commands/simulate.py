@@ -24,7 +24,9 @@ from delaysyn.commands._common import (
     checked,
     console,
     distinct,
+    from_option,
     plot_to,
+    result_of,
     write,
 )
 from delaysyn.errors import DelaysynError
@@ -70,6 +72,7 @@ def _parse_list(text: str | None, what: str) -> Any:
     "--h", "h", type=POSITIVE_NUMBER, default=1e-3, show_default=True, help="Fixed step (Heun, order 2)."
 )
 @click.option("--gain", help="State-feedback gain K (default: the problem's controller.K).")
+@from_option
 @click.option("-o", "--output", type=str, help="Trajectory CSV: t, x, u, z, r, w.")
 @click.option(
     "--every", type=AT_LEAST_ONE_NUMBER, default=1, show_default=True, help="Write every N-th step."
@@ -86,6 +89,7 @@ def simulate(
     t_end: float,
     h: float,
     gain: str | None,
+    source: str | None,
     output: str | None,
     every: int,
     summary: str | None,
@@ -113,6 +117,10 @@ def simulate(
     distinct(out, info_out, fig)
     try:
         pb = _load(problem)
+        if source is not None:
+            if gain is not None:
+                raise DelaysynError("give --gain or --from, not both", field="--gain")
+            K = result_of(source, pb)["K"]
         _check_history(pb.r2, h)
         r = delay if delay is not None else repr(pb.r2)
         sim = run(pb, r, w, x0=x0_v, t_end=t_end, h=h, K=K)

@@ -22,8 +22,10 @@ from delaysyn.commands._common import (
     checked,
     console,
     distinct,
+    from_option,
     interrupted,
     max_memory_option,
+    result_of,
     shown,
     solver_option,
     write,
@@ -74,6 +76,7 @@ from delaysyn.options import DEFAULTS, SynthesisOptions
 )
 @click.option("--no-conservatism", is_flag=True, help="Skip the final gain's constant-delay lower bound.")
 @max_memory_option
+@from_option
 def synthesise(
     problem: str,
     output: str | None,
@@ -94,6 +97,7 @@ def synthesise(
     run_verify: bool,
     no_conservatism: bool,
     max_memory: float | None,
+    source: str | None,
 ) -> None:
     """A state-feedback gain K and its certified gamma (the direct method, or Theorem 2 and Algorithm 1)."""
     from delaysyn.outputs import write_csv, write_json
@@ -115,6 +119,7 @@ def synthesise(
                 pb, r1, r2, method=method, alpha3=alpha3, alpha_search=alpha_search, iterations=iterations,
                 starts=starts, time_limit=time_limit, rho1=rho1, rho2=rho2, epsilon=epsilon, solver=solver,
                 margin=margin, callback=record, max_memory=max_memory, conservatism=not no_conservatism,
+                start_gains=[result_of(source, pb)["K"]] if source is not None else None,
             )  # fmt: skip
         res = res.with_load_time(t_load)
         _print(res)

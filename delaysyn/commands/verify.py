@@ -28,6 +28,7 @@ from delaysyn.commands._common import (
     hidden_alias,
     integer_range,
     plot_to,
+    result_of,
     write,
 )
 from delaysyn.errors import DelaysynError
@@ -78,7 +79,6 @@ def verify(
 ) -> None:
     """Constant-delay checks: spectral abscissa, H-inf norm, stability interval, gamma >= max H-inf."""
     from delaysyn.outputs import write_json
-    from delaysyn.verification import read_result
     from delaysyn.verification import verify as run
 
     try:
@@ -95,7 +95,7 @@ def verify(
         pb = _load(problem)
         src = None
         if source is not None:
-            got = read_result(source)
+            got = result_of(source, pb)
             K = got["K"]
             r1 = got["r1"] if r1 is None else r1
             r2 = got["r2"] if r2 is None else r2

@@ -317,4 +317,5 @@ def read_result(path: str | Path) -> dict[str, Any]:
         "r2": r2,
         "supply": supply,
         "problem": data.get("problem"),
+        "provenance": data.get("provenance"),
     }
