@@ -117,7 +117,7 @@ def test_lmi_imports_only_the_model_and_itself(module: str) -> None:
 
 #: The layers of docs/architecture.md, bottom up: a module imports from its own layer or below.
 LAYERS = {
-    0: ("errors", "status", "checks", "blas", "lmi.names"),
+    0: ("errors", "status", "checks", "blas", "lmi.names", "outputs"),
     1: ("expr", "enclosure", "resolution"),
     2: ("model", "problem", "provenance", "options", "results", "schemas"),
     3: ("decomposition",),
@@ -128,7 +128,7 @@ LAYERS = {
     8: ("normalise", "analysis", "conservatism", "diagnosis", "refine", "synthesis", "synthesis_stages",
         "synthesis_direct", "direct", "hinf_start", "algorithm1"),
     9: ("sweeps",),
-    10: ("outputs", "plots", "tvbound.plot"),
+    10: ("plots", "tvbound.plot"),
     11: ("commands", "cli"),
 }
 #: (importer, imported) edges that point up a layer, and why they may.
@@ -159,3 +159,4 @@ def test_every_module_imports_only_its_layer_or_below(module: str) -> None:
 def test_the_layer_rule_sees_an_upward_import() -> None:
     assert _layer("delaysyn.lmi.theorem1") < _layer("delaysyn.solvers.chain") < _layer("delaysyn.analysis")
     assert _layer("delaysyn.tvbound.plot") == _layer("delaysyn.plots") > _layer("delaysyn.tvbound.bound")
+    assert _layer("delaysyn.outputs") < _layer("delaysyn.results")
