@@ -3,6 +3,9 @@
     python bench/same_outputs.py --write before.json      # on the old code
     python bench/same_outputs.py --compare before.json    # on the new code: prints both, exit 1 on a change
 
+``bench/results/same_outputs_before.json`` holds the numbers of the code before the redesign
+into programs, one solver chain and typed results; the present code reproduces all of them.
+
 Each entry is the analysis of one problem on one delay interval (the problem's own when
 not given), the synthesis of the problems with an input, and the status, gamma and
 gamma_lower of each; a change above 1e-9 relative (or of a status) is reported.
