@@ -92,13 +92,10 @@ def synthesise(
     alpha3
         alpha_{3hat} (the x(t) block), overriding ``alpha`` at that index.
     alpha_search
-        The alpha_{3hat} grid :data:`ALPHA_GRID` of Theorem 2.  None (the default): Algorithm 1
-        tries the grid when the given alpha gives no certified start, and keeps the alpha with
-        the smallest Theorem 1 gamma; the direct method tries it when no start at all is
-        certified.  True: the same for Algorithm 1; the direct method solves Theorem 2 at
-        every alpha_{3hat} of the grid, each gain a start.  False: the given alpha only.
-        ``theorem2["tried"]`` has every alpha solved and its outcome, ``theorem2["grid"]``
-        whether the grid was tried and why.
+        The alpha_{3hat} grid :data:`ALPHA_GRID` of Theorem 2.  None (default): tried when the
+        given alpha gives no certified start (direct method: no start at all); True: always
+        (direct method: every alpha's gain a start); False: never.  ``theorem2["tried"]`` and
+        ``theorem2["grid"]`` say what was solved and why.
     iterations, starts, time_limit, rho1, rho2, epsilon, gamma_tol, w_gamma
         The constants of the synthesis (:class:`delaysyn.options.SynthesisOptions`, which has
         the defaults); None: ``problem.synthesis``, then the default.
