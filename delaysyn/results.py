@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import dataclasses
 import io
-import os
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -137,7 +136,7 @@ class AnalysisResult:
         return "\n".join(lines)
 
     def to_dict(self) -> dict[str, Any]:
-        """The JSON view (without the decision matrices; see :meth:`save_certificate`)."""
+        """The JSON view (without the decision matrices; see :meth:`certificate_bytes`)."""
         extra: dict[str, Any] = {}
         if self.conservatism is not None:
             extra["conservatism"] = self.conservatism
@@ -191,20 +190,6 @@ class AnalysisResult:
         buf = io.BytesIO()
         np.savez(buf, **{k: np.asarray(v) for k, v in self.values.items()}, K=self.K)
         return buf.getvalue()
-
-    def save_certificate(self, path: str | os.PathLike[str] | Any) -> None:
-        """Save the decision matrices as .npz, for anyone to re-check (a path or an outputs.Target)."""
-        from delaysyn import outputs
-
-        out = path if isinstance(path, outputs.Target) else outputs.target(path, field="--certificate")
-        outputs.write_bytes(out, self.certificate_bytes())
-
-
-def write_json(path: str | os.PathLike[str], data: Any) -> None:
-    """Write ``data`` as JSON through :mod:`delaysyn.outputs` (checked, atomic; NaN as null)."""
-    from delaysyn import outputs
-
-    outputs.write_json(outputs.target(path, stdout=False), data)
 
 
 def decomposition_dict(dec: Any) -> dict[str, Any]:

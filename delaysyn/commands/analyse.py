@@ -39,7 +39,7 @@ from delaysyn.commands.bound import tv_lower, tv_lower_ok
 from delaysyn.commands.verify import verify_json, verify_ok, verify_result
 from delaysyn.errors import DelaysynError
 from delaysyn.lmi.names import LMI_35
-from delaysyn.outputs import Target, unique_names, write_csv, write_json
+from delaysyn.outputs import Target, unique_names, write_bytes, write_csv, write_json
 
 
 @click.command()
@@ -282,7 +282,7 @@ class Batch:
             data = done[0].json() if self.single else [it.json() for it in done]
             write(write_json, self.out, data)
         if self.cert is not None and done:
-            write(done[-1].result.save_certificate, self.cert)
+            write(write_bytes, self.cert, done[-1].result.certificate_bytes())
 
     def kept(self) -> str:
         where = f" in {shown(self.folder.shown)}" if self.folder is not None else ""

@@ -213,37 +213,17 @@ def _check_plot(path: str, problems: tuple[str, ...], opts: dict[str, Any]) -> N
 
 def _given_gain(opts: dict[str, Any]) -> tuple[Any, dict[str, Any] | None]:
     """The gain of ``--gain`` or ``--from`` (None: the problem's), and the ``--from`` result."""
-    import numpy as np
+    from delaysyn.verification import read_result
 
     if opts["gain"] is not None and opts["source"] is not None:
         raise DelaysynError("give --gain or --from, not both", field="--gain")
     if opts["source"] is None:
         return _parse_gain(opts["gain"]), None
-    data = _read_result(opts["source"])
     try:
-        K = np.atleast_2d(np.asarray(data["K"], dtype=float))
-    except (TypeError, ValueError):
-        raise DelaysynError("its K is not a matrix of numbers", field="--from") from None
-    if K.ndim != 2:
-        raise DelaysynError("its K is not a matrix of numbers", field="--from")
-    return K, data
-
-
-def _read_result(path: str) -> dict[str, Any]:
-    """The JSON of an ``analyse`` or ``synthesise`` result with a gain."""
-    import json
-
-    try:
-        data = json.loads(Path(path).read_text(encoding="utf-8"))
-    except OSError as err:
-        raise DelaysynError(f"cannot read {path} ({err.strerror})", field="--from") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as err:
-        raise DelaysynError(f"{path} is not JSON ({err})", field="--from") from None
-    if not isinstance(data, dict) or "status" not in data:
-        raise DelaysynError(f"{path} is not a delaysyn analyse/synthesise result", field="--from")
-    if data.get("K") is None:
-        raise DelaysynError(f"{path} has no gain (status {data.get('status')})", field="--from")
-    return data
+        data = read_result(opts["source"])
+    except DelaysynError as err:
+        raise err.with_context(field="--from") from None
+    return data["K"], data
 
 
 def _check_gain(item: dict[str, Any], gain: Any, source: dict[str, Any] | None, opts: dict[str, Any]) -> None:

@@ -286,13 +286,13 @@ class SweepOutput:
 
     def finish(self, records: Sequence[Mapping[str, Any]], report: Mapping[str, Any]) -> None:
         """Rewrite the CSV with ``records`` (in this order, atomically) and write ``NAME.json``."""
-        from delaysyn.results import write_json
+        from delaysyn.outputs import target, write_json
 
         text = csv_line(self.header, {c: c for c in self.header})
         text += "".join(csv_line(self.header, stamped(r, self._settings_text)) for r in records)
         self._write_fresh(self.tmp, text)
         os.replace(self.tmp, self.csv)
-        write_json(self.json, {"csv": self.csv.name, **report, "rows": list(records)})
+        write_json(target(self.json, stdout=False), {"csv": self.csv.name, **report, "rows": list(records)})
 
     def close(self) -> None:
         """Close the files and release the lock."""
