@@ -1,7 +1,7 @@
 """Affine matrix expressions in numpy: the LMI builders evaluated for all unknowns at once.
 
-An :class:`Affine` holds the coefficient stack ``C`` of shape ``(N + 1, rows, cols)``
-of the expression ``C[0] + sum_k x_k C[k]`` in ``N`` scalar unknowns ``x``.  The
+An :class:`Affine` holds the coefficient stack ``C`` of the expression
+``C[0] + sum_k x_k C[k]`` in ``N`` scalar unknowns ``x``, for the unknowns it has.  The
 builders of :mod:`delaysyn.lmi.theorem1` only add, transpose, scale, multiply by
 constant matrices, stack blocks (``bmat``) and take Kronecker products with
 constants (``kron``); each of these acts slice by slice on the stack, so one pass
@@ -16,6 +16,7 @@ two unknowns raises: every condition of Theorem 1 is affine for a fixed gain.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import Any
 
@@ -23,21 +24,40 @@ import numpy as np
 
 
 class Affine:
-    """``C[0] + sum_k x_k C[k]``: an affine (matrix or scalar) expression in numpy."""
+    """``C[0] + sum_k x_k C[k]``: an affine (matrix or scalar) expression in numpy.
+
+    Only the unknowns of ``support`` are stored: ``stack[0]`` is the constant and
+    ``stack[1 + i]`` the coefficient of unknown ``support[i]`` (the others are 0), so that a
+    term in a few unknowns costs as much as those few (Theorem 1's Q, R and Y terms, next to
+    the many unknowns of P).  :attr:`coeffs` is the full stack, of shape ``(count, ...)``.
+    """
 
     __array_ufunc__ = None  # numpy defers ``array @ Affine`` etc. to the reflected methods
 
-    def __init__(self, coeffs: np.ndarray) -> None:
-        self.coeffs = coeffs
+    def __init__(self, stack: np.ndarray, support: np.ndarray, count: int) -> None:
+        self.stack = stack
+        self.support = support
+        self.count = count
+
+    def _new(self, stack: np.ndarray) -> Affine:
+        return Affine(stack, self.support, self.count)
+
+    @property
+    def coeffs(self) -> np.ndarray:
+        """The full coefficient stack ``(count, ...)``: constant, then every unknown."""
+        out = np.zeros((self.count, *self.shape))
+        out[0] = self.stack[0]
+        out[1 + self.support] = self.stack[1:]
+        return out
 
     # -- shape -------------------------------------------------------------------
     @property
     def shape(self) -> tuple[int, ...]:
-        return self.coeffs.shape[1:]
+        return self.stack.shape[1:]
 
     @property
     def ndim(self) -> int:
-        return self.coeffs.ndim - 1
+        return self.stack.ndim - 1
 
     @property
     def size(self) -> int:
@@ -47,28 +67,31 @@ class Affine:
     def T(self) -> Affine:
         if self.ndim < 2:
             return self
-        return Affine(np.swapaxes(self.coeffs, -1, -2))
+        return self._new(np.swapaxes(self.stack, -1, -2))
 
     def reshape(self, *shape: int) -> Affine:
         """Row-major reshape of the expression (numpy's default order)."""
-        return Affine(self.coeffs.reshape(self.coeffs.shape[0], *shape))
+        return self._new(self.stack.reshape(self.stack.shape[0], *shape))
 
     def __getitem__(self, key: Any) -> Affine:
         key = key if isinstance(key, tuple) else (key,)
-        return Affine(self.coeffs[(slice(None), *key)])
+        return self._new(self.stack[(slice(None), *key)])
 
     # -- arithmetic --------------------------------------------------------------
     def __add__(self, other: Any) -> Affine:
         if isinstance(other, Affine):
-            return Affine(self.coeffs + other.coeffs)
-        out = self.coeffs.copy()
+            if self.support is other.support or np.array_equal(self.support, other.support):
+                return self._new(self.stack + other.stack)
+            support = np.union1d(self.support, other.support)
+            return Affine(on_support(self, support) + on_support(other, support), support, self.count)
+        out = self.stack.copy()
         out[0] = out[0] + other
-        return Affine(out)
+        return self._new(out)
 
     __radd__ = __add__
 
     def __neg__(self) -> Affine:
-        return Affine(-self.coeffs)
+        return self._new(-self.stack)
 
     def __sub__(self, other: Any) -> Affine:
         return self + (-other)
@@ -81,54 +104,61 @@ class Affine:
             raise TypeError("a product of two unknowns is not affine")
         other = np.asarray(other, dtype=float)
         if other.ndim == 0:
-            return Affine(self.coeffs * float(other))
+            return self._new(self.stack * float(other))
         if self.ndim == 0:  # scalar unknown times a constant matrix (e.g. mu * I)
-            return Affine(self.coeffs.reshape(-1, *([1] * other.ndim)) * other)
-        return Affine(self.coeffs * other)
+            return self._new(self.stack.reshape(-1, *([1] * other.ndim)) * other)
+        return self._new(self.stack * other)
 
     __rmul__ = __mul__
 
     def __truediv__(self, other: float) -> Affine:
-        return Affine(self.coeffs / float(other))
+        return self._new(self.stack / float(other))
 
     def __matmul__(self, other: Any) -> Affine:
         if isinstance(other, Affine):
             raise TypeError("a product of two unknowns is not affine")
-        return Affine(self.coeffs @ np.asarray(other, dtype=float))
+        return self._new(self.stack @ np.asarray(other, dtype=float))
 
     def __rmatmul__(self, other: Any) -> Affine:
-        return Affine(np.asarray(other, dtype=float) @ self.coeffs)
+        return self._new(np.asarray(other, dtype=float) @ self.stack)
 
     def __repr__(self) -> str:
-        return f"Affine(shape={self.shape}, unknowns={self.coeffs.shape[0] - 1})"
+        return f"Affine(shape={self.shape}, unknowns={self.support.size} of {self.count - 1})"
 
 
 def is_affine(x: Any) -> bool:
     return isinstance(x, Affine)
 
 
-def as_stack(x: Any, count: int) -> np.ndarray:
-    """The coefficient stack of ``x`` (a constant becomes ``[x, 0, 0, ...]``)."""
+def on_support(x: Any, support: np.ndarray) -> np.ndarray:
+    """The stack of ``x`` on ``support`` (a superset of its own; a constant has none)."""
     if isinstance(x, Affine):
-        return x.coeffs
+        if np.array_equal(x.support, support):
+            return x.stack
+        out = np.zeros((1 + support.size, *x.shape))
+        out[0] = x.stack[0]
+        out[1 + np.searchsorted(support, x.support)] = x.stack[1:]
+        return out
     a = np.asarray(x, dtype=float)
-    out = np.zeros((count, *a.shape))
+    out = np.zeros((1 + support.size, *a.shape))
     out[0] = a
     return out
 
 
 def bmat(rows: list[list[Any]]) -> Affine:
     """Block matrix of affine and constant blocks (``np.block`` on the stacks)."""
-    count = next(b.coeffs.shape[0] for r in rows for b in r if isinstance(b, Affine))
-    return Affine(np.block([[as_stack(b, count) for b in r] for r in rows]))
+    terms = [b for r in rows for b in r if isinstance(b, Affine)]
+    support = functools.reduce(np.union1d, [t.support for t in terms[1:]], terms[0].support)
+    stack = np.block([[on_support(b, support) for b in r] for r in rows])
+    return Affine(stack, support, terms[0].count)
 
 
 def kron(A: np.ndarray, X: Affine) -> Affine:
     """``A kron X`` for a constant ``A``, slice by slice."""
     A = np.asarray(A, dtype=float)
-    C = X.coeffs
+    C = X.stack
     out = np.einsum("ij,nkl->nikjl", A, C)
-    return Affine(out.reshape(C.shape[0], A.shape[0] * C.shape[1], A.shape[1] * C.shape[2]))
+    return X._new(out.reshape(C.shape[0], A.shape[0] * C.shape[1], A.shape[1] * C.shape[2]))
 
 
 @dataclass(frozen=True)
@@ -167,22 +197,23 @@ def variables(shapes: dict[str, tuple[tuple[int, ...], bool]]) -> tuple[dict[str
     for name, (shape, symmetric) in shapes.items():
         offsets[name] = count
         count += shape[0] * (shape[0] + 1) // 2 if symmetric else int(np.prod(shape))
-    N = count + 1
     out = {}
     for name, (shape, symmetric) in shapes.items():
-        o = offsets[name] + 1
-        C = np.zeros((N, *shape))
         if symmetric:
             k = shape[0]
             iu, ju = np.triu_indices(k)
-            idx = o + np.arange(len(iu))
-            C[idx, iu, ju] = 1.0
-            C[idx, ju, iu] = 1.0
+            m = len(iu)
+            C = np.zeros((m + 1, *shape))
+            C[1 + np.arange(m), iu, ju] = 1.0
+            C[1 + np.arange(m), ju, iu] = 1.0
         elif len(shape) == 0:
-            C[o] = 1.0
+            m = 1
+            C = np.zeros((2,))
+            C[1] = 1.0
         else:
-            flat = C.reshape(N, -1)
             m = int(np.prod(shape))
-            flat[o + np.arange(m), np.arange(m)] = 1.0
-        out[name] = Affine(C)
+            C = np.zeros((m + 1, m))
+            C[1 + np.arange(m), np.arange(m)] = 1.0
+            C = C.reshape(m + 1, *shape)
+        out[name] = Affine(C, offsets[name] + np.arange(m), count + 1)
     return out, Unknowns(shapes=dict(shapes), offsets=offsets, count=count)
