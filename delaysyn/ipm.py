@@ -18,10 +18,14 @@ SDPA forms the small N x N Schur complement (0.4 s) but stops early with a
 Cholesky breakdown and returns gammas up to 7e-4 too large (measured in
 ``bench/solvers.py``).  Here:
 
-* the Schur system ``M dx = r``, ``M = B B'``, ``B_k = svec(R^-1 F_k R^-T)``, is
-  solved by a Cholesky factorisation of M and, where that breaks down at the
-  degenerate optimum, through a QR factorisation of ``B'`` (cond(B) instead of
-  cond(B)^2), then an SVD;
+* the Schur complement ``M_ij = sum_b tr(F_bi W_b F_bj W_b)`` is formed from the
+  structure of the data (:mod:`delaysyn.sdp_structure`: sparse coefficients, and the
+  Kronecker form of a symmetric matrix variable such as P, from small Gram matrices)
+  and factored by Cholesky, Jacobi-scaled and, at a degenerate optimum, regularised;
+  each Newton direction is refined against the exact operators, and where it stays
+  inaccurate (and the problem is small enough) it is solved again through a QR
+  factorisation of the dense ``B'``, ``B_k = svec(R^-1 F_k R^-T)`` (cond(B) instead
+  of cond(B)^2), or an SVD;
 * once ``F(x)`` is positive definite the slack is set to ``F(x)`` exactly, and
   the best primal point is returned (an upper bound the caller re-checks);
 * the duality gap is a real bound (:func:`_dual_bound`): dual guesses are made
@@ -36,11 +40,14 @@ problem again with Clarabel when the certificate fails or the gap is too large
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 import scipy.linalg as sla
+
+from delaysyn.sdp_structure import Structure
 
 
 @dataclass
@@ -61,6 +68,24 @@ class IPMResult:
     history: list[tuple[float, float, float, float]] | None = None  # (c'x, gap, pres, dres) per iteration
     Z: list[np.ndarray] | None = None  # one per block: the dual matrices of the best bound (A*(Z) = c),
     # else the last dual iterate (a Farkas direction when infeasible; re-checked by certificate.farkas)
+    phases: dict[str, float] = field(default_factory=dict)  # seconds in each part of the method (PHASES)
+
+
+#: The parts of the method timed in :attr:`IPMResult.phases`: setting up the structure of the
+#: data, forming the Schur complement, factoring it, the dense fallback (B and its QR), the
+#: dual bounds; what is left of ``time`` is the rest of the iterations (scaling, steps).
+PHASES = ("setup", "schur", "factor", "dense", "bounds")
+
+
+class _Clock(dict):
+    """Seconds per phase, summed over the calls of :meth:`time`."""
+
+    def time(self, phase: str, fn: Any, *args: Any) -> Any:
+        t = time.perf_counter()
+        try:
+            return fn(*args)
+        finally:
+            self[phase] = self.get(phase, 0.0) + time.perf_counter() - t
 
 
 @dataclass(frozen=True)
@@ -70,7 +95,7 @@ class Options:
     tol_feas: float = 1e-9
     tol_inaccurate: float = 1e-6  # below this gap the result is "optimal_inaccurate"
     tol_dual_bound: float = 1e-5  # dual iterates with a larger relative residual give no bound
-    refine: int = 1  # iterative-refinement steps of each Newton direction
+    refine: int = 4  # at most this many iterative-refinement steps of each Newton direction
     exact_slack: bool = True  # S = F(x) as soon as F(x) is positive definite
     init_s: float = (
         10.0  # initial slack: least-squares S + (init_s + shift) I  (measured in bench/solvers.py)
@@ -80,11 +105,11 @@ class Options:
     polish_from: float = 1e-6  # polish the dual once an iteration gains less than this (relative) ...
     polish_every: int = 3  # ... and at most every this many iterations
     time_limit: float | None = None  # seconds; then the status is "user_limit"
+    dense_limit: float = 5e9  # the dense QR of B' as the fallback of an inaccurate step up to N^2 m flops
     farkas: float = 1e-9  # infeasible when trace-normalised Z has |A*Z| <= farkas * (-<F0, Z>) ...
     farkas_trace: float = 1e12  # ... and tr Z has grown past this, with no feasible x found
     stall: int = 4  # stop when the best iterate has not improved for this many iterations
     step: float = 0.99  # fraction of the distance to the boundary
-    qr_limit: int = 0  # QR of B' up to this many unknowns, else Cholesky of M (faster; as accurate here)
 
 
 def _sym(X: np.ndarray) -> np.ndarray:
@@ -96,39 +121,69 @@ class _Newton:
     """The Newton system of one iteration in the scaled space (R^-1 . R^-T), for any right-hand side."""
 
     lam: list[np.ndarray]  # the scaled point diag(lam) = R^-1 S R^-T = R' Z R, per block
-    Ft: list[np.ndarray]  # R^-1 F_k R^-T, per block
+    Rinv: list[np.ndarray]  # R^-1, per block
     rpt: list[np.ndarray]  # R^-1 rp R^-T, per block
-    tri: list[tuple[np.ndarray, np.ndarray, np.ndarray]]  # svec indices and weights, per block
-    schur: Any  # (r, rd) -> dx solving M dx = B r - rd
+    structure: Structure  # the coefficients: A(x) = sum_k x_k F_k and its adjoint
+    solve: Any  # (Y, v) -> M^-1 (<R^-1 F_k R^-T, Y>_k - v), from the structured M
     rd: np.ndarray  # the dual residual c - A*(Z)
     refine: int
+    accurate: Any = None  # () -> the same from the dense B (QR of B'): for an ill-conditioned M
+    floor: float = 0.0  # an error of the dual equation below this is accepted
+
+    def scaled_adjoint(self, Y: list[np.ndarray]) -> np.ndarray:
+        """``(<R^-1 F_k R^-T, Y>)_k = A*(R^-T Y R^-1)``."""
+        return self.structure.At([ri.T @ y @ ri for ri, y in zip(self.Rinv, Y, strict=True)])
 
     def direction(self, rc: list[np.ndarray]) -> tuple[np.ndarray, list, list]:
-        """(dx, dS~, dZ~) for the complementarity right-hand side ``lam o (dS~ + dZ~) = rc``."""
+        """(dx, dS~, dZ~) for the complementarity right-hand side ``lam o (dS~ + dZ~) = rc``.
+
+        The dual equation ``<F~_k, dZ~> = rd_k`` is refined against the exact operators; when
+        it is still off by more than 1% of ``rd`` and more than ``floor`` (an M too
+        ill-conditioned for its Cholesky factor), the direction is solved again through the
+        QR factorisation of the dense B'.
+        """
         # Y = dS~ + dZ~ from lam o Y = rc; then  M dx = <F~, Y - rp~> - rd
         Y = [r * (2 / (lb[:, None] + lb[None, :])) for r, lb in zip(rc, self.lam, strict=True)]
-        rhs = np.concatenate(
-            [(y - r)[iu, ju] * w for y, r, (iu, ju, w) in zip(Y, self.rpt, self.tri, strict=True)]
-        )
-        dx = self.schur(rhs, self.rd)
-        for k in range(self.refine + 1):
-            dSt = [_combine(dx, f) + r for f, r in zip(self.Ft, self.rpt, strict=True)]
+        out, err = self._refined(Y)
+        if self.accurate is not None and err > max(1e-2 * np.linalg.norm(self.rd), self.floor):
+            self.solve, self.accurate = self.accurate(), None
+            out, err = self._refined(Y)
+        return out
+
+    def _refined(self, Y: list[np.ndarray]) -> tuple[tuple[np.ndarray, list, list], float]:
+        """The direction for ``Y = dS~ + dZ~``, with iterative refinement while it gains; its error."""
+        dx = self.solve([y - r for y, r in zip(Y, self.rpt, strict=True)], self.rd)
+        best = None
+        for _ in range(self.refine + 1):
+            dS = self.structure.A(dx)
+            dSt = [ri @ ds @ ri.T + r for ri, ds, r in zip(self.Rinv, dS, self.rpt, strict=True)]
             dZt = [y - s for y, s in zip(Y, dSt, strict=True)]
-            if k == self.refine:
+            size = float(np.linalg.norm(self.rd - self.scaled_adjoint(dZt)))
+            if best is not None and size > 0.5 * best[0]:
+                if size > best[0]:
+                    return best[1], best[0]
                 break
-            # iterative refinement of the dual equation <F~_k, dZ~> = rd_k
-            z_vec = np.concatenate([z[iu, ju] * w for z, (iu, ju, w) in zip(dZt, self.tri, strict=True)])
-            dx = dx + self.schur(-z_vec, -self.rd)
-        return dx, dSt, dZt
+            best = (size, (dx, dSt, dZt))
+            if size <= 1e-3 * self.floor:
+                break
+            dx = dx + self.solve([-z for z in dZt], -self.rd)
+        return (dx, dSt, dZt), size
 
     def step(self, dSt: list, dZt: list) -> float:
         """The largest step keeping both diag(lam) + a dS~ and diag(lam) + a dZ~ in the cone.
 
-        One eigenvalue problem per direction for all blocks together (block diagonal): the
-        blocks are small, and one call costs less than one per block.
+        The small blocks share one eigenvalue problem (block diagonal: one call costs less than
+        one per block); a block of more than 64 rows has its own (cheaper than a larger one).
         """
-        lam = np.concatenate(self.lam)
-        return min(_max_step(lam, sla.block_diag(*[_sym(d) for d in D])) for D in (dSt, dZt))
+        big = [i for i, lb in enumerate(self.lam) if lb.size > 64]
+        small = [i for i in range(len(self.lam)) if i not in big]
+        steps = []
+        for D in (dSt, dZt):
+            steps += [_max_step(self.lam[i], _sym(D[i])) for i in big]
+            if small:
+                lam = np.concatenate([self.lam[i] for i in small])
+                steps.append(_max_step(lam, sla.block_diag(*[_sym(D[i]) for i in small])))
+        return min(steps)
 
 
 def _gram_solve(R0: np.ndarray, r: np.ndarray) -> np.ndarray:
@@ -136,21 +191,9 @@ def _gram_solve(R0: np.ndarray, r: np.ndarray) -> np.ndarray:
     return sla.solve_triangular(R0, sla.solve_triangular(R0, r, trans="T"))
 
 
-def _combine(x: np.ndarray, F: np.ndarray) -> np.ndarray:
-    """``sum_k x_k F[k]`` as one matrix-vector product."""
-    return (x @ F.reshape(F.shape[0], -1)).reshape(F.shape[1:])
-
-
 def _scale(v: float) -> float:
     """Denominator of the relative gaps: |v|, floored at 1e-10 (gamma^2 = 1.7e-5 occurs in Example 4.2)."""
     return max(abs(v), 1e-10)
-
-
-def _congruence_all(Ri: np.ndarray, F: np.ndarray) -> np.ndarray:
-    """``Ri @ F[j] @ Ri.T`` for every slice j, as two large matrix products."""
-    N, k, _ = F.shape
-    T = (Ri @ F.transpose(1, 0, 2).reshape(k, N * k)).reshape(k, N, k).transpose(1, 0, 2)
-    return (T.reshape(N * k, k) @ Ri.T).reshape(N, k, k)
 
 
 def _is_pd(S: np.ndarray) -> bool:
@@ -173,6 +216,7 @@ def solve_lmi(
     F0: list[np.ndarray],
     F: list[np.ndarray],
     options: Options | None = None,
+    groups: Sequence[tuple[int, int]] = (),
 ) -> IPMResult:
     """Minimise ``c'x`` subject to ``F0[b] + sum_k x_k F[b][k] >= 0`` for every block ``b``.
 
@@ -184,6 +228,12 @@ def solve_lmi(
         The constant term of each block, ``(k_b, k_b)`` symmetric.
     F
         The coefficients of each block, ``(N, k_b, k_b)``, each slice symmetric.
+    options
+        The settings.
+    groups
+        ``(lo, p)`` of the symmetric p x p matrix variables among the unknowns (their upper
+        triangles, row by row, from unknown ``lo``): the Schur complement uses their Kronecker
+        structure where the data has it (:mod:`delaysyn.sdp_structure`).
     """
     opt = options or Options()
     size = sum(np.size(f) for f in F)
@@ -191,8 +241,8 @@ def solve_lmi(
         from delaysyn.blas import single_thread_blas
 
         with single_thread_blas():
-            return _solve(c, F0, F, opt)
-    return _solve(c, F0, F, opt)
+            return _solve(c, F0, F, opt, groups)
+    return _solve(c, F0, F, opt, groups)
 
 
 @dataclass
@@ -201,21 +251,21 @@ class _Scaled:
 
     c: np.ndarray  # the scaled objective c * d
     F0: list[np.ndarray]  # the constant terms, symmetrised
-    F: list[np.ndarray]  # the scaled coefficients, (N, k_b, k_b) per block
+    structure: Structure  # the scaled coefficients d_k F_k, sparse and by structure
     d: np.ndarray  # the column scaling
-    tri: list[tuple[np.ndarray, np.ndarray, np.ndarray]]  # svec indices and weights, per block
     nu: int  # the order of the cone (sum of the block sizes)
     nF0: float  # ||F0||_F
     nc: float  # ||c * d||
     R0: np.ndarray  # B0 B0' = R0' R0, B0 the stacked vec(F_k)
+    clock: _Clock = field(default_factory=_Clock)  # the time of each phase
 
     def A(self, x: np.ndarray) -> list[np.ndarray]:
         """``sum_k x_k F_k``, per block."""
-        return [_combine(x, f) for f in self.F]
+        return self.structure.A(x)
 
     def At(self, Z: list[np.ndarray]) -> np.ndarray:
         """The adjoint: ``(sum_b <F_bk, Z_b>)_k``."""
-        return sum(np.einsum("kij,ij->k", f, z) for f, z in zip(self.F, Z, strict=True))
+        return self.structure.At(Z)
 
 
 @dataclass
@@ -254,12 +304,14 @@ class _Best:
         return False
 
 
-def _scaled_problem(c: np.ndarray, F0: list[np.ndarray], F: list[np.ndarray]) -> _Scaled:
-    """Symmetrise the data, scale the unknowns and set up the svec indices.
+def _scaled_problem(
+    c: np.ndarray, F0: list[np.ndarray], F: list[np.ndarray], groups: Sequence[tuple[int, int]] = ()
+) -> _Scaled:
+    """Symmetrise the data, scale the unknowns and store the coefficients by their structure.
 
     Parameters
     ----------
-    c, F0, F
+    c, F0, F, groups
         The problem, as for :func:`solve_lmi`.
 
     Returns
@@ -268,26 +320,20 @@ def _scaled_problem(c: np.ndarray, F0: list[np.ndarray], F: list[np.ndarray]) ->
         The scaled problem.
     """
     c = np.asarray(c, dtype=float)
-    N = c.size
     F0 = [_sym(np.asarray(f, dtype=float)) for f in F0]
-    F = [_sym(np.asarray(f, dtype=float)) for f in F]
-    norms = np.sqrt(sum(np.einsum("kij,kij->k", f, f) for f in F))
+    F = [np.asarray(f, dtype=float) for f in F]
+    structure = Structure(F, c.size, list(groups))  # the symmetric parts of the slices
+    norms = np.sqrt(sum(np.asarray(b.sparse.multiply(b.sparse).sum(1)).ravel() for b in structure.blocks))
     d = 1.0 / np.where(norms > 0, norms, 1.0)
-    F = [f * d[:, None, None] for f in F]
+    structure.rescale(d)
     cs = c * d
-    # svec: the upper triangle with off-diagonal weight sqrt(2) keeps <A, B> = svec(A)' svec(B)
-    tri = []
-    for f in F0:
-        iu, ju = np.triu_indices(f.shape[0])
-        tri.append((iu, ju, np.where(iu == ju, 1.0, np.sqrt(2.0))))
-    B0 = np.hstack([f.reshape(N, -1) for f in F])
-    R0 = sla.cholesky(B0 @ B0.T)  # B0 B0' = R0' R0 (B0 has full row rank: the unknowns are independent)
+    # B0 B0' = R0' R0, B0 the stacked vec(F_k): full row rank (the unknowns are independent)
+    R0 = sla.cholesky(structure.schur([np.eye(f.shape[0]) for f in F0]))
     return _Scaled(
         c=cs,
         F0=F0,
-        F=F,
+        structure=structure,
         d=d,
-        tri=tri,
         nu=sum(f.shape[0] for f in F0),
         nF0=np.sqrt(sum(np.sum(f * f) for f in F0)),
         nc=np.linalg.norm(cs),
@@ -310,17 +356,9 @@ def _initial_point(P: _Scaled, opt: Options) -> tuple[np.ndarray, list[np.ndarra
     x, S, Z
         The starting point, with S and Z positive definite.
     """
-    N = P.c.size
-    B0 = np.hstack([f.reshape(N, -1) for f in P.F])
-    f0 = np.concatenate([f.ravel() for f in P.F0])
-    x = -_gram_solve(P.R0, B0 @ f0)
+    x = -_gram_solve(P.R0, P.At(P.F0))
     S = [f0b + ab for f0b, ab in zip(P.F0, P.A(x), strict=True)]
-    z = B0.T @ _gram_solve(P.R0, P.c)
-    Z, o = [], 0
-    for f in P.F0:
-        k = f.shape[0]
-        Z.append(_sym(z[o : o + k * k].reshape(k, k)))
-        o += k * k
+    Z = [_sym(z) for z in P.A(_gram_solve(P.R0, P.c))]
     shift_s = max(0.0, -min(np.linalg.eigvalsh(s)[0] for s in S))
     shift_z = max(0.0, -min(np.linalg.eigvalsh(s)[0] for s in Z))
     S = [s + (opt.init_s + shift_s) * np.eye(s.shape[0]) for s in S]
@@ -404,16 +442,16 @@ def _update_bounds(
         best.S = S  # = F(best.x) exactly (s_exact)
         if step_gain < opt.polish_from and it - best.last_polish >= opt.polish_every:
             # the primal value has settled: try to close the gap from complementarity
-            weighted = _weighted_correction(best.S, P.F)
-            for cand in _dual_polish(P.c, P.F0, P.F, best.x):
-                if best.take_bound(_dual_bound(cand, P.c, P.F0, P.F, P.R0, best.S, P.At, weighted)):
+            weighted = _weighted_correction(best.S, P.structure)
+            for cand in _dual_polish(P, best.x):
+                if best.take_bound(_dual_bound(cand, P, best.S, weighted)):
                     best.last_gain = it
             if not candidates:
                 candidates.append(Z)  # the iterate itself (plain correction, below)
             best.last_polish = it
     if best.x is not None:
         for cand in candidates:
-            bound = _dual_bound(cand, P.c, P.F0, P.F, P.R0, best.S, P.At)
+            bound = _dual_bound(cand, P, best.S)
             gain = bound[0] > best.lower + 1e-12 * _scale(bound[0])
             if best.take_bound(bound) and gain:
                 best.last_gain = it
@@ -514,18 +552,32 @@ def _newton_system(
     r
         The residuals of the iterate.
     opt
-        The settings (``qr_limit``, ``refine``).
+        The settings (``refine``).
 
     Returns
     -------
     _Newton
         The system, for any complementarity right-hand side.
     """
-    Ft = [_congruence_all(Ri, f) for Ri, f in zip(Rinv, P.F, strict=True)]  # R^-1 F_k R^-T
-    Bt = np.hstack([f[:, iu, ju] * w for f, (iu, ju, w) in zip(Ft, P.tri, strict=True)])  # svec rows
     rpt = [Ri @ rb @ Ri.T for Ri, rb in zip(Rinv, r.rp, strict=True)]
-    schur = _schur(Bt, P.c.size <= opt.qr_limit)
-    return _Newton(lam, Ft, rpt, P.tri, schur, r.rd, opt.refine)
+    schur = P.clock.time("factor", _schur_solver, P.clock.time("schur", P.structure.schur, Rinv))
+    dense_ok = P.structure.dense_cost() <= opt.dense_limit
+    if schur is None:  # not positive definite even regularised
+        if not dense_ok:
+            raise np.linalg.LinAlgError("the Schur complement is not positive definite")
+        dense = P.clock.time("dense", _dense_solver, P.structure, Rinv)
+        return _Newton(lam, Rinv, rpt, P.structure, dense, r.rd, opt.refine)
+    adjoint = _Newton(lam, Rinv, rpt, P.structure, None, r.rd, opt.refine).scaled_adjoint
+
+    def solve(Y: list[np.ndarray], v: np.ndarray) -> np.ndarray:
+        return schur(adjoint(Y) - v)
+
+    def accurate() -> Any:
+        return P.clock.time("dense", _dense_solver, P.structure, Rinv)
+
+    floor = 1e-2 * opt.tol_gap * (1 + P.nc)  # unit-norm coefficients: far below the tolerances
+    fallback = accurate if dense_ok else None
+    return _Newton(lam, Rinv, rpt, P.structure, solve, r.rd, opt.refine, fallback, floor)
 
 
 def _predictor_corrector(
@@ -628,9 +680,9 @@ def _final_bounds(P: _Scaled, best: _Best, Z: list[np.ndarray], status: str, mes
         Updated: ``optimal`` when the bounds now meet.
     """
     if best.x is not None and status not in ("optimal", "infeasible", "user_limit"):
-        weighted = _weighted_correction(best.S, P.F)
-        for cand in [*_dual_polish(P.c, P.F0, P.F, best.x), Z]:
-            best.take_bound(_dual_bound(cand, P.c, P.F0, P.F, P.R0, best.S, P.At, weighted))
+        weighted = _weighted_correction(best.S, P.structure)
+        for cand in [*_dual_polish(P, best.x), Z]:
+            best.take_bound(_dual_bound(cand, P, best.S, weighted))
         if best.p - best.lower <= opt.tol_gap * _scale(best.p):
             status, message = "optimal", ""
     return status, message
@@ -693,16 +745,19 @@ def _result(
         message=message,
         feasible=best.x is not None,
         history=history,
+        phases={k: P.clock.get(k, 0.0) for k in PHASES},
         Z=best.Z if best.Z is not None else Z,
     )
 
 
-def _solve(c: np.ndarray, F0: list[np.ndarray], F: list[np.ndarray], opt: Options) -> IPMResult:
+def _solve(
+    c: np.ndarray, F0: list[np.ndarray], F: list[np.ndarray], opt: Options, groups: Sequence[tuple[int, int]]
+) -> IPMResult:
     """The iterations of :func:`solve_lmi` (BLAS threads already set).
 
     Parameters
     ----------
-    c, F0, F
+    c, F0, F, groups
         The problem, as for :func:`solve_lmi`.
     opt
         The settings.
@@ -713,8 +768,9 @@ def _solve(c: np.ndarray, F0: list[np.ndarray], F: list[np.ndarray], opt: Option
         The outcome.
     """
     t0 = time.perf_counter()
-    P = _scaled_problem(c, F0, F)
+    P = _scaled_problem(c, F0, F, groups)
     x, S, Z = _initial_point(P, opt)
+    P.clock["setup"] = time.perf_counter() - t0
     history: list[tuple[float, float, float, float]] = []
     status, message, it = "solver_error", "iteration limit", 0
     best = _Best()
@@ -729,7 +785,7 @@ def _solve(c: np.ndarray, F0: list[np.ndarray], F: list[np.ndarray], opt: Option
             best.p, best.x, best.lower = 0.0, x.copy(), 0.0
             status, message = "optimal", ""
             break
-        _update_bounds(P, best, it, x, S, Z, r, s_exact, opt)
+        P.clock.time("bounds", _update_bounds, P, best, it, x, S, Z, r, s_exact, opt)
         stop = _stopping(P, best, it, Z, r, opt, t0)
         if stop is not None:
             status, message = stop
@@ -758,11 +814,11 @@ def _solve(c: np.ndarray, F0: list[np.ndarray], F: list[np.ndarray], opt: Option
         if alpha < 1e-8:
             message = "step too short"
             break
-    status, message = _final_bounds(P, best, Z, status, message, opt)
+    status, message = P.clock.time("bounds", _final_bounds, P, best, Z, status, message, opt)
     return _result(P, best, Z, status, message, it, history, t0, opt)
 
 
-def _dual_polish(c: np.ndarray, F0: list[np.ndarray], F: list[np.ndarray], x: np.ndarray) -> list[list]:
+def _dual_polish(P: _Scaled, x: np.ndarray) -> list[list]:
     """Dual guesses from complementarity at the primal point ``x`` (for :func:`_dual_bound`).
 
     At an optimum ``S Z = 0``, so ``Z = U W U'`` with ``U`` the near-null eigenvectors of
@@ -771,28 +827,20 @@ def _dual_polish(c: np.ndarray, F0: list[np.ndarray], F: list[np.ndarray], x: np
     block's largest eigenvalue).
     """
     out = []
-    S = [f0 + _combine(x, f) for f0, f in zip(F0, F, strict=True)]
+    S = [f0 + ax for f0, ax in zip(P.F0, P.A(x), strict=True)]
     eig = [np.linalg.eigh(s) for s in S]
     for rel in (1e-6, 1e-5, 1e-4, 1e-3):
         Us = [V[:, w <= rel * max(abs(w[-1]), 1e-300)] for w, V in eig]
+        if not any(U.shape[1] for U in Us):
+            continue
         cols, tris = [], []
-        for U, f in zip(Us, F, strict=True):
-            r = U.shape[1]
-            if r == 0:
-                tris.append(None)
-                continue
-            G = U.T @ f @ U  # (N, r, r)
-            iu, ju = np.triu_indices(r)
+        for U, G in zip(Us, P.structure.quadratic(Us), strict=True):  # G = U' F_k U, (N, r, r)
+            iu, ju = np.triu_indices(U.shape[1])
             cols.append(G[:, iu, ju] * np.where(iu == ju, 1.0, 2.0))
             tris.append((iu, ju))
-        if not cols:
-            continue
-        w_vec = np.linalg.lstsq(np.hstack(cols), c, rcond=None)[0]
+        w_vec = np.linalg.lstsq(np.hstack(cols), P.c, rcond=None)[0]
         Z, o = [], 0
         for U, t in zip(Us, tris, strict=True):
-            if t is None:
-                Z.append(np.zeros((U.shape[0], U.shape[0])))
-                continue
             r = U.shape[1]
             W = np.zeros((r, r))
             W[t] = w_vec[o : o + len(t[0])]
@@ -805,14 +853,7 @@ def _dual_polish(c: np.ndarray, F0: list[np.ndarray], F: list[np.ndarray], x: np
 
 
 def _dual_bound(
-    Z: list[np.ndarray],
-    c: np.ndarray,
-    F0: list[np.ndarray],
-    F: list[np.ndarray],
-    R0: np.ndarray,
-    S_ref: list[np.ndarray],
-    At: Any,
-    weighted: Any = None,
+    Z: list[np.ndarray], P: _Scaled, S_ref: list[np.ndarray], weighted: Any = None
 ) -> tuple[float, float, list[np.ndarray]]:
     """A lower bound on the optimum from a dual guess ``Z``: (bound, relative residual, corrected guess).
 
@@ -829,84 +870,123 @@ def _dual_bound(
     (measured: on Table 2's [1.32, 1.59] the gap at the solution goes from 1e-4 to 5.5e-8, and
     every bound stays below the SDPA-GMP optimum, tests/test_solvers.py).
     """
-    rd = c - At(Z)
+    rd = P.c - P.At(Z)
     if weighted is not None:  # first the S-weighted correction: it lands where S is small
         Z = [z + dz for z, dz in zip(Z, weighted(rd), strict=True)]
-    y = _gram_solve(R0, c - At(Z))
-    Zc = [z + _combine(y, f) for z, f in zip(Z, F, strict=True)]
+    y = _gram_solve(P.R0, P.c - P.At(Z))
+    Zc = [z + ay for z, ay in zip(Z, P.A(y), strict=True)]
     neg = 0.0
     for z, s in zip(Zc, S_ref, strict=True):
         lam, V = np.linalg.eigh(_sym(z))
         if lam[0] < 0:
             Vn = V[:, lam < 0]
             neg += float(np.sum(-lam[lam < 0] * np.einsum("ij,ik,kj->j", Vn, s, Vn)))  # <S, Z'_->
-    lower = -float(sum(np.sum(f0 * z) for f0, z in zip(F0, Zc, strict=True))) - neg
-    return lower, float(np.linalg.norm(rd) / (1 + np.linalg.norm(c))), Zc
+    lower = -float(sum(np.sum(f0 * z) for f0, z in zip(P.F0, Zc, strict=True))) - neg
+    return lower, float(np.linalg.norm(rd) / (1 + np.linalg.norm(P.c))), Zc
 
 
-def _weighted_correction(S_ref: list[np.ndarray], F: list[np.ndarray], delta: float = 1e-10) -> Any:
+def _weighted_correction(S_ref: list[np.ndarray], structure: Structure, delta: float = 1e-10) -> Any:
     """``rd -> dZ`` with ``A*(dZ) = rd`` and dZ of least ``||W^1/2 dZ W^1/2||``, ``W = S_ref + delta I``.
 
-    ``dZ = W^-1/2 (sum_k y_k F~_k) W^-1/2`` with ``F~_k = W^-1/2 F_k W^-1/2`` and
-    ``(B~ B~') y = rd``: the structure of the Schur complement, at the best primal point.
+    ``dZ = W^-1 (sum_k y_k F_k) W^-1`` with ``M y = rd``, ``M_ij = tr(F_i W^-1 F_j W^-1)``: the
+    Schur complement of the scaling ``R^-1 = W^-1/2``, at the best primal point.
     """
-    Wih, Ft = [], []
-    for s, f in zip(S_ref, F, strict=True):
+    Wih, Winv = [], []
+    for s in S_ref:
         w, V = np.linalg.eigh(_sym(s))
         w = np.maximum(w, 0.0) + delta * max(abs(w[-1]), 1e-300)
         Wih.append((V / np.sqrt(w)) @ V.T)
-        Ft.append(_congruence_all(Wih[-1], f))
-    tri = [np.triu_indices(f.shape[1]) for f in F]
-    Bt = np.hstack(
-        [f[:, iu, ju] * np.where(iu == ju, 1.0, np.sqrt(2.0)) for f, (iu, ju) in zip(Ft, tri, strict=True)]
-    )
-    solve = _schur(Bt, False)
+        Winv.append((V / w) @ V.T)
+    M = structure.schur(Wih)
+    solve = _schur_solver(M)
+    if solve is None:  # singular at the optimum: the least-squares solution
+        solve = _eigen_solver(M)
 
     def correct(rd: np.ndarray) -> list[np.ndarray]:
-        y = solve(np.zeros(Bt.shape[1]), -rd)
-        return [W @ _combine(y, f) @ W for W, f in zip(Wih, Ft, strict=True)]
+        y = solve(rd)
+        return [W @ ay @ W for W, ay in zip(Winv, structure.A(y), strict=True)]
 
     return correct
 
 
-def _schur(Bt: np.ndarray, use_qr: bool):
-    """A solver for ``B B' dx = B r - rd`` (``B`` is N x m).
+def _eigen_solver(M: np.ndarray) -> Any:
+    """``r -> M^+ r`` with the eigenvalues below ``1e-13`` of the largest dropped."""
+    lam, V = np.linalg.eigh(M)
+    keep = lam > 1e-13 * lam[-1]
+    V, lam = V[:, keep], lam[keep]
+    return lambda r: V @ ((V.T @ r) / lam)
 
-    QR of ``B'`` when ``use_qr`` (cond(B) rather than cond(B)^2), else a Cholesky
-    factorisation of ``M = B B'``; where either breaks down (a degenerate optimum
-    makes M numerically singular), the SVD of ``B'`` with the directions below
-    ``1e-13 sigma_max`` dropped (the minimum-norm step).
+
+def _schur_solver(M: np.ndarray) -> Any:
+    """``r -> M^-1 r`` by a Cholesky factorisation of the Schur complement M (Jacobi-scaled).
+
+    Where M is numerically singular (a degenerate optimum), of ``M + delta I`` with the least
+    ``delta`` in 1e-14, 1e-12, 1e-10 that works (the unit diagonal makes ``delta`` relative);
+    the caller's refinement against the exact operators corrects the step, and checks it.
+    None when even that fails.
     """
-    if use_qr:
-        Q, R = np.linalg.qr(Bt.T)
-        dR = np.abs(np.diag(R))
-        if np.min(dR) > 1e-12 * np.max(dR):
-
-            def solve_qr(r: np.ndarray, rd: np.ndarray) -> np.ndarray:
-                # R'R dx = R'Q' r - rd  ->  dx = R^-1 (Q' r - R^-T rd)
-                return sla.solve_triangular(R, Q.T @ r - sla.solve_triangular(R, rd, trans="T"))
-
-            return solve_qr
-    else:
-        M = Bt @ Bt.T
+    diag = np.diag(M).copy()
+    s = 1 / np.sqrt(np.where(diag > 0, diag, max(float(diag.max()), 1e-300)))
+    Ms = M * s[:, None] * s[None, :]  # unit diagonal: Jacobi scaling
+    for delta in (0.0, 1e-14, 1e-12, 1e-10, 1e-8, 1e-6):
         try:
-            cf = sla.cho_factor(M)
-        except np.linalg.LinAlgError:  # QR of B' then (cond(B) instead of cond(B)^2)
-            return _schur(Bt, True)
+            cf = sla.cho_factor(Ms + delta * np.eye(Ms.shape[0]) if delta else Ms, check_finite=False)
+            break
+        except np.linalg.LinAlgError:
+            continue
+    else:
+        return None
 
-        def solve_c(r: np.ndarray, rd: np.ndarray) -> np.ndarray:
-            return sla.cho_solve(cf, Bt @ r - rd)
+    def solve(r: np.ndarray) -> np.ndarray:
+        return s * sla.cho_solve(cf, s * r, check_finite=False)
 
-        return solve_c
+    return solve
+
+
+def _dense_solver(structure: Structure, Rinv: list[np.ndarray]) -> Any:
+    """``(Y, v) -> M^-1 (B svec(Y) - v)``, ``M = B B'``, ``B_k = svec(R^-1 F_k R^-T)``, dense.
+
+    QR of ``B'`` (cond(B) instead of cond(B)^2), and where even that is singular the SVD of
+    ``B'`` with the directions below ``1e-13 sigma_max`` dropped (the minimum-norm step): the
+    accurate and expensive way, for the iterations where M is too ill-conditioned.
+    """
+    tri = [np.triu_indices(ri.shape[0]) for ri in Rinv]
+    w = [np.where(iu == ju, 1.0, np.sqrt(2.0)) for iu, ju in tri]
+    cols = []
+    for b, ri, (iu, ju), wb in zip(structure.blocks, Rinv, tri, w, strict=True):
+        Ft = _congruence(ri, b.sparse.toarray().reshape(structure.N, b.k, b.k))
+        cols.append(Ft[:, iu, ju] * wb)
+    Bt = np.hstack(cols)
+    del cols
+
+    def svec(Y: list[np.ndarray]) -> np.ndarray:
+        return np.concatenate([y[iu, ju] * wb for y, (iu, ju), wb in zip(Y, tri, w, strict=True)])
+
+    Q, R = np.linalg.qr(Bt.T)
+    dR = np.abs(np.diag(R))
+    if np.min(dR) > 1e-12 * np.max(dR):
+
+        def solve_qr(Y: list[np.ndarray], v: np.ndarray) -> np.ndarray:
+            # R'R dx = R'Q' r - v  ->  dx = R^-1 (Q' r - R^-T v)
+            return sla.solve_triangular(R, Q.T @ svec(Y) - sla.solve_triangular(R, v, trans="T"))
+
+        return solve_qr
     U, sv, Vt = np.linalg.svd(Bt.T, full_matrices=False)
     keep = sv > 1e-13 * sv[0]
     U, sv, Vt = U[:, keep], sv[keep], Vt[keep]
 
-    def solve_svd(r: np.ndarray, rd: np.ndarray) -> np.ndarray:
+    def solve_svd(Y: list[np.ndarray], v: np.ndarray) -> np.ndarray:
         # B' = U s V'  ->  M = V s^2 V',  B r = V s U' r
-        return Vt.T @ ((U.T @ r) / sv - (Vt @ rd) / sv**2)
+        return Vt.T @ ((U.T @ svec(Y)) / sv - (Vt @ v) / sv**2)
 
     return solve_svd
+
+
+def _congruence(Ri: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """``Ri @ F[j] @ Ri.T`` for every slice j, as two large matrix products."""
+    N, k, _ = F.shape
+    T = (Ri @ F.transpose(1, 0, 2).reshape(k, N * k)).reshape(k, N, k).transpose(1, 0, 2)
+    return (T.reshape(N * k, k) @ Ri.T).reshape(N, k, k)
 
 
 @dataclass
@@ -919,7 +999,12 @@ class Phase1Result:
     result: IPMResult
 
 
-def phase1(F0: list[np.ndarray], F: list[np.ndarray], options: Options | None = None) -> Phase1Result:
+def phase1(
+    F0: list[np.ndarray],
+    F: list[np.ndarray],
+    options: Options | None = None,
+    groups: Sequence[tuple[int, int]] = (),
+) -> Phase1Result:
     """The phase-1 problem of ``F0[b] + sum_k x_k F[b][k] >= 0``: maximise t s.t. ``F_b(x) >= t I``, t <= 1.
 
     It has a strictly feasible point (any x, t small enough) and a bounded optimum
@@ -934,8 +1019,8 @@ def phase1(F0: list[np.ndarray], F: list[np.ndarray], options: Options | None = 
     ----------
     F0, F
         The LMIs, as for :func:`solve_lmi`.
-    options
-        Settings of :func:`solve_lmi`.
+    options, groups
+        As for :func:`solve_lmi`.
     """
     N = F[0].shape[0] if F else 0
     Fp = [np.concatenate([f, -np.eye(f.shape[1])[None]]) for f in F]  # F_b(x) - t I
@@ -943,7 +1028,7 @@ def phase1(F0: list[np.ndarray], F: list[np.ndarray], options: Options | None = 
     cap[N, 0, 0] = -1.0  # 1 - t >= 0
     c = np.zeros(N + 1)
     c[N] = -1.0  # maximise t
-    res = solve_lmi(c, [*F0, np.ones((1, 1))], [*Fp, cap], options)
+    res = solve_lmi(c, [*F0, np.ones((1, 1))], [*Fp, cap], options, groups)
     t = float(res.x[N]) if res.feasible else -np.inf
     Z = res.Z[: len(F0)] if res.Z is not None else None
     return Phase1Result(t=t, x=res.x[:N], Z=Z, result=res)

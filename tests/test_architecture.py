@@ -123,7 +123,7 @@ LAYERS = {
     3: ("decomposition",),
     4: ("lmi",),
     5: ("programs", "certificate", "budget"),
-    6: ("ipm", "solvers"),
+    6: ("ipm", "sdp_structure", "solvers"),
     7: ("verification", "simulation", "tvbound"),
     8: ("normalise", "analysis", "conservatism", "diagnosis", "refine", "synthesis", "synthesis_stages",
         "synthesis_direct", "direct", "hinf_start", "algorithm1"),

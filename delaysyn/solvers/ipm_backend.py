@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from delaysyn import certificate, ipm
+from delaysyn import certificate, ipm, sdp_structure
 from delaysyn.solvers.base import DEFAULT_MARGIN, IPM, Conditions, Program, SolveOutcome, translate
 from delaysyn.status import SolverStatus
 
@@ -89,7 +89,7 @@ def solve_affine(
         opts = ipm.Options(**{**vars(opts), "time_limit": time_limit})
     common = {"solver": IPM, "build_time": build_time, "n_vars": unknowns.count, "lmi_sizes": sizes}
     try:
-        res = ipm.solve_lmi(c, F0, F, opts)
+        res = ipm.solve_lmi(c, F0, F, opts, groups_of(unknowns))
     except (np.linalg.LinAlgError, ValueError, FloatingPointError) as exc:  # pragma: no cover
         message = str(exc).splitlines()[0]
         return SolveOutcome(
@@ -99,7 +99,7 @@ def solve_affine(
     status, message, farkas = res.status, res.message, None
     if not res.feasible and res.status != "user_limit":  # no point: prove infeasibility, or say why not
         left = None if time_limit is None else time_limit - (time.perf_counter() - t1)
-        status, message, farkas = prove_infeasible(F0, F, res, opts, left)
+        status, message, farkas = prove_infeasible(F0, F, res, opts, left, groups_of(unknowns))
     return SolveOutcome(
         status=translate(STATUS_MAP, status),
         word=status,
@@ -137,8 +137,18 @@ def affine_blocks(
     return F0, F, sizes
 
 
+def groups_of(unknowns: Any) -> list[tuple[int, int]]:
+    """``(lo, p)`` of the symmetric matrix variables among ``unknowns`` (for the IPM's Schur complement)."""
+    return sdp_structure.groups_of(unknowns.shapes, unknowns.offsets)
+
+
 def prove_infeasible(
-    F0: list[np.ndarray], F: list[np.ndarray], res: Any, opts: Any, time_limit: float | None
+    F0: list[np.ndarray],
+    F: list[np.ndarray],
+    res: Any,
+    opts: Any,
+    time_limit: float | None,
+    groups: list[tuple[int, int]] = (),
 ) -> tuple[str, str, dict[str, Any] | None]:
     """(status, message, farkas) after an IPM run that found no feasible point.
 
@@ -156,7 +166,7 @@ def prove_infeasible(
         return "infeasible", msg, {**fk.to_dict(), "phase1": None, "time": time.perf_counter() - t0}
     if time_limit is not None and time_limit <= 0:
         return "user_limit", "time limit", None
-    p1 = ipm.phase1(F0, F, ipm.Options(**{**vars(opts), "time_limit": time_limit}))
+    p1 = ipm.phase1(F0, F, ipm.Options(**{**vars(opts), "time_limit": time_limit}), groups)
     info = {"t": p1.t, "status": p1.result.status, "iterations": p1.result.iterations, "time": p1.result.time}
     if p1.t > 0:
         msg = f"{res.message}; phase 1 finds the LMIs strictly feasible (t = {p1.t:.2e})"

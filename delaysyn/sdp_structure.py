@@ -1,0 +1,378 @@
+"""The structure of LMI data: sparse coefficients, Kronecker groups and the Schur complement.
+
+The interior-point method of :mod:`delaysyn.ipm` solves ``F_b0 + sum_k x_k F_bk >= 0``.  Its
+cost is the Schur complement ``M_ij = sum_b tr(F_bi W_b F_bj W_b)`` of every iteration
+(``W_b = R_b^-T R_b^-1``, the Nesterov-Todd scaling).  Formed densely, as
+``M = B B'`` with ``B_k = svec(R^-1 F_k R^-T)``, it costs ``N^2 k(k+1)/2`` per block plus the
+congruences ``N k^3``; at n = 6 states (1606 unknowns, a 129 x 129 LMI) that is most of a
+4-minute run.  Two facts of the data make it cheap:
+
+* the ``F_bk`` are sparse (2.5% nonzeros in Theorem 1's (35)): the products ``sum_k x_k F_k``
+  and ``(<F_k, Z>)_k`` are sparse matrix-vector products;
+* most unknowns (92% at n = 6) are the entries of one symmetric matrix variable ``X`` that
+  enters a block as ``G' (Psi kron X) G`` with a small signature ``Psi`` (``sym(H' P D)`` in
+  (35): ``Psi = diag(1, -1)``, two rows of G per row of P; ``P`` itself in (33): ``Psi = 1``).
+  Then its part of M comes from the small Gram matrix ``K = G W G'`` (size 2p for p x p X) by
+  one product with inner dimension ``q^2``, instead of from the big congruences: the
+  technique of the KYP-lemma SDP solvers (Vandenberghe, Balakrishnan, Wallin, Hansson and
+  Roh, "Interior-point algorithms for semidefinite programming problems derived from the
+  KYP lemma", 2005).
+
+Nothing here is trusted: ``G`` and ``Psi`` are found numerically from the data
+(:func:`kron_group`) and kept only when they rebuild every coefficient of the group to
+``1e-10``; the Schur complement only steers the Newton step, and the method's answer is
+re-checked from the data by :mod:`delaysyn.certificate`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+#: A group's factors must rebuild its coefficients to this, relative to their largest entry.
+REBUILD_TOL = 1e-12
+#: Smallest side of a symmetric variable worth a Kronecker group.
+MIN_GROUP_SIDE = 4
+#: Random combinations of a group's coefficients it must rebuild.
+REBUILD_SAMPLES = 4
+#: Blocks up to this size are congruenced densely (no per-coefficient loop).
+SMALL_BLOCK = 32
+
+
+@dataclass
+class KronGroup:
+    """The unknowns ``lo .. lo + p(p+1)/2 - 1``: the upper triangle of a symmetric p x p ``X``.
+
+    In one block, unknown j (entry ``(a_j, b_j)``) has the coefficient
+    ``c_j G' (Psi kron (E_ab + E_ba)) G``, ``c_j = 1/2`` on the diagonal, else 1; the rows of
+    ``G`` are ordered ``(a, s)``, ``a < p``, ``s < q``.
+    """
+
+    lo: int
+    p: int
+    psi: np.ndarray  # (q, q) the signature: +-1, or [[0, 1], [1, 0]]
+    G: np.ndarray  # (p * q, k)
+    weight: np.ndarray  # (p(p+1)/2,) c_j, times the IPM's column scaling once scaled
+    rows: np.ndarray  # the gather offsets of T4[a,b,c,d] (:func:`_gather`), per row (a, b)
+    swapped: np.ndarray  # ... of T4[b,a,c,d], per row
+    cols: np.ndarray  # ... and per column (c, d)
+
+    @property
+    def count(self) -> int:
+        return self.p * (self.p + 1) // 2
+
+    @property
+    def q(self) -> int:
+        return self.psi.shape[0]
+
+
+@dataclass
+class Block:
+    """One block's coefficients: all of them sparse, and the split used by the Schur complement."""
+
+    k: int
+    sparse: sp.csr_matrix  # (N, k*k): row j is vec(F_bj)
+    group: KronGroup | None  # the Kronecker group in this block, if one was found
+    dense: np.ndarray  # the other unknowns with a nonzero coefficient in this block
+    Fd: np.ndarray  # (len(dense), k, k): their coefficients
+    touched: list[np.ndarray]  # the rows each of them touches
+
+
+def _signature_factors(Fdiag: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """``(psi, Gh)`` with ``Fdiag[a] = Gh[a]' diag(psi) Gh[a]`` for every a, one signature for all."""
+    w, V = np.linalg.eigh(Fdiag)
+    scale = np.abs(w).max(1, keepdims=True)
+    if np.any(scale == 0):
+        return None
+    keep = np.abs(w) > 1e-12 * scale
+    q = int(keep[0].sum())
+    if q == 0 or q > 4 or np.any(keep.sum(1) != q):
+        return None
+    key = np.where(keep, (w < 0).astype(int), 2)  # positives, then negatives, then the null space
+    order = np.argsort(key, axis=1, kind="stable")[:, :q]
+    wq = np.take_along_axis(w, order, 1)
+    psi = np.sign(wq[0])
+    if np.any(np.sign(wq) != psi):
+        return None
+    Vq = np.take_along_axis(V, order[:, None, :], 2)  # (p, k, q)
+    Gh = np.sqrt(np.abs(wq))[:, :, None] * np.swapaxes(Vq, 1, 2)  # (p, q, k)
+    return psi, Gh
+
+
+def _gauge(Fg: np.ndarray, psi: np.ndarray, Gh: np.ndarray, pos: np.ndarray) -> np.ndarray | None:
+    """The rows ``G_a = T_a Gh_a`` that make the off-diagonal coefficients consistent (``T_0 = I``).
+
+    ``F_(0,b) = G_0' Psi G_b + G_b' Psi G_0``; with ``Gamma = [Gh_0; Gh_b]`` of full row rank,
+    ``Gamma^+' F_(0,b) Gamma^+ = [[0, Psi T_b], [T_b' Psi, 0]]``.
+    """
+    p, q, _ = Gh.shape
+    if p == 1:
+        return Gh
+    Gam = np.concatenate([np.broadcast_to(Gh[0], (p - 1, *Gh[0].shape)), Gh[1:]], axis=1)  # (p-1, 2q, k)
+    if np.linalg.matrix_rank(Gam, tol=1e-9 * np.abs(Gam).max()).min() < 2 * q:
+        return None
+    Gp = np.linalg.pinv(Gam)  # (p-1, k, 2q)
+    F0b = Fg[pos[0, 1:]]
+    Phi = np.swapaxes(Gp, 1, 2) @ F0b @ Gp
+    T = psi[None, :, None] * Phi[:, :q, q:]
+    return np.concatenate([Gh[:1], T @ Gh[1:]], axis=0)
+
+
+def _without_cancellation(psi: np.ndarray, G: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The signature as a matrix; ``diag(1, -1)`` turned into ``[[0, 1], [1, 0]]`` (rows h, d).
+
+    ``(h + d)(h + d)' - (h - d)(h - d)' = 2 (h d' + d h')``: with the rows ``h_a``, ``d_a`` of
+    ``sym(H' P D)`` themselves, the Schur complement is a sum of products of inner products
+    ``h.h``, ``h.d``, ``d.d`` without cancellation between terms, so its rounding is relative
+    to the coefficients' own size, as for the dense ``B B'``.  The two rows are balanced to
+    one norm (``(s h, d / s)`` has the same ``h d'``).
+    """
+    if psi.size == 2 and psi[0] != psi[1]:
+        O = np.array([[1.0, 1.0], [1.0, -1.0]]) / np.sqrt(2.0)
+        GJ = O @ G  # (p, 2, k): rows h_a, d_a up to a common scale
+        s = np.sqrt(np.linalg.norm(GJ[:, 1]) / max(np.linalg.norm(GJ[:, 0]), 1e-300))
+        GJ[:, 0] *= s
+        GJ[:, 1] /= s
+        return np.array([[0.0, 1.0], [1.0, 0.0]]), GJ
+    return np.diag(psi), G
+
+
+def _rebuilds(Fg: np.ndarray, G: np.ndarray, psi: np.ndarray, ia: np.ndarray, ib: np.ndarray) -> bool:
+    """Whether ``G' (Psi kron X) G = sum_j x_j Fg[j]`` (``X = sum_j x_j c_j (E_ab + E_ba)``).
+
+    Checked on random combinations x (Gaussian, seeded): a coefficient that does not fit moves
+    every combination, so the check costs one pass over the data instead of one per coefficient.
+    """
+    p, q = ia.max() + 1, psi.shape[0]
+    Gq = G.reshape(p, q, -1)
+    k = Gq.shape[2]
+    flat = Fg.reshape(Fg.shape[0], -1)
+    x = np.random.default_rng(0).standard_normal((REBUILD_SAMPLES, Fg.shape[0]))
+    combined = x @ flat  # (samples, k*k)
+    tol = REBUILD_TOL * (np.abs(x) @ np.abs(flat).max(1))
+    Gp = np.einsum("st,btj->bsj", psi, Gq).reshape(p, q * k)
+    for i in range(REBUILD_SAMPLES):
+        X = np.zeros((p, p))
+        X[ia, ib] = x[i] * np.where(ia == ib, 0.5, 1.0)
+        X = X + X.T
+        rebuilt = Gq.reshape(p * q, k).T @ (X @ Gp).reshape(p * q, k)
+        if np.abs(rebuilt.ravel() - combined[i]).max() > tol[i]:
+            return False
+    return True
+
+
+def kron_group(F: np.ndarray, lo: int, p: int) -> KronGroup | None:
+    """The Kronecker form of the symmetric p x p variable at unknowns ``lo ..`` in one block, if it has one.
+
+    Parameters
+    ----------
+    F
+        The block's coefficients, ``(N, k, k)``, symmetric slices.
+    lo, p
+        The variable's first unknown and side.
+
+    Returns
+    -------
+    KronGroup or None
+        None when the variable is absent from the block or its coefficients are not of the form
+        ``G' (Psi kron X) G`` (to 1e-10).
+    """
+    ia, ib = np.triu_indices(p)
+    Fg = F[lo : lo + ia.size]
+    if not np.any(Fg):
+        return None
+    pos = np.full((p, p), -1)
+    pos[ia, ib] = np.arange(ia.size)
+    factors = _signature_factors(Fg[pos[np.arange(p), np.arange(p)]])
+    if factors is None:
+        return None
+    psi, Gh = factors
+    G = _gauge(Fg, psi, Gh, pos)
+    if G is None:
+        return None
+    psi, G = _without_cancellation(psi, G)
+    G = G.reshape(p * psi.shape[0], -1)
+    if not _rebuilds(Fg, G, psi, ia, ib):
+        return None
+    p3, p2 = p**3, p**2
+    return KronGroup(
+        lo=lo, p=p, psi=psi, G=G, weight=np.where(ia == ib, 0.5, 1.0),
+        rows=ib * p3 + ia * p, swapped=ia * p3 + ib * p, cols=ia * p2 + ib,
+    )  # fmt: skip
+
+
+class Structure:
+    """The coefficients of every block, stored for the products and the Schur complement.
+
+    Parameters
+    ----------
+    F
+        Per block, the coefficients ``(N, k_b, k_b)``; their symmetric parts are stored.
+    N
+        The number of unknowns.
+    groups
+        ``(lo, p)`` of the symmetric p x p variables whose unknowns are ``lo .. lo + p(p+1)/2 - 1``;
+        each is tried as a :class:`KronGroup` in every block.
+    """
+
+    def __init__(self, F: list[np.ndarray], N: int, groups: list[tuple[int, int]] = ()) -> None:
+        self.N = N
+        self.blocks = [self._block(f, groups) for f in F]
+
+    def rescale(self, d: np.ndarray) -> None:
+        """Store ``d_k F_k`` instead of ``F_k`` (the IPM's column scaling)."""
+        for b in self.blocks:
+            b.sparse = sp.csr_matrix(sp.diags(d) @ b.sparse)
+            b.Fd = b.Fd * d[b.dense, None, None]
+            if b.group is not None:
+                b.group.weight = b.group.weight * d[b.group.lo : b.group.lo + b.group.count]
+
+    def _block(self, f: np.ndarray, groups: list[tuple[int, int]]) -> Block:
+        k = f.shape[1]
+        flat = f.reshape(self.N, -1)
+        rows, cols = np.nonzero(flat)
+        vals = flat[rows, cols]
+        upper = sp.csr_matrix((vals, (rows, cols)), shape=flat.shape)
+        lower = sp.csr_matrix((vals, (rows, (cols % k) * k + cols // k)), shape=flat.shape)
+        scaled = ((upper + lower) * 0.5).tocsr()  # the symmetric part of every slice
+        touched = np.bincount(rows, minlength=self.N) > 0
+        group = None
+        for lo, p in groups:
+            if p >= MIN_GROUP_SIDE and group is None:
+                group = kron_group(f, lo, p)
+        if group is not None:
+            touched[group.lo : group.lo + group.count] = False
+        dense = np.nonzero(touched)[0]
+        Fd = (f[dense] + np.swapaxes(f[dense], 1, 2)) / 2
+        touched_rows = [np.nonzero(np.abs(fj).max(0) > 0)[0] for fj in Fd]
+        return Block(k=k, sparse=scaled, group=group, dense=dense, Fd=Fd, touched=touched_rows)
+
+    def dense_cost(self) -> float:
+        """``N^2 m``, ``m = sum_b k_b (k_b + 1) / 2``: the flops of a QR of the dense ``B'``."""
+        return float(self.N) ** 2 * sum(b.k * (b.k + 1) / 2 for b in self.blocks)
+
+    # -- the linear maps ---------------------------------------------------------------------
+    def A(self, x: np.ndarray) -> list[np.ndarray]:
+        """``sum_k x_k F_bk`` for every block b."""
+        return [(b.sparse.T @ x).reshape(b.k, b.k) for b in self.blocks]
+
+    def At(self, Z: list[np.ndarray]) -> np.ndarray:
+        """The adjoint: ``(sum_b <F_bk, Z_b>)_k``."""
+        out = np.zeros(self.N)
+        for b, z in zip(self.blocks, Z, strict=True):
+            out += b.sparse @ np.ascontiguousarray(z).ravel()
+        return out
+
+    def quadratic(self, U: list[np.ndarray]) -> list[np.ndarray]:
+        """``U_b' F_bk U_b`` for every unknown k and block b, as ``(N, r_b, r_b)`` stacks."""
+        out = []
+        for b, u in zip(self.blocks, U, strict=True):
+            r = u.shape[1]
+            Q = np.zeros((self.N, r, r))
+            if r:
+                Q[b.dense] = np.swapaxes(u, 0, 1) @ b.Fd @ u
+                g = b.group
+                if g is not None:
+                    Gu = (g.G @ u).reshape(g.p, g.q, r)
+                    ia, ib = np.triu_indices(g.p)
+                    half = np.swapaxes(Gu[ia], 1, 2) @ (g.psi @ Gu[ib])
+                    Q[g.lo : g.lo + g.count] = (half + np.swapaxes(half, 1, 2)) * g.weight[:, None, None]
+            out.append(Q)
+        return out
+
+    # -- the Schur complement ----------------------------------------------------------------
+    def schur(self, Rinv: list[np.ndarray]) -> np.ndarray:
+        """``M_ij = sum_b <R_b^-1 F_bi R_b^-T, R_b^-1 F_bj R_b^-T> = sum_b tr(F_bi W_b F_bj W_b)``.
+
+        ``W_b = R_b^-T R_b^-1``; the coefficients are the scaled ones.  A group's part of every
+        block is summed in the small factors first and gathered into M once (:func:`_gather`).
+        """
+        M = np.zeros((self.N, self.N))
+        factors: dict[int, list] = {}
+        for b, ri in zip(self.blocks, Rinv, strict=True):
+            W = ri.T @ ri
+            g = b.group
+            GW = None if g is None else g.G @ W
+            Y, Z = _touched_products(b.Fd, b.touched, W, GW)
+            if b.dense.size:
+                M[np.ix_(b.dense, b.dense)] += b.sparse[b.dense] @ Y
+            if g is not None:
+                factors.setdefault(g.lo, [g]).append(_gram_factors(g, GW @ g.G.T))
+                if b.dense.size:
+                    ia, ib = np.triu_indices(g.p)
+                    cross = np.einsum("jasbt,st->jab", Z.reshape(-1, g.p, g.q, g.p, g.q), g.psi)[:, ia, ib]
+                    C = 2 * g.weight[None, :] * cross  # (len(dense), count)
+                    sl = slice(g.lo, g.lo + g.count)
+                    M[b.dense, sl] += C
+                    M[sl, b.dense] += C.T
+        for g, *pairs in factors.values():
+            _gather(M, g, pairs)
+        return M
+
+
+def _touched_products(
+    Fd: np.ndarray, touched: list[np.ndarray], W: np.ndarray, GW: np.ndarray | None
+) -> tuple[np.ndarray, np.ndarray]:
+    """``vec(W F_j W)`` as columns ``(k*k, n)``, and ``(G W) F_j (G W)'`` as ``(n, pq, pq)``.
+
+    Each ``F_j`` touches few rows T: ``W F_j W = W[:, T] F_j[T, T] W[T, :]``.
+    """
+    n, k, _ = Fd.shape
+    if k <= SMALL_BLOCK or n == 0:
+        Y = (W @ Fd @ W).reshape(n, k * k).T
+        return Y, (GW @ Fd @ GW.T if GW is not None else None)
+    Y = np.empty((k * k, n))
+    Z = np.empty((n, *((GW.shape[0],) * 2))) if GW is not None else None
+    for j, T in enumerate(touched):
+        f = Fd[j][np.ix_(T, T)]
+        WT = W[:, T]
+        Y[:, j] = (WT @ f @ WT.T).ravel()
+        if GW is not None:
+            GT = GW[:, T]
+            Z[j] = GT @ f @ GT.T
+    return Y, Z
+
+
+def _gram_factors(g: KronGroup, K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(K4, Kt)``, ``(p^2, q^2)``: ``K[(a,s),(d,u)]`` at ``[(a,d),(s,u)]``, and ``Psi' K_ad Psi`` there."""
+    p, q = g.p, g.q
+    K4 = K.reshape(p, q, p, q).transpose(0, 2, 1, 3)
+    Kt = g.psi.T @ K4 @ g.psi
+    return K4.reshape(p * p, q * q), Kt.reshape(p * p, q * q)
+
+
+def _gather(M: np.ndarray, g: KronGroup, pairs: list[tuple[np.ndarray, np.ndarray]]) -> None:
+    """Add ``c_k c_l 2 (T4[a,b,c,d] + T4[b,a,c,d])`` to the group's rows and columns of M.
+
+    ``T4[a,b,c,d] = sum_blocks tr((Psi kron E_ab) K (Psi kron E_cd) K) = sum_su psi_s psi_u
+    K[(a,s),(d,u)] K[(b,s),(c,u)]`` (``K = G W G'``) for all blocks at once: one product of
+    ``(p^2, sum q^2)`` matrices, laid out ``T[(b,c),(a,d)]`` so that the gather reads runs.
+    """
+    K4 = np.hstack([k for k, _ in pairs])
+    Kt = np.hstack([t for _, t in pairs])
+    T = (K4 @ Kt.T).ravel()
+    part = np.take(T, g.rows[:, None] + g.cols[None, :])
+    part += np.take(T, g.swapped[:, None] + g.cols[None, :])
+    part *= np.outer(2 * g.weight, g.weight)
+    sl = slice(g.lo, g.lo + g.count)
+    block = M[sl, sl]
+    block += part
+
+
+def _congruence_all(Ri: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """``Ri @ F[j] @ Ri.T`` for every slice j, as two large matrix products."""
+    N, k, _ = F.shape
+    T = (Ri @ F.transpose(1, 0, 2).reshape(k, N * k)).reshape(k, N, k).transpose(1, 0, 2)
+    return (T.reshape(N * k, k) @ Ri.T).reshape(N, k, k)
+
+
+def groups_of(
+    shapes: dict[str, tuple[tuple[int, ...], bool]], offsets: dict[str, int]
+) -> list[tuple[int, int]]:
+    """``(lo, p)`` of every symmetric matrix variable, largest first (for :class:`Structure`)."""
+    out = [
+        (offsets[n], s[0]) for n, (s, sym) in shapes.items() if sym and len(s) == 2 and s[0] >= MIN_GROUP_SIDE
+    ]
+    return sorted(out, key=lambda g: -g[1])
