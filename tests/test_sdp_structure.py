@@ -1,0 +1,169 @@
+"""The structure of the SDP data (delaysyn.sdp_structure): sparse storage, Kronecker groups, Schur complement.
+
+The structured Schur complement must equal the dense ``B B'`` (``B_k = svec(R^-1 F_k R^-T)``)
+for any scaling R, whether or not a group's Kronecker form is found; a group is kept only when
+its factors rebuild the data.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from delaysyn import ipm, sdp_structure
+from delaysyn.lmi import affine
+from delaysyn.problem import load_problem
+from delaysyn.sdp_structure import Structure, kron_group
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _theorem1_data(name: str = "example_4_1.yaml", r: tuple[float, float] = (0.98, 1.25)):
+    """(c, F0, F, groups) of Theorem 1 for a shipped problem, as the IPM receives them."""
+    import delaysyn
+
+    seen = []
+    solve = ipm.solve_lmi
+
+    def capture(c, F0, F, options=None, groups=()):
+        seen.append((np.asarray(c), list(F0), list(F), list(groups)))
+        return solve(c, F0, F, options, groups)
+
+    ipm.solve_lmi = capture
+    try:
+        delaysyn.analyse(load_problem(ROOT / "problems" / name), *r, solver="IPM", conservatism=False)
+    finally:
+        ipm.solve_lmi = solve
+    return seen[0]
+
+
+def _dense_schur(F: list[np.ndarray], Rinv: list[np.ndarray]) -> np.ndarray:
+    M = 0.0
+    for f, ri in zip(F, Rinv, strict=True):
+        fs = (f + np.swapaxes(f, 1, 2)) / 2
+        B = (ri @ fs @ ri.T).reshape(f.shape[0], -1)
+        M = M + B @ B.T
+    return M
+
+
+def _random_scalings(F: list[np.ndarray], seed: int, spread: float = 1.0) -> list[np.ndarray]:
+    rng = np.random.default_rng(seed)
+    out = []
+    for f in F:
+        k = f.shape[1]
+        Q, _ = np.linalg.qr(rng.standard_normal((k, k)))
+        out.append(Q * np.exp(spread * rng.standard_normal(k))[None, :])
+    return out
+
+
+@pytest.fixture(scope="module")
+def ex41():
+    return _theorem1_data()
+
+
+def test_theorem1_P_has_its_kronecker_form_in_33_and_35(ex41) -> None:
+    c, F0, F, groups = ex41
+    S = Structure(F, c.size, groups)
+    found = [(i, b.group.q) for i, b in enumerate(S.blocks) if b.group is not None]
+    assert found == [(0, 1), (5, 2)]  # (33): P itself; (35): sym(H' P D), rows h and d
+    g = S.blocks[5].group
+    assert np.array_equal(g.psi, [[0.0, 1.0], [1.0, 0.0]])
+    assert g.lo == 0 and g.p == 18
+
+
+@pytest.mark.parametrize("spread", [0.0, 1.0, 3.0])
+def test_structured_schur_equals_the_dense_one(ex41, spread) -> None:
+    c, F0, F, groups = ex41
+    S = Structure(F, c.size, groups)
+    d = np.random.default_rng(1).uniform(0.5, 2.0, c.size)
+    S.rescale(d)
+    Rinv = _random_scalings(F, 2, spread)
+    M = S.schur(Rinv)
+    Md = _dense_schur([f * d[:, None, None] for f in F], Rinv)
+    assert np.abs(M - Md).max() <= 1e-11 * np.abs(Md).max()
+
+
+def test_without_groups_the_schur_is_the_same(ex41) -> None:
+    c, F0, F, groups = ex41
+    Rinv = _random_scalings(F, 3)
+    M1 = Structure(F, c.size, groups).schur(Rinv)
+    M0 = Structure(F, c.size, []).schur(Rinv)
+    assert all(b.group is None for b in Structure(F, c.size, []).blocks)
+    assert np.abs(M1 - M0).max() <= 1e-11 * np.abs(M0).max()
+
+
+def test_a_coefficient_off_the_form_is_refused_and_the_schur_stays_exact(ex41) -> None:
+    c, F0, F, groups = ex41
+    F = [f.copy() for f in F]
+    F[5][7, 3, 40] += 1e-6  # one entry of one P coefficient: no longer sym(H' P D)
+    F[5][7, 40, 3] += 1e-6
+    assert kron_group(F[5], 0, 18) is None
+    S = Structure(F, c.size, groups)
+    assert S.blocks[5].group is None and S.blocks[0].group is not None
+    Rinv = _random_scalings(F, 4)
+    Md = _dense_schur(F, Rinv)
+    assert np.abs(S.schur(Rinv) - Md).max() <= 1e-11 * np.abs(Md).max()
+
+
+def test_random_symmetric_data_has_no_kronecker_form() -> None:
+    rng = np.random.default_rng(5)
+    p, k = 5, 9
+    F = rng.standard_normal((p * (p + 1) // 2, k, k))
+    assert kron_group(F + np.swapaxes(F, 1, 2), 0, p) is None
+
+
+def test_a_synthetic_kronecker_variable_is_found_and_rebuilt() -> None:
+    """X entering as H' X D + D' X H + L' X L (signature of size 3) is not of the supported forms,
+    H' X D + D' X H is (q = 2), L' X L is (q = 1)."""
+    rng = np.random.default_rng(6)
+    p, k = 6, 15
+    H, D, L = (rng.standard_normal((p, k)) for _ in range(3))
+    V, U = affine.variables({"X": ((p, p), True), "t": ((), False)})
+    X = V["X"]
+    for expr, q in (((H.T @ X @ D) + (H.T @ X @ D).T, 2), (L.T @ X @ L, 1)):
+        g = kron_group(expr.coeffs[1:], 0, p)
+        assert g is not None and g.q == q
+    both = (H.T @ X @ D) + (H.T @ X @ D).T + L.T @ X @ L
+    F = both.coeffs[1:]
+    g = kron_group(F, 0, p)
+    assert g is None or g.q <= 4
+    S = Structure([F], U.count, sdp_structure.groups_of(U.shapes, U.offsets))
+    Rinv = _random_scalings([F], 7)
+    Md = _dense_schur([F], Rinv)
+    assert np.abs(S.schur(Rinv) - Md).max() <= 1e-11 * np.abs(Md).max()
+
+
+def test_the_maps_are_the_dense_ones(ex41) -> None:
+    c, F0, F, groups = ex41
+    S = Structure(F, c.size, groups)
+    rng = np.random.default_rng(8)
+    x = rng.standard_normal(c.size)
+    Z = [rng.standard_normal(f.shape[1:]) for f in F]
+    Z = [z + z.T for z in Z]
+    for a, f in zip(S.A(x), F, strict=True):
+        assert np.allclose(a, np.tensordot(x, f, 1), rtol=0, atol=1e-13)
+    assert np.allclose(S.At(Z), sum(np.einsum("kij,ij->k", f, z) for f, z in zip(F, Z, strict=True)), atol=1e-12)
+    U = [np.linalg.qr(rng.standard_normal((f.shape[1], 3)))[0] for f in F]
+    for q, u, f in zip(S.quadratic(U), U, F, strict=True):
+        assert np.allclose(q, np.swapaxes(u, 0, 1) @ f @ u, atol=1e-12)
+
+
+def test_the_ipm_with_and_without_the_structure_agrees(ex41) -> None:
+    c, F0, F, groups = ex41
+    with_groups = ipm.solve_lmi(c, F0, F, None, groups)
+    without = ipm.solve_lmi(c, F0, F, None, ())
+    assert with_groups.status == without.status == "optimal"
+    assert with_groups.primal == pytest.approx(without.primal, rel=1e-7)
+    assert set(with_groups.phases) == set(ipm.PHASES)
+    assert sum(with_groups.phases.values()) <= with_groups.time
+
+
+def test_a_nonsymmetric_slice_is_stored_by_its_symmetric_part() -> None:
+    rng = np.random.default_rng(9)
+    F = rng.standard_normal((4, 5, 5))
+    S = Structure([F], 4, [])
+    x = rng.standard_normal(4)
+    sym = (F + np.swapaxes(F, 1, 2)) / 2
+    assert np.allclose(S.A(x)[0], np.tensordot(x, sym, 1), atol=1e-14)
