@@ -69,6 +69,10 @@ class Affine:
             return self
         return self._new(np.swapaxes(self.stack, -1, -2))
 
+    def is_symmetric(self) -> bool:
+        """Whether every coefficient is exactly symmetric."""
+        return bool(np.array_equal(self.stack, np.swapaxes(self.stack, -1, -2)))
+
     def reshape(self, *shape: int) -> Affine:
         """Row-major reshape of the expression (numpy's default order)."""
         return self._new(self.stack.reshape(self.stack.shape[0], *shape))
@@ -82,8 +86,12 @@ class Affine:
         if isinstance(other, Affine):
             if self.support is other.support or np.array_equal(self.support, other.support):
                 return self._new(self.stack + other.stack)
-            support = np.union1d(self.support, other.support)
-            return Affine(on_support(self, support) + on_support(other, support), support, self.count)
+            big, small = (self, other) if self.support.size >= other.support.size else (other, self)
+            support = np.union1d(big.support, small.support)
+            out = on_support(big, support, copy=True)  # then the few rows of the other term
+            out[0] += small.stack[0]
+            out[1 + np.searchsorted(support, small.support)] += small.stack[1:]
+            return Affine(out, support, self.count)
         out = self.stack.copy()
         out[0] = out[0] + other
         return self._new(out)
@@ -117,10 +125,17 @@ class Affine:
     def __matmul__(self, other: Any) -> Affine:
         if isinstance(other, Affine):
             raise TypeError("a product of two unknowns is not affine")
-        return self._new(self.stack @ np.asarray(other, dtype=float))
+        A = np.asarray(other, dtype=float)
+        if self.ndim == 2 and A.ndim == 2:  # one matrix product for all slices
+            S, r, c = self.stack.shape
+            return self._new((self.stack.reshape(S * r, c) @ A).reshape(S, r, A.shape[1]))
+        return self._new(self.stack @ A)
 
     def __rmatmul__(self, other: Any) -> Affine:
-        return self._new(np.asarray(other, dtype=float) @ self.stack)
+        A = np.asarray(other, dtype=float)
+        if self.ndim == 2 and A.ndim == 2:  # (A X_j')' = X_j A' for all slices at once
+            return self.T.__matmul__(A.T).T
+        return self._new(A @ self.stack)
 
     def __repr__(self) -> str:
         return f"Affine(shape={self.shape}, unknowns={self.support.size} of {self.count - 1})"
@@ -130,11 +145,11 @@ def is_affine(x: Any) -> bool:
     return isinstance(x, Affine)
 
 
-def on_support(x: Any, support: np.ndarray) -> np.ndarray:
-    """The stack of ``x`` on ``support`` (a superset of its own; a constant has none)."""
+def on_support(x: Any, support: np.ndarray, copy: bool = False) -> np.ndarray:
+    """The stack of ``x`` on ``support`` (a superset of its own; a constant has none); new if ``copy``."""
     if isinstance(x, Affine):
         if np.array_equal(x.support, support):
-            return x.stack
+            return x.stack.copy() if copy else x.stack
         out = np.zeros((1 + support.size, *x.shape))
         out[0] = x.stack[0]
         out[1 + np.searchsorted(support, x.support)] = x.stack[1:]

@@ -56,12 +56,20 @@ def sy(X: Any) -> Any:
 
 
 def congruence(E: np.ndarray, X: Any) -> Any:
-    """``E' X E`` for a constant ``E``."""
+    """``E' X E`` for a constant ``E`` (X itself when E is the identity: the same numbers)."""
+    E = np.asarray(E)
+    if E.ndim == 2 and E.shape[0] == E.shape[1] and np.array_equal(E, np.eye(E.shape[0])):
+        return X
     return E.T @ X @ E
 
 
 def sym(X: Any) -> Any:
-    """The symmetric part (X + X') / 2: hand only explicitly symmetric matrices to a PSD cone."""
+    """The symmetric part (X + X') / 2: hand only explicitly symmetric matrices to a PSD cone.
+
+    An affine stack that is symmetric already is returned as it is (``(x + x) / 2 = x``).
+    """
+    if is_affine(X) and X.ndim == 2 and X.shape[0] == X.shape[1] and X.is_symmetric():
+        return X
     return (X + X.T) / 2
 
 

@@ -72,26 +72,32 @@ def psi(cl: ClosedLoop, K: Any, v: Variables, J: SupplyMatrices) -> Any:
     lay, n = cl.layout, cl.n
     r1, r2 = cl.dec.r1, cl.dec.r2
     D_eta = bmat([[cl.x_dot(K)], [cl.F_hat]]) if cl.rho else cl.x_dot(K)
-    out = sy(cl.H_eta.T @ v.P @ D_eta)
     Ex0, Ex1, Ex2 = lay.E("x0"), lay.E("x1"), lay.E("x2")
+    terms = []  # every term but P's, added in this order (and P's last: on affine unknowns, one pass)
     if lay.has_near:
-        out = out + congruence(Ex0, v.Q1 + r1 * v.R1) - congruence(Ex1, v.Q1)
-        out = out - congruence(lay.E("xi1"), kron(np.eye(cl.near.s), v.R1))
+        terms += [congruence(Ex0, v.Q1 + r1 * v.R1), -congruence(Ex1, v.Q1)]
+        terms.append(-congruence(lay.E("xi1"), kron(np.eye(cl.near.s), v.R1)))
     if lay.has_far:
-        out = out + congruence(Ex1, v.Q2 + (r2 - r1) * v.R2) - congruence(Ex2, v.Q2)
+        terms += [congruence(Ex1, v.Q2 + (r2 - r1) * v.R2), -congruence(Ex2, v.Q2)]
         s2 = cl.far.s
         # (C.9) with Lemma 6: the inequality is stated for int (I_n kron g) x; xi = int (g kron I_n) x
         # = Kc int (I_n kron g) x with Kc = commutation(n, s2).  Hence
         # R_hat = (Kc + Kc) ([R2 Y; Y' R2] kron I_s2) (Kc + Kc)'.
         Kc = np.kron(np.eye(2), commutation(n, s2))
         E23 = np.vstack([lay.E("xi2"), lay.E("xi3")])
-        out = out - congruence(Kc.T @ E23, kron_right(R2_block(v), s2))
+        terms.append(-congruence(Kc.T @ E23, kron_right(R2_block(v), s2)))
     if lay.dim("w"):
         Ew = lay.E("w")
         if J.m:
-            out = out - sy(Ew.T @ J.J2.T @ cl.z(K))
-        out = out - congruence(Ew, J.J3)
-    return out
+            terms.append(-sy(Ew.T @ J.J2.T @ cl.z(K)))
+        terms.append(-congruence(Ew, J.J3))
+    out = sy(cl.H_eta.T @ v.P @ D_eta)  # P has no constant part: adding it last changes no number
+    if not terms:
+        return out
+    rest = terms[0]
+    for t in terms[1:]:
+        rest = rest + t
+    return out + rest
 
 
 def kron_right(X: Any, k: int) -> Any:
