@@ -144,7 +144,9 @@ def test_the_maps_are_the_dense_ones(ex41) -> None:
     Z = [z + z.T for z in Z]
     for a, f in zip(S.A(x), F, strict=True):
         assert np.allclose(a, np.tensordot(x, f, 1), rtol=0, atol=1e-13)
-    assert np.allclose(S.At(Z), sum(np.einsum("kij,ij->k", f, z) for f, z in zip(F, Z, strict=True)), atol=1e-12)
+    assert np.allclose(
+        S.At(Z), sum(np.einsum("kij,ij->k", f, z) for f, z in zip(F, Z, strict=True)), atol=1e-12
+    )
     U = [np.linalg.qr(rng.standard_normal((f.shape[1], 3)))[0] for f in F]
     for q, u, f in zip(S.quadratic(U), U, F, strict=True):
         assert np.allclose(q, np.swapaxes(u, 0, 1) @ f @ u, atol=1e-12)
