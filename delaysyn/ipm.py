@@ -258,6 +258,7 @@ class _Scaled:
     nc: float  # ||c * d||
     R0: np.ndarray  # B0 B0' = R0' R0, B0 the stacked vec(F_k)
     clock: _Clock = field(default_factory=_Clock)  # the time of each phase
+    regularised: list[float] = field(default_factory=lambda: [0.0])  # the Cholesky's last delta
 
     def A(self, x: np.ndarray) -> list[np.ndarray]:
         """``sum_k x_k F_k``, per block."""
@@ -560,7 +561,8 @@ def _newton_system(
         The system, for any complementarity right-hand side.
     """
     rpt = [Ri @ rb @ Ri.T for Ri, rb in zip(Rinv, r.rp, strict=True)]
-    schur = P.clock.time("factor", _schur_solver, P.clock.time("schur", P.structure.schur, Rinv))
+    M = P.clock.time("schur", P.structure.schur, Rinv)
+    schur = P.clock.time("factor", _schur_solver, M, P.regularised)
     dense_ok = P.structure.dense_cost() <= opt.dense_limit
     if schur is None:  # not positive definite even regularised
         if not dense_ok:
@@ -917,28 +919,42 @@ def _eigen_solver(M: np.ndarray) -> Any:
     return lambda r: V @ ((V.T @ r) / lam)
 
 
-def _schur_solver(M: np.ndarray) -> Any:
+#: The regularisations of a numerically singular Schur complement (relative: unit diagonal).
+DELTAS = (0.0, 1e-14, 1e-12, 1e-10, 1e-8, 1e-6)
+
+
+def _schur_solver(M: np.ndarray, regularised: list[float] | None = None) -> Any:
     """``r -> M^-1 r`` by a Cholesky factorisation of the Schur complement M (Jacobi-scaled).
 
     Where M is numerically singular (a degenerate optimum), of ``M + delta I`` with the least
-    ``delta`` in 1e-14, 1e-12, 1e-10 that works (the unit diagonal makes ``delta`` relative);
-    the caller's refinement against the exact operators corrects the step, and checks it.
-    None when even that fails.
+    ``delta`` of :data:`DELTAS` that works; the caller's refinement against the exact operators
+    corrects the step, and checks it.  ``regularised`` holds the delta that worked last: the
+    search starts there (M only grows more singular towards the optimum) and it is updated.
+    None when even the largest fails.
     """
     diag = np.diag(M).copy()
     s = 1 / np.sqrt(np.where(diag > 0, diag, max(float(diag.max()), 1e-300)))
-    Ms = M * s[:, None] * s[None, :]  # unit diagonal: Jacobi scaling
-    for delta in (0.0, 1e-14, 1e-12, 1e-10, 1e-8, 1e-6):
+    Ms = M * s[:, None]
+    Ms *= s[None, :]  # unit diagonal: Jacobi scaling
+    start = regularised[0] if regularised else 0.0
+    base = Ms.diagonal().copy()
+    for delta in (d for d in DELTAS if d >= start):
+        Ms[np.diag_indices_from(Ms)] = base + delta
         try:
-            cf = sla.cho_factor(Ms + delta * np.eye(Ms.shape[0]) if delta else Ms, check_finite=False)
+            # numpy's LAPACK: the BLAS threads of the products that formed M (scipy ships a
+            # second OpenBLAS, whose threads would compete with numpy's still spinning ones)
+            L = np.linalg.cholesky(Ms)
             break
         except np.linalg.LinAlgError:
             continue
     else:
         return None
+    if regularised is not None:
+        regularised[:] = [delta]
 
     def solve(r: np.ndarray) -> np.ndarray:
-        return s * sla.cho_solve(cf, s * r, check_finite=False)
+        y = sla.solve_triangular(L, s * r, lower=True, check_finite=False)
+        return s * sla.solve_triangular(L, y, lower=True, trans="T", check_finite=False)
 
     return solve
 

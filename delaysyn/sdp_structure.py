@@ -26,7 +26,7 @@ re-checked from the data by :mod:`delaysyn.certificate`.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
@@ -58,6 +58,7 @@ class KronGroup:
     rows: np.ndarray  # the gather offsets of T4[a,b,c,d] (:func:`_gather`), per row (a, b)
     swapped: np.ndarray  # ... of T4[b,a,c,d], per row
     cols: np.ndarray  # ... and per column (c, d)
+    _scratch: dict = field(default_factory=dict, repr=False)
 
     @property
     def count(self) -> int:
@@ -66,6 +67,20 @@ class KronGroup:
     @property
     def q(self) -> int:
         return self.psi.shape[0]
+
+    def scratch(self) -> dict[str, np.ndarray]:
+        """The arrays of :func:`_gather`, made once and reused (they are large: p^4 and count^2)."""
+        if not self._scratch:
+            p, n = self.p, self.count
+            self._scratch = {
+                "T": np.empty((p * p, p * p)),
+                "i1": (self.rows[:, None] + self.cols[None, :]).astype(np.intp),  # np.take's own type
+                "i2": (self.swapped[:, None] + self.cols[None, :]).astype(np.intp),
+                "part": np.empty((n, n)),
+                "other": np.empty((n, n)),
+                "w2": np.outer(2 * self.weight, self.weight),
+            }
+        return self._scratch
 
 
 @dataclass
@@ -151,7 +166,7 @@ def _rebuilds(Fg: np.ndarray, G: np.ndarray, psi: np.ndarray, ia: np.ndarray, ib
     flat = Fg.reshape(Fg.shape[0], -1)
     x = np.random.default_rng(0).standard_normal((REBUILD_SAMPLES, Fg.shape[0]))
     combined = x @ flat  # (samples, k*k)
-    tol = REBUILD_TOL * (np.abs(x) @ np.abs(flat).max(1))
+    tol = REBUILD_TOL * max(float(flat.max()), -float(flat.min())) * np.abs(x).sum(1)
     Gp = np.einsum("st,btj->bsj", psi, Gq).reshape(p, q * k)
     for i in range(REBUILD_SAMPLES):
         X = np.zeros((p, p))
@@ -228,6 +243,7 @@ class Structure:
             b.Fd = b.Fd * d[b.dense, None, None]
             if b.group is not None:
                 b.group.weight = b.group.weight * d[b.group.lo : b.group.lo + b.group.count]
+                b.group._scratch = {}
 
     def _block(self, f: np.ndarray, groups: list[tuple[int, int]]) -> Block:
         k = f.shape[1]
@@ -309,6 +325,8 @@ class Structure:
                     M[sl, b.dense] += C.T
         for g, *pairs in factors.values():
             _gather(M, g, pairs)
+        M += M.T  # symmetric to the last bit, whichever triangle a factorisation reads
+        M *= 0.5
         return M
 
 
@@ -352,13 +370,16 @@ def _gather(M: np.ndarray, g: KronGroup, pairs: list[tuple[np.ndarray, np.ndarra
     """
     K4 = np.hstack([k for k, _ in pairs])
     Kt = np.hstack([t for _, t in pairs])
-    T = (K4 @ Kt.T).ravel()
-    part = np.take(T, g.rows[:, None] + g.cols[None, :])
-    part += np.take(T, g.swapped[:, None] + g.cols[None, :])
-    part *= np.outer(2 * g.weight, g.weight)
+    buf = g.scratch()
+    np.matmul(K4, Kt.T, out=buf["T"])
+    T = buf["T"].ravel()
+    np.take(T, buf["i1"], out=buf["part"])
+    np.take(T, buf["i2"], out=buf["other"])
+    buf["part"] += buf["other"]
+    buf["part"] *= buf["w2"]
     sl = slice(g.lo, g.lo + g.count)
     block = M[sl, sl]
-    block += part
+    block += buf["part"]
 
 
 def _congruence_all(Ri: np.ndarray, F: np.ndarray) -> np.ndarray:
