@@ -20,8 +20,9 @@ import numpy as np
 from delaysyn.errors import DelaysynError
 
 #: Copies of the coefficient matrices alive at the peak (the affine build, the solver's
-#: blocks and its scaled copies): measured 10-12 on Example 4.1 and bench/scaling.py at n = 3, 4.
-COPIES = 12
+#: dense blocks; the IPM itself keeps them sparse): measured 2.6 at n = 6 and 3.1 at n = 8 of
+#: bench/scaling.py's family (peak resident memory less the 0.25 GiB of the interpreter).
+COPIES = 4
 #: Bytes per number.
 FLOAT = 8
 #: The share of the available memory a program may take.
