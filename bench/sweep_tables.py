@@ -30,7 +30,8 @@ def one_run(workers: int) -> tuple[float, list[dict]]:
     intervals = ";".join(f"{a:g},{b:g}" for a, b in TABLE_INTERVALS)
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "tables.csv"
-        cmd = [sys.executable, "-m", "delaysyn", "sweep", str(ROOT / "problems" / "example_4_1.yaml"),
+        exe = Path(sys.executable).with_name("delaysyn")  # the console script of this environment
+        cmd = [str(exe), "sweep", str(ROOT / "problems" / "example_4_1.yaml"),
                "--intervals", intervals, "--workers", str(workers), "-o", str(out)]  # fmt: skip
         t = time.perf_counter()
         subprocess.run(cmd, check=True, capture_output=True)
