@@ -93,6 +93,16 @@ class Block:
     dense: np.ndarray  # the other unknowns with a nonzero coefficient in this block
     Fd: np.ndarray  # (len(dense), k, k): their coefficients
     touched: list[np.ndarray]  # the rows each of them touches
+    sparse_t: sp.csr_matrix | None = None  # sparse', for sum_k x_k F_k
+    sparse_dense: sp.csr_matrix | None = None  # the rows of ``dense``
+
+    def __post_init__(self) -> None:
+        self.refresh()
+
+    def refresh(self) -> None:
+        """The derived matrices of :attr:`sparse` (made once: scipy's per-call set-up is not free)."""
+        self.sparse_t = self.sparse.T.tocsr()
+        self.sparse_dense = self.sparse[self.dense].tocsr()
 
 
 def _signature_factors(Fdiag: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
@@ -241,6 +251,7 @@ class Structure:
         for b in self.blocks:
             b.sparse = sp.csr_matrix(sp.diags(d) @ b.sparse)
             b.Fd = b.Fd * d[b.dense, None, None]
+            b.refresh()
             if b.group is not None:
                 b.group.weight = b.group.weight * d[b.group.lo : b.group.lo + b.group.count]
                 b.group._scratch = {}
@@ -272,7 +283,7 @@ class Structure:
     # -- the linear maps ---------------------------------------------------------------------
     def A(self, x: np.ndarray) -> list[np.ndarray]:
         """``sum_k x_k F_bk`` for every block b."""
-        return [(b.sparse.T @ x).reshape(b.k, b.k) for b in self.blocks]
+        return [(b.sparse_t @ x).reshape(b.k, b.k) for b in self.blocks]
 
     def At(self, Z: list[np.ndarray]) -> np.ndarray:
         """The adjoint: ``(sum_b <F_bk, Z_b>)_k``."""
@@ -313,7 +324,7 @@ class Structure:
             GW = None if g is None else g.G @ W
             Y, Z = _touched_products(b.Fd, b.touched, W, GW)
             if b.dense.size:
-                M[np.ix_(b.dense, b.dense)] += b.sparse[b.dense] @ Y
+                M[np.ix_(b.dense, b.dense)] += b.sparse_dense @ Y
             if g is not None:
                 factors.setdefault(g.lo, [g]).append(_gram_factors(g, GW @ g.G.T))
                 if b.dense.size:

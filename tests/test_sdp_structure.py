@@ -169,3 +169,4 @@ def test_a_nonsymmetric_slice_is_stored_by_its_symmetric_part() -> None:
     x = rng.standard_normal(4)
     sym = (F + np.swapaxes(F, 1, 2)) / 2
     assert np.allclose(S.A(x)[0], np.tensordot(x, sym, 1), atol=1e-14)
+
