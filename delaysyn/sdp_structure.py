@@ -393,13 +393,6 @@ def _gather(M: np.ndarray, g: KronGroup, pairs: list[tuple[np.ndarray, np.ndarra
     block += buf["part"]
 
 
-def _congruence_all(Ri: np.ndarray, F: np.ndarray) -> np.ndarray:
-    """``Ri @ F[j] @ Ri.T`` for every slice j, as two large matrix products."""
-    N, k, _ = F.shape
-    T = (Ri @ F.transpose(1, 0, 2).reshape(k, N * k)).reshape(k, N, k).transpose(1, 0, 2)
-    return (T.reshape(N * k, k) @ Ri.T).reshape(N, k, k)
-
-
 def groups_of(
     shapes: dict[str, tuple[tuple[int, ...], bool]], offsets: dict[str, int]
 ) -> list[tuple[int, int]]:
