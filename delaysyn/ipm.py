@@ -33,8 +33,8 @@ Cholesky breakdown and returns gammas up to 7e-4 too large (measured in
 
 The result is never trusted by itself: the caller rebuilds every LMI from
 ``x`` (:mod:`delaysyn.certificate`) and, with ``--solver AUTO``, solves the
-problem again with Clarabel when the certificate fails or the gap is too large
-(docs/solvers.md).
+problem again with the next installed solver when the certificate fails or the
+gap is too large (docs/solvers.md).
 """
 
 from __future__ import annotations
@@ -131,8 +131,7 @@ class _Newton:
     floor: float = 0.0  # an error of the dual equation below this is accepted
 
     def scaled_adjoint(self, Y: list[np.ndarray]) -> np.ndarray:
-        """``(<R^-1 F_k R^-T, Y>)_k = A*(R^-T Y R^-1)``."""
-        return self.structure.At([ri.T @ y @ ri for ri, y in zip(self.Rinv, Y, strict=True)])
+        return _scaled_adjoint(self.structure, self.Rinv, Y)
 
     def direction(self, rc: list[np.ndarray]) -> tuple[np.ndarray, list, list]:
         """(dx, dS~, dZ~) for the complementarity right-hand side ``lam o (dS~ + dZ~) = rc``.
@@ -184,6 +183,11 @@ class _Newton:
                 lam = np.concatenate([self.lam[i] for i in small])
                 steps.append(_max_step(lam, sla.block_diag(*[_sym(D[i]) for i in small])))
         return min(steps)
+
+
+def _scaled_adjoint(structure: Structure, Rinv: list[np.ndarray], Y: list[np.ndarray]) -> np.ndarray:
+    """``(<R^-1 F_k R^-T, Y>)_k = A*(R^-T Y R^-1)``."""
+    return structure.At([ri.T @ y @ ri for ri, y in zip(Rinv, Y, strict=True)])
 
 
 def _gram_solve(R0: np.ndarray, r: np.ndarray) -> np.ndarray:
@@ -569,10 +573,9 @@ def _newton_system(
             raise np.linalg.LinAlgError("the Schur complement is not positive definite")
         dense = P.clock.time("dense", _dense_solver, P.structure, Rinv)
         return _Newton(lam, Rinv, rpt, P.structure, dense, r.rd, opt.refine)
-    adjoint = _Newton(lam, Rinv, rpt, P.structure, None, r.rd, opt.refine).scaled_adjoint
 
     def solve(Y: list[np.ndarray], v: np.ndarray) -> np.ndarray:
-        return schur(adjoint(Y) - v)
+        return schur(_scaled_adjoint(P.structure, Rinv, Y) - v)
 
     def accurate() -> Any:
         return P.clock.time("dense", _dense_solver, P.structure, Rinv)

@@ -11,7 +11,8 @@ congruences ``N k^3``; at n = 6 states (1606 unknowns, a 129 x 129 LMI) that is 
   and ``(<F_k, Z>)_k`` are sparse matrix-vector products;
 * most unknowns (92% at n = 6) are the entries of one symmetric matrix variable ``X`` that
   enters a block as ``G' (Psi kron X) G`` with a small signature ``Psi`` (``sym(H' P D)`` in
-  (35): ``Psi = diag(1, -1)``, two rows of G per row of P; ``P`` itself in (33): ``Psi = 1``).
+  (35): ``Psi = [[0, 1], [1, 0]]``, the rows h_a and d_a of G per row of P; ``P`` itself in
+  (33): ``Psi = 1``).
   Then its part of M comes from the small Gram matrix ``K = G W G'`` (size 2p for p x p X) by
   one product with inner dimension ``q^2``, instead of from the big congruences: the
   technique of the KYP-lemma SDP solvers (Vandenberghe, Balakrishnan, Wallin, Hansson and
@@ -19,8 +20,9 @@ congruences ``N k^3``; at n = 6 states (1606 unknowns, a 129 x 129 LMI) that is 
   KYP lemma", 2005).
 
 Nothing here is trusted: ``G`` and ``Psi`` are found numerically from the data
-(:func:`kron_group`) and kept only when they rebuild every coefficient of the group to
-``1e-10``; the Schur complement only steers the Newton step, and the method's answer is
+(:func:`kron_group`) and kept only when they rebuild random combinations of the group's
+coefficients to ``1e-12`` of their largest entry; the Schur complement only steers the Newton
+step (each step is refined against the exact sparse operators), and the method's answer is
 re-checked from the data by :mod:`delaysyn.certificate`.
 """
 
@@ -202,7 +204,7 @@ def kron_group(F: np.ndarray, lo: int, p: int) -> KronGroup | None:
     -------
     KronGroup or None
         None when the variable is absent from the block or its coefficients are not of the form
-        ``G' (Psi kron X) G`` (to 1e-10).
+        ``G' (Psi kron X) G`` (:func:`_rebuilds`).
     """
     ia, ib = np.triu_indices(p)
     Fg = F[lo : lo + ia.size]
@@ -265,10 +267,9 @@ class Structure:
         lower = sp.csr_matrix((vals, (rows, (cols % k) * k + cols // k)), shape=flat.shape)
         scaled = ((upper + lower) * 0.5).tocsr()  # the symmetric part of every slice
         touched = np.bincount(rows, minlength=self.N) > 0
-        group = None
-        for lo, p in groups:
-            if p >= MIN_GROUP_SIDE and group is None:
-                group = kron_group(f, lo, p)
+        group = next(
+            (g for lo, p in groups if p >= MIN_GROUP_SIDE and (g := kron_group(f, lo, p)) is not None), None
+        )  # one group per block: the first variable that has the form
         if group is not None:
             touched[group.lo : group.lo + group.count] = False
         dense = np.nonzero(touched)[0]

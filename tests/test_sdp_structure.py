@@ -115,8 +115,8 @@ def test_random_symmetric_data_has_no_kronecker_form() -> None:
 
 
 def test_a_synthetic_kronecker_variable_is_found_and_rebuilt() -> None:
-    """X entering as H' X D + D' X H + L' X L (signature of size 3) is not of the supported forms,
-    H' X D + D' X H is (q = 2), L' X L is (q = 1)."""
+    """X entering as H' X D + D' X H (q = 2), as L' X L (q = 1), and as their sum: a signature
+    of size 3, diag(1, 1, -1); each is found, and the Schur complement is the dense one."""
     rng = np.random.default_rng(6)
     p, k = 6, 15
     H, D, L = (rng.standard_normal((p, k)) for _ in range(3))
@@ -128,7 +128,7 @@ def test_a_synthetic_kronecker_variable_is_found_and_rebuilt() -> None:
     both = (H.T @ X @ D) + (H.T @ X @ D).T + L.T @ X @ L
     F = both.coeffs[1:]
     g = kron_group(F, 0, p)
-    assert g is None or g.q <= 4
+    assert g is not None and g.q == 3 and np.array_equal(np.diag(g.psi), [1.0, 1.0, -1.0])
     S = Structure([F], U.count, sdp_structure.groups_of(U.shapes, U.offsets))
     Rinv = _random_scalings([F], 7)
     Md = _dense_schur([F], Rinv)
@@ -169,4 +169,3 @@ def test_a_nonsymmetric_slice_is_stored_by_its_symmetric_part() -> None:
     x = rng.standard_normal(4)
     sym = (F + np.swapaxes(F, 1, 2)) / 2
     assert np.allclose(S.A(x)[0], np.tensordot(x, sym, 1), atol=1e-14)
-

@@ -89,7 +89,8 @@ def solve_affine(
         opts = ipm.Options(**{**vars(opts), "time_limit": time_limit})
     common = {"solver": IPM, "build_time": build_time, "n_vars": unknowns.count, "lmi_sizes": sizes}
     try:
-        res = ipm.solve_lmi(c, F0, F, opts, groups_of(unknowns))
+        groups = groups_of(unknowns)
+        res = ipm.solve_lmi(c, F0, F, opts, groups)
     except (np.linalg.LinAlgError, ValueError, FloatingPointError) as exc:  # pragma: no cover
         message = str(exc).splitlines()[0]
         return SolveOutcome(
@@ -99,7 +100,7 @@ def solve_affine(
     status, message, farkas = res.status, res.message, None
     if not res.feasible and res.status != "user_limit":  # no point: prove infeasibility, or say why not
         left = None if time_limit is None else time_limit - (time.perf_counter() - t1)
-        status, message, farkas = prove_infeasible(F0, F, res, opts, left, groups_of(unknowns))
+        status, message, farkas = prove_infeasible(F0, F, res, opts, left, groups)
     return SolveOutcome(
         status=translate(STATUS_MAP, status),
         word=status,
