@@ -24,6 +24,7 @@ class FakeProgram:
 
     has_objective: bool = True
     ok: Any = True
+    tolerance: float = 0.0  # the rounding tolerance of its one condition
 
     def affine(self) -> Any:  # pragma: no cover - the fake backends do not build
         raise AssertionError
@@ -33,7 +34,8 @@ class FakeProgram:
 
     def certify(self, values: dict[str, Any]) -> Any:
         ok = self.ok(values) if callable(self.ok) else self.ok
-        return SimpleNamespace(ok=ok, margins={"x": 1.0 if ok else -1.0})
+        margin = 1.0 if ok else self.tolerance / 2  # failing: below its tolerance
+        return SimpleNamespace(ok=ok, margins={"x": margin}, tolerances={"x": self.tolerance})
 
 
 @dataclass
@@ -134,6 +136,22 @@ def test_an_unverified_point_is_solved_again_with_a_larger_margin() -> None:
         fast = FakeBackend("FAST", [answer(SolverStatus.OPTIMAL)])
         res = solve_chain(FakeProgram(ok=False), [fast], margin=1e-7, policy=policy)
         assert res.status == Status.UNVERIFIED and fast.margins == [1e-7]
+
+
+def test_the_retry_margin_exceeds_the_tolerance_of_the_failed_condition() -> None:
+    # an LMI with entries of 1e8 (gamma = 1e4) has a rounding tolerance of ~1e-5: a retry at
+    # 100 x 1e-7 would sit at its margin, below that tolerance, and fail again
+    program = FakeProgram(ok=lambda v: v["x"][0] > 1, tolerance=3e-5)
+    fast = FakeBackend(
+        "FAST", [answer(SolverStatus.OPTIMAL), (SolverStatus.OPTIMAL, {"x": np.full(1, 2.0)}, 0.0)]
+    )
+    res = solve_chain(program, [fast], margin=1e-7, policy=ANALYSIS)
+    assert fast.margins == [1e-7, pytest.approx(6e-5)]  # 2 x the tolerance, not 1e-5
+    assert res.status == Status.CERTIFIED and res.margin == pytest.approx(6e-5)
+    # a tolerance no margin can mend (a garbage point) leaves the plain factor
+    fast = FakeBackend("FAST", [answer(SolverStatus.OPTIMAL)] * 2)
+    solve_chain(FakeProgram(ok=False, tolerance=1e280), [fast], margin=1e-7, policy=ANALYSIS)
+    assert fast.margins == [1e-7, pytest.approx(1e-5)]
 
 
 def test_the_gap_of_a_backend_that_proves_one_decides_acceptance() -> None:

@@ -11,7 +11,10 @@ For each backend in turn:
   is at most ``policy.accept_gap`` (on gamma = sqrt(mu) when ``policy.gap_on_gamma``); a
   certified but inaccurate answer is ``certified_inaccurate`` in the log and the next backend runs;
 * an ``unverified`` point is solved again with the margin ``policy.margin_factor`` times
-  larger, ``policy.margin_retries`` times (not under a time limit);
+  larger, and at least :data:`TOLERANCE_FACTOR` times the rounding tolerance of the
+  conditions it failed (:func:`next_margin`: a solver's point sits at the margin, so a
+  margin below the certificate's tolerance, which grows with the size of the LMI's entries,
+  could never be certified), ``policy.margin_retries`` times (not under a time limit);
 * ``infeasible`` (a verified Farkas certificate) and ``timeout`` are final;
 * with ``policy.keep_inaccurate``, a certified but inaccurate answer is the result when no
   later backend certifies;
@@ -226,8 +229,28 @@ def _run_backend(
         result = ChainResult(status, outcome, cert, used, accurate)
         if status != Status.UNVERIFIED or policy.time_limit is not None:
             break
-        used = used * policy.margin_factor
+        used = next_margin(used, cert, policy)
     return result
+
+
+#: A retry's margin is at least this many times the tolerance of the conditions that failed ...
+TOLERANCE_FACTOR = 2.0
+#: ... up to this: a larger tolerance means entries of 1e10 and more (or a garbage point), which
+#: a margin cannot mend and which would only make the problem infeasible.
+MAX_RETRY_MARGIN = 1e-3
+
+
+def next_margin(used: float, cert: Any, policy: Policy) -> float:
+    """The margin of the retry after an ``unverified`` point with the certificate ``cert``.
+
+    ``policy.margin_factor`` times ``used``, raised to :data:`TOLERANCE_FACTOR` times the
+    largest rounding tolerance among the conditions whose margin did not exceed it, as long as
+    that is at most :data:`MAX_RETRY_MARGIN`.
+    """
+    tols = {} if cert is None else cert.tolerances
+    failed = [TOLERANCE_FACTOR * t for k, t in tols.items() if not cert.margins[k] > t]
+    needed = max(failed, default=0.0)
+    return max(used * policy.margin_factor, needed if needed <= MAX_RETRY_MARGIN else 0.0)
 
 
 def solve_chain(
