@@ -12,7 +12,9 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import os
 from collections.abc import Callable, Iterator
+from pathlib import Path
 from typing import Any, TypeVar
 
 F = TypeVar("F", bound=Callable[..., Any])
@@ -24,6 +26,32 @@ def single_thread_blas() -> Iterator[None]:
     from threadpoolctl import threadpool_limits
 
     with threadpool_limits(limits=1, user_api="blas"):
+        yield
+
+
+@contextlib.contextmanager
+def numpy_single_thread() -> Iterator[None]:
+    """Inside the block numpy's BLAS uses one thread where scipy's LAPACK is a library of its own.
+
+    The wheels of numpy and scipy each ship an OpenBLAS.  A threaded library's workers spin for
+    a while after each call, so a factorisation by scipy's LAPACK right after numpy's products
+    competes with numpy's spinning workers for the cores (measured in :mod:`delaysyn.ipm`: the
+    Schur complement's Cholesky slowed by 30-60%).  With numpy on one thread (the main one),
+    scipy's workers have the other cores to themselves.  Where both use one library, nothing
+    is changed.
+    """
+    import numpy as np
+    from threadpoolctl import ThreadpoolController
+
+    ctl = ThreadpoolController().select(user_api="blas")
+    here = Path(np.__file__).resolve().parent  # numpy's wheel: numpy/.dylibs or numpy.libs beside it
+    roots = (f"{here}{os.sep}", f"{here}.libs{os.sep}")
+    mine = [lib.filepath for lib in ctl.lib_controllers if lib.filepath.startswith(roots)]
+    others = [lib.filepath for lib in ctl.lib_controllers if not lib.filepath.startswith(roots)]
+    if not mine or not others:
+        yield
+        return
+    with ctl.select(filepath=mine).limit(limits=1):
         yield
 
 

@@ -47,6 +47,7 @@ from typing import Any
 import numpy as np
 import scipy.linalg as sla
 
+from delaysyn.blas import numpy_single_thread, single_thread_blas
 from delaysyn.sdp_structure import Structure
 
 
@@ -69,6 +70,7 @@ class IPMResult:
     Z: list[np.ndarray] | None = None  # one per block: the dual matrices of the best bound (A*(Z) = c),
     # else the last dual iterate (a Farkas direction when infeasible; re-checked by certificate.farkas)
     phases: dict[str, float] = field(default_factory=dict)  # seconds in each part of the method (PHASES)
+    Z_iterate: list[np.ndarray] | None = None  # the last dual iterate (positive definite)
 
 
 #: The parts of the method timed in :attr:`IPMResult.phases`: setting up the structure of the
@@ -242,11 +244,10 @@ def solve_lmi(
     opt = options or Options()
     size = sum(np.size(f) for f in F)
     if size < opt.threads_from:
-        from delaysyn.blas import single_thread_blas
-
         with single_thread_blas():
             return _solve(c, F0, F, opt, groups)
-    return _solve(c, F0, F, opt, groups)
+    with numpy_single_thread():  # the threads for scipy's factorisation of M (numpy_single_thread)
+        return _solve(c, F0, F, opt, groups)
 
 
 @dataclass
@@ -333,7 +334,7 @@ def _scaled_problem(
     structure.rescale(d)
     cs = c * d
     # B0 B0' = R0' R0, B0 the stacked vec(F_k): full row rank (the unknowns are independent)
-    R0 = sla.cholesky(structure.schur([np.eye(f.shape[0]) for f in F0]))
+    R0 = sla.cholesky(structure.schur([np.eye(f.shape[0]) for f in F0], lower=True), lower=True).T
     return _Scaled(
         c=cs,
         F0=F0,
@@ -565,7 +566,7 @@ def _newton_system(
         The system, for any complementarity right-hand side.
     """
     rpt = [Ri @ rb @ Ri.T for Ri, rb in zip(Rinv, r.rp, strict=True)]
-    M = P.clock.time("schur", P.structure.schur, Rinv)
+    M = P.clock.time("schur", P.structure.schur, Rinv, True)  # its lower triangle
     schur = P.clock.time("factor", _schur_solver, M, P.regularised)
     dense_ok = P.structure.dense_cost() <= opt.dense_limit
     if schur is None:  # not positive definite even regularised
@@ -752,6 +753,7 @@ def _result(
         history=history,
         phases={k: P.clock.get(k, 0.0) for k in PHASES},
         Z=best.Z if best.Z is not None else Z,
+        Z_iterate=Z,
     )
 
 
@@ -902,8 +904,8 @@ def _weighted_correction(S_ref: list[np.ndarray], structure: Structure, delta: f
         w = np.maximum(w, 0.0) + delta * max(abs(w[-1]), 1e-300)
         Wih.append((V / np.sqrt(w)) @ V.T)
         Winv.append((V / w) @ V.T)
-    M = structure.schur(Wih)
-    solve = _schur_solver(M)
+    M = structure.schur(Wih, lower=True)
+    solve = _schur_solver(M.copy())  # (it scales its argument in place)
     if solve is None:  # singular at the optimum: the least-squares solution
         solve = _eigen_solver(M)
 
@@ -915,8 +917,8 @@ def _weighted_correction(S_ref: list[np.ndarray], structure: Structure, delta: f
 
 
 def _eigen_solver(M: np.ndarray) -> Any:
-    """``r -> M^+ r`` with the eigenvalues below ``1e-13`` of the largest dropped."""
-    lam, V = np.linalg.eigh(M)
+    """``r -> M^+ r`` with the eigenvalues below ``1e-13`` of the largest dropped (M's lower triangle)."""
+    lam, V = np.linalg.eigh(M, UPLO="L")
     keep = lam > 1e-13 * lam[-1]
     V, lam = V[:, keep], lam[keep]
     return lambda r: V @ ((V.T @ r) / lam)
@@ -933,31 +935,31 @@ def _schur_solver(M: np.ndarray, regularised: list[float] | None = None) -> Any:
     ``delta`` of :data:`DELTAS` that works; the caller's refinement against the exact operators
     corrects the step, and checks it.  ``regularised`` holds the delta that worked last: the
     search starts there (M only grows more singular towards the optimum) and it is updated.
-    None when even the largest fails.
+    None when even the largest fails.  M is scaled in place and only its lower triangle is read.
     """
     diag = np.diag(M).copy()
     s = 1 / np.sqrt(np.where(diag > 0, diag, max(float(diag.max()), 1e-300)))
-    Ms = M * s[:, None]
-    Ms *= s[None, :]  # unit diagonal: Jacobi scaling
+    M *= s[:, None]
+    M *= s[None, :]  # unit diagonal: Jacobi scaling
     start = regularised[0] if regularised else 0.0
-    base = Ms.diagonal().copy()
+    base = M.diagonal().copy()
+    work = np.empty_like(M)
     for delta in (d for d in DELTAS if d >= start):
-        Ms[np.diag_indices_from(Ms)] = base + delta
-        try:
-            # numpy's LAPACK: the BLAS threads of the products that formed M (scipy ships a
-            # second OpenBLAS, whose threads would compete with numpy's still spinning ones)
-            L = np.linalg.cholesky(Ms)
+        np.copyto(work, M)
+        work[np.diag_indices_from(work)] = base + delta
+        # scipy's LAPACK on the Fortran view (M' = M: its upper triangle is M's lower one), in
+        # place: numpy's Cholesky copies M in and out, which doubles its cost at N = 2837
+        U, info = sla.lapack.dpotrf(work.T, lower=0, clean=0, overwrite_a=1)
+        if info == 0:
             break
-        except np.linalg.LinAlgError:
-            continue
     else:
         return None
     if regularised is not None:
         regularised[:] = [delta]
 
     def solve(r: np.ndarray) -> np.ndarray:
-        y = sla.solve_triangular(L, s * r, lower=True, check_finite=False)
-        return s * sla.solve_triangular(L, y, lower=True, trans="T", check_finite=False)
+        y, info = sla.lapack.dpotrs(U, s * r, lower=0)
+        return s * y
 
     return solve
 
@@ -1016,6 +1018,17 @@ class Phase1Result:
     x: np.ndarray  # the point with that margin (strictly feasible for the LMIs when t > 0)
     Z: list[np.ndarray] | None  # the dual blocks of the LMIs (without the cap's): a Farkas direction if t < 0
     result: IPMResult
+    Z_iterate: list[np.ndarray] | None = None  # the last dual iterate's blocks of the LMIs
+
+    @property
+    def candidates(self) -> list[list[np.ndarray]]:
+        """The Farkas directions to re-check: the best bound's dual blocks and the last dual iterate's.
+
+        The first is exactly dual feasible but may keep a small negative part; the second is
+        positive definite with a small residual.  Which makes the stronger certificate depends
+        on the rounding of the last iterations, so the caller re-checks both.
+        """
+        return [z for z in (self.Z, self.Z_iterate) if z is not None]
 
 
 def phase1(
@@ -1050,4 +1063,5 @@ def phase1(
     res = solve_lmi(c, [*F0, np.ones((1, 1))], [*Fp, cap], options, groups)
     t = float(res.x[N]) if res.feasible else -np.inf
     Z = res.Z[: len(F0)] if res.Z is not None else None
-    return Phase1Result(t=t, x=res.x[:N], Z=Z, result=res)
+    last = res.Z_iterate[: len(F0)] if res.Z_iterate is not None else None
+    return Phase1Result(t=t, x=res.x[:N], Z=Z, result=res, Z_iterate=last)

@@ -57,10 +57,7 @@ class KronGroup:
     psi: np.ndarray  # (q, q) the signature: +-1, or [[0, 1], [1, 0]]
     G: np.ndarray  # (p * q, k)
     weight: np.ndarray  # (p(p+1)/2,) c_j, times the IPM's column scaling once scaled
-    rows: np.ndarray  # the gather offsets of T4[a,b,c,d] (:func:`_gather`), per row (a, b)
-    swapped: np.ndarray  # ... of T4[b,a,c,d], per row
-    cols: np.ndarray  # ... and per column (c, d)
-    _scratch: dict = field(default_factory=dict, repr=False)
+    _panels: list = field(default_factory=list, repr=False)
 
     @property
     def count(self) -> int:
@@ -70,19 +67,23 @@ class KronGroup:
     def q(self) -> int:
         return self.psi.shape[0]
 
-    def scratch(self) -> dict[str, np.ndarray]:
-        """The arrays of :func:`_gather`, made once and reused (they are large: p^4 and count^2)."""
-        if not self._scratch:
-            p, n = self.p, self.count
-            self._scratch = {
-                "T": np.empty((p * p, p * p)),
-                "i1": (self.rows[:, None] + self.cols[None, :]).astype(np.intp),  # np.take's own type
-                "i2": (self.swapped[:, None] + self.cols[None, :]).astype(np.intp),
-                "part": np.empty((n, n)),
-                "other": np.empty((n, n)),
-                "w2": np.outer(2 * self.weight, self.weight),
-            }
-        return self._scratch
+    def panels(self) -> list[tuple[int, int, int, np.ndarray, np.ndarray]]:
+        """Per row a of X: ``(a, first, end, idx1, idx2)`` for :func:`_gather` (made once).
+
+        The unknowns ``(a, b)``, ``b >= a``, are ``first .. end - 1``; the columns ``(c, d)`` with
+        ``c <= a`` are ``0 .. end - 1`` (the lower triangle of M and a corner of the upper); the
+        indices pick them out of the panels' products, ``c p + d`` and ``d (a + 1) + c``.
+        """
+        if not self._panels:
+            p = self.p
+            ia, ib = np.triu_indices(p)
+            ends = np.cumsum(np.arange(p, 0, -1))
+            for a in range(p):
+                end = int(ends[a])
+                first = end - (p - a)
+                c, d = ia[:end], ib[:end]
+                self._panels.append((a, first, end, c * p + d, d * (a + 1) + c))
+        return self._panels
 
 
 @dataclass
@@ -223,11 +224,7 @@ def kron_group(F: np.ndarray, lo: int, p: int) -> KronGroup | None:
     G = G.reshape(p * psi.shape[0], -1)
     if not _rebuilds(Fg, G, psi, ia, ib):
         return None
-    p3, p2 = p**3, p**2
-    return KronGroup(
-        lo=lo, p=p, psi=psi, G=G, weight=np.where(ia == ib, 0.5, 1.0),
-        rows=ib * p3 + ia * p, swapped=ia * p3 + ib * p, cols=ia * p2 + ib,
-    )  # fmt: skip
+    return KronGroup(lo=lo, p=p, psi=psi, G=G, weight=np.where(ia == ib, 0.5, 1.0))
 
 
 class Structure:
@@ -256,7 +253,6 @@ class Structure:
             b.refresh()
             if b.group is not None:
                 b.group.weight = b.group.weight * d[b.group.lo : b.group.lo + b.group.count]
-                b.group._scratch = {}
 
     def _block(self, f: np.ndarray, groups: list[tuple[int, int]]) -> Block:
         k = f.shape[1]
@@ -311,11 +307,13 @@ class Structure:
         return out
 
     # -- the Schur complement ----------------------------------------------------------------
-    def schur(self, Rinv: list[np.ndarray]) -> np.ndarray:
+    def schur(self, Rinv: list[np.ndarray], lower: bool = False) -> np.ndarray:
         """``M_ij = sum_b <R_b^-1 F_bi R_b^-T, R_b^-1 F_bj R_b^-T> = sum_b tr(F_bi W_b F_bj W_b)``.
 
         ``W_b = R_b^-T R_b^-1``; the coefficients are the scaled ones.  A group's part of every
         block is summed in the small factors first and gathered into M once (:func:`_gather`).
+        With ``lower`` only the lower triangle of M is formed (the factorisations read no
+        more); the strict upper triangle then holds some of its entries and zeros elsewhere.
         """
         M = np.zeros((self.N, self.N))
         factors: dict[int, list] = {}
@@ -329,17 +327,26 @@ class Structure:
             if g is not None:
                 factors.setdefault(g.lo, [g]).append(_gram_factors(g, GW @ g.G.T))
                 if b.dense.size:
-                    ia, ib = np.triu_indices(g.p)
-                    cross = np.einsum("jasbt,st->jab", Z.reshape(-1, g.p, g.q, g.p, g.q), g.psi)[:, ia, ib]
-                    C = 2 * g.weight[None, :] * cross  # (len(dense), count)
-                    sl = slice(g.lo, g.lo + g.count)
-                    M[b.dense, sl] += C
-                    M[sl, b.dense] += C.T
+                    _add_cross(M, g, b.dense, Z)
         for g, *pairs in factors.values():
             _gather(M, g, pairs)
-        M += M.T  # symmetric to the last bit, whichever triangle a factorisation reads
-        M *= 0.5
-        return M
+        if lower:
+            return M
+        L = np.tril(M)
+        L += np.tril(L, -1).T  # symmetric to the last bit
+        return L
+
+
+def _add_cross(M: np.ndarray, g: KronGroup, dense: np.ndarray, Z: np.ndarray) -> None:
+    """Add the products of the group's unknowns with the block's others ``dense`` (both triangles)."""
+    ia, ib = np.triu_indices(g.p)
+    q = g.q
+    Zr = Z.reshape(-1, g.p, q, g.p, q).transpose(0, 1, 3, 2, 4).reshape(-1, q * q)
+    cross = (Zr @ g.psi.ravel()).reshape(-1, g.p, g.p)[:, ia, ib]  # sum_st Z[j, a s, b t] psi_st
+    C = 2 * g.weight[None, :] * cross  # (len(dense), count)
+    sl = slice(g.lo, g.lo + g.count)
+    M[dense, sl] += C
+    M[sl, dense] += C.T
 
 
 def _touched_products(
@@ -374,24 +381,28 @@ def _gram_factors(g: KronGroup, K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _gather(M: np.ndarray, g: KronGroup, pairs: list[tuple[np.ndarray, np.ndarray]]) -> None:
-    """Add ``c_k c_l 2 (T4[a,b,c,d] + T4[b,a,c,d])`` to the group's rows and columns of M.
+    """Add the group's part of M, ``c_j c_l 2 (T4[a,b,c,d] + T4[b,a,c,d])``, to its lower triangle.
 
-    ``T4[a,b,c,d] = sum_blocks tr((Psi kron E_ab) K (Psi kron E_cd) K) = sum_su psi_s psi_u
-    K[(a,s),(d,u)] K[(b,s),(c,u)]`` (``K = G W G'``) for all blocks at once: one product of
-    ``(p^2, sum q^2)`` matrices, laid out ``T[(b,c),(a,d)]`` so that the gather reads runs.
+    ``T4[a,b,c,d] = sum_blocks tr((Psi kron E_ab) K (Psi kron E_cd) K) = sum_m K4[(b,c),m]
+    Kt[(a,d),m]`` (``K = G W G'``, :func:`_gram_factors`; m runs over every block's ``q^2``), for
+    row j = (a, b) and column l = (c, d).  One panel per row a of X: the rows (a, b), b >= a,
+    and the columns (c, d), c <= a, from two products with the small inner dimension m whose
+    outputs stay in cache (the whole ``p^4`` tensor at once is 215 MB at p = 72).
     """
-    K4 = np.hstack([k for k, _ in pairs])
-    Kt = np.hstack([t for _, t in pairs])
-    buf = g.scratch()
-    np.matmul(K4, Kt.T, out=buf["T"])
-    T = buf["T"].ravel()
-    np.take(T, buf["i1"], out=buf["part"])
-    np.take(T, buf["i2"], out=buf["other"])
-    buf["part"] += buf["other"]
-    buf["part"] *= buf["w2"]
-    sl = slice(g.lo, g.lo + g.count)
-    block = M[sl, sl]
-    block += buf["part"]
+    p = g.p
+    K4 = np.hstack([k for k, _ in pairs]).reshape(p, p, -1)
+    Kt = np.hstack([t for _, t in pairs]).reshape(p, p, -1)
+    m = K4.shape[2]
+    w = g.weight
+    block = M[g.lo : g.lo + g.count, g.lo : g.lo + g.count]
+    for a, first, end, idx1, idx2 in g.panels():
+        X = (K4[a:, : a + 1].reshape(-1, m) @ Kt[a].T).reshape(p - a, -1)  # [b, (c, d)]: T4[a,b,c,d]
+        Y = (Kt[a:].reshape(-1, m) @ K4[a, : a + 1].T).reshape(p - a, -1)  # [b, (d, c)]: T4[b,a,c,d]
+        panel = np.take(X, idx1, axis=1)
+        panel += np.take(Y, idx2, axis=1)
+        panel *= 2 * w[first:end, None]
+        panel *= w[None, :end]
+        block[first:end, :end] += panel
 
 
 def groups_of(

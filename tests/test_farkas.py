@@ -25,7 +25,7 @@ from delaysyn.lmi import theorem1 as th1
 from delaysyn.lmi.closed_loop import closed_loop
 from delaysyn.lmi.supply import supply_matrices
 from delaysyn.refine import refine, with_degree
-from delaysyn.solvers import chain
+from delaysyn.solvers import chain, ipm_backend
 
 ROOT = Path(__file__).resolve().parents[1]
 GU = ROOT / "problems" / "gu_constant_kernel.yaml"
@@ -132,7 +132,7 @@ def test_phase1_gives_a_farkas_certificate_where_the_ipm_stalls(gu) -> None:
     p1 = ipm.phase1(F0, F)
     assert p1.result.status == "optimal" and p1.result.iterations <= 40
     assert p1.t < 0
-    fk = certificate.farkas(F0, F, p1.Z, source="phase 1")
+    fk = ipm_backend.strongest_farkas(F0, F, p1.candidates, "phase 1")  # as the IPM backend does
     assert fk.verified and fk.x_bound_normalised >= 1e10
 
 

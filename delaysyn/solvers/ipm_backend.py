@@ -143,6 +143,18 @@ def groups_of(unknowns: Any) -> list[tuple[int, int]]:
     return sdp_structure.groups_of(unknowns.shapes, unknowns.offsets)
 
 
+def strongest_farkas(
+    F0: list[np.ndarray], F: list[np.ndarray], candidates: list[list[np.ndarray]], source: str
+) -> certificate.Farkas | None:
+    """The re-checked certificate (:func:`delaysyn.certificate.farkas`) of the largest ``x_bound_normalised``.
+
+    None without candidates.  Each candidate is re-checked in full; the choice only picks the
+    strongest statement among verified facts (an unverified one is kept only if none verifies).
+    """
+    checked = [certificate.farkas(F0, F, z, source=source) for z in candidates]
+    return max(checked, key=lambda fk: (fk.verified, fk.x_bound_normalised), default=None)
+
+
 def prove_infeasible(
     F0: list[np.ndarray],
     F: list[np.ndarray],
@@ -161,7 +173,7 @@ def prove_infeasible(
     is too weak; ``solver_error`` when phase 1 finds the LMIs strictly feasible or fails.
     """
     t0 = time.perf_counter()
-    fk = certificate.farkas(F0, F, res.Z, source="IPM") if res.Z is not None else None
+    fk = strongest_farkas(F0, F, [z for z in (res.Z, res.Z_iterate) if z is not None], "IPM")
     if fk is not None and fk.verified:
         msg = f"Farkas certificate (IPM dual, X_bound = {fk.x_bound_normalised:.1e})"
         return "infeasible", msg, {**fk.to_dict(), "phase1": None, "time": time.perf_counter() - t0}
@@ -174,7 +186,7 @@ def prove_infeasible(
         return "solver_error", msg, None
     if p1.result.status == "user_limit":
         return "user_limit", f"{res.message}; phase 1: time limit", None
-    fk1 = certificate.farkas(F0, F, p1.Z, source="phase 1") if p1.Z is not None else None
+    fk1 = strongest_farkas(F0, F, p1.candidates, "phase 1")
     if fk1 is not None and (fk is None or fk1.x_bound_normalised >= fk.x_bound_normalised):
         fk = fk1
     if fk is None:
