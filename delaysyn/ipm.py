@@ -183,13 +183,25 @@ class _Newton:
             steps += [_max_step(self.lam[i], _sym(D[i])) for i in big]
             if small:
                 lam = np.concatenate([self.lam[i] for i in small])
-                steps.append(_max_step(lam, sla.block_diag(*[_sym(D[i]) for i in small])))
+                steps.append(_max_step(lam, _block_diag([D[i] for i in small])))
         return min(steps)
 
 
 def _scaled_adjoint(structure: Structure, Rinv: list[np.ndarray], Y: list[np.ndarray]) -> np.ndarray:
     """``(<R^-1 F_k R^-T, Y>)_k = A*(R^-T Y R^-1)``."""
     return structure.At([ri.T @ y @ ri for ri, y in zip(Rinv, Y, strict=True)])
+
+
+def _block_diag(D: list[np.ndarray]) -> np.ndarray:
+    """The block-diagonal matrix of the symmetric parts of ``D``."""
+    n = sum(d.shape[0] for d in D)
+    out = np.zeros((n, n))
+    o = 0
+    for d in D:
+        k = d.shape[0]
+        out[o : o + k, o : o + k] = d
+        o += k
+    return _sym(out)
 
 
 def _gram_solve(R0: np.ndarray, r: np.ndarray) -> np.ndarray:
@@ -975,24 +987,28 @@ def _dense_solver(structure: Structure, Rinv: list[np.ndarray]) -> Any:
     w = [np.where(iu == ju, 1.0, np.sqrt(2.0)) for iu, ju in tri]
     cols = []
     for b, ri, (iu, ju), wb in zip(structure.blocks, Rinv, tri, w, strict=True):
-        Ft = _congruence(ri, b.sparse.toarray().reshape(structure.N, b.k, b.k))
+        Ft = _congruence(ri, b.stack())
         cols.append(Ft[:, iu, ju] * wb)
     Bt = np.hstack(cols)
-    del cols
 
     def svec(Y: list[np.ndarray]) -> np.ndarray:
         return np.concatenate([y[iu, ju] * wb for y, (iu, ju), wb in zip(Y, tri, w, strict=True)])
 
-    Q, R = np.linalg.qr(Bt.T)
+    N, m = Bt.shape
+    # B' = Q R by Householder reflectors, Q never formed (LAPACK geqrf, ormqr: half of a QR
+    # that forms Q); Bt' is Fortran-ordered, so it is factored in place
+    qr, tau, _, _ = sla.lapack.dgeqrf(Bt.T, overwrite_a=True)
+    R = np.triu(qr[:N])
     dR = np.abs(np.diag(R))
-    if np.min(dR) > 1e-12 * np.max(dR):
+    if m >= N and np.min(dR) > 1e-12 * np.max(dR):
 
         def solve_qr(Y: list[np.ndarray], v: np.ndarray) -> np.ndarray:
             # R'R dx = R'Q' r - v  ->  dx = R^-1 (Q' r - R^-T v)
-            return sla.solve_triangular(R, Q.T @ svec(Y) - sla.solve_triangular(R, v, trans="T"))
+            qt, _, _ = sla.lapack.dormqr("L", "T", qr, tau, svec(Y)[:, None], lwork=64)
+            return sla.solve_triangular(R, qt[:N, 0] - sla.solve_triangular(R, v, trans="T"))
 
         return solve_qr
-    U, sv, Vt = np.linalg.svd(Bt.T, full_matrices=False)
+    U, sv, Vt = np.linalg.svd(np.hstack(cols).T, full_matrices=False)  # (Bt was factored in place)
     keep = sv > 1e-13 * sv[0]
     U, sv, Vt = U[:, keep], sv[keep], Vt[keep]
 

@@ -96,16 +96,22 @@ class Block:
     dense: np.ndarray  # the other unknowns with a nonzero coefficient in this block
     Fd: np.ndarray  # (len(dense), k, k): their coefficients
     touched: list[np.ndarray]  # the rows each of them touches
-    sparse_t: sp.csr_matrix | None = None  # sparse', for sum_k x_k F_k
     sparse_dense: sp.csr_matrix | None = None  # the rows of ``dense``
+    _stack: np.ndarray | None = field(default=None, repr=False)  # sparse as a dense stack, once made
 
     def __post_init__(self) -> None:
         self.refresh()
 
     def refresh(self) -> None:
         """The derived matrices of :attr:`sparse` (made once: scipy's per-call set-up is not free)."""
-        self.sparse_t = self.sparse.T.tocsr()
         self.sparse_dense = self.sparse[self.dense].tocsr()
+        self._stack = None
+
+    def stack(self) -> np.ndarray:
+        """Every coefficient as a dense ``(N, k, k)`` stack (made once, for the IPM's dense fallback)."""
+        if self._stack is None:
+            self._stack = self.sparse.toarray().reshape(-1, self.k, self.k)
+        return self._stack
 
 
 def _signature_factors(Fdiag: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
@@ -244,6 +250,14 @@ class Structure:
     def __init__(self, F: list[np.ndarray], N: int, groups: list[tuple[int, int]] = ()) -> None:
         self.N = N
         self.blocks = [self._block(f, groups) for f in F]
+        self._join()
+
+    def _join(self) -> None:
+        """Every block's coefficients side by side (one sparse product for all blocks)."""
+        sizes = [b.k * b.k for b in self.blocks]
+        self.offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
+        self.joined = sp.hstack([b.sparse for b in self.blocks], format="csr")  # (N, sum k^2)
+        self.joined_t = self.joined.T.tocsr()
 
     def rescale(self, d: np.ndarray) -> None:
         """Store ``d_k F_k`` instead of ``F_k`` (the IPM's column scaling)."""
@@ -253,6 +267,7 @@ class Structure:
             b.refresh()
             if b.group is not None:
                 b.group.weight = b.group.weight * d[b.group.lo : b.group.lo + b.group.count]
+        self._join()
 
     def _block(self, f: np.ndarray, groups: list[tuple[int, int]]) -> Block:
         k = f.shape[1]
@@ -280,14 +295,13 @@ class Structure:
     # -- the linear maps ---------------------------------------------------------------------
     def A(self, x: np.ndarray) -> list[np.ndarray]:
         """``sum_k x_k F_bk`` for every block b."""
-        return [(b.sparse_t @ x).reshape(b.k, b.k) for b in self.blocks]
+        v = self.joined_t @ x
+        o = self.offsets
+        return [v[o[i] : o[i + 1]].reshape(b.k, b.k) for i, b in enumerate(self.blocks)]
 
     def At(self, Z: list[np.ndarray]) -> np.ndarray:
         """The adjoint: ``(sum_b <F_bk, Z_b>)_k``."""
-        out = np.zeros(self.N)
-        for b, z in zip(self.blocks, Z, strict=True):
-            out += b.sparse @ np.ascontiguousarray(z).ravel()
-        return out
+        return self.joined @ np.concatenate([np.ravel(z) for z in Z])
 
     def quadratic(self, U: list[np.ndarray]) -> list[np.ndarray]:
         """``U_b' F_bk U_b`` for every unknown k and block b, as ``(N, r_b, r_b)`` stacks."""

@@ -83,6 +83,10 @@ def test_structured_schur_equals_the_dense_one(ex41, spread) -> None:
     M = S.schur(Rinv)
     Md = _dense_schur([f * d[:, None, None] for f in F], Rinv)
     assert np.abs(M - Md).max() <= 1e-11 * np.abs(Md).max()
+    assert np.array_equal(M, M.T)
+    # the IPM's: the lower triangle alone (the factorisations read no more), the same numbers
+    L = S.schur(Rinv, lower=True)
+    assert np.array_equal(np.tril(L), np.tril(M))
 
 
 def test_without_groups_the_schur_is_the_same(ex41) -> None:

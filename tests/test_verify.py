@@ -341,3 +341,26 @@ def test_single_thread_blas_restores_the_thread_count() -> None:
         with single_thread_blas():
             assert set(blas_threads()) == {1}
         assert blas_threads() == before
+
+
+def test_numpy_single_thread_leaves_scipys_lapack_its_threads() -> None:
+    import scipy.linalg  # noqa: F401  (loads scipy's OpenBLAS, where its wheel ships one)
+    from threadpoolctl import threadpool_info, threadpool_limits
+
+    from delaysyn.blas import numpy_single_thread
+
+    def threads() -> dict[str, int]:
+        return {p["filepath"]: p["num_threads"] for p in threadpool_info() if p["user_api"] == "blas"}
+
+    here = str(Path(np.__file__).resolve().parent)
+    with threadpool_limits(limits=2, user_api="blas"):
+        before = threads()
+        mine = [f for f in before if f.startswith((here + "/", here + ".libs/"))]
+        with numpy_single_thread():
+            inside = threads()
+        assert threads() == before
+    if len(before) < 2 or not mine:  # one library for both: nothing to split
+        assert inside == before
+        return
+    assert all(inside[f] == 1 for f in mine)
+    assert all(inside[f] == before[f] for f in before if f not in mine)
