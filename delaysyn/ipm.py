@@ -985,10 +985,9 @@ def _dense_solver(structure: Structure, Rinv: list[np.ndarray]) -> Any:
     """
     tri = [np.triu_indices(ri.shape[0]) for ri in Rinv]
     w = [np.where(iu == ju, 1.0, np.sqrt(2.0)) for iu, ju in tri]
-    cols = []
-    for b, ri, (iu, ju), wb in zip(structure.blocks, Rinv, tri, w, strict=True):
-        Ft = _congruence(ri, b.stack())
-        cols.append(Ft[:, iu, ju] * wb)
+    cols = [
+        Ft[:, iu, ju] * wb for Ft, (iu, ju), wb in zip(structure.congruences(Rinv), tri, w, strict=True)
+    ]
     Bt = np.hstack(cols)
 
     def svec(Y: list[np.ndarray]) -> np.ndarray:
@@ -1017,13 +1016,6 @@ def _dense_solver(structure: Structure, Rinv: list[np.ndarray]) -> Any:
         return Vt.T @ ((U.T @ svec(Y)) / sv - (Vt @ v) / sv**2)
 
     return solve_svd
-
-
-def _congruence(Ri: np.ndarray, F: np.ndarray) -> np.ndarray:
-    """``Ri @ F[j] @ Ri.T`` for every slice j, as two large matrix products."""
-    N, k, _ = F.shape
-    T = (Ri @ F.transpose(1, 0, 2).reshape(k, N * k)).reshape(k, N, k).transpose(1, 0, 2)
-    return (T.reshape(N * k, k) @ Ri.T).reshape(N, k, k)
 
 
 @dataclass

@@ -320,6 +320,31 @@ class Structure:
             out.append(Q)
         return out
 
+    def congruences(self, Rinv: list[np.ndarray]) -> list[np.ndarray]:
+        """``R_b^-1 F_bk R_b^-T`` for every unknown k, per block ``(N, k_b, k_b)`` (the dense fallback's B).
+
+        A group's coefficients come from its factors, ``c_j (V_a' Psi V_b + V_b' Psi V_a)`` with
+        ``V = G R^-T`` (``p k^2 q^2`` flops for all of them, against ``2 p^2 k^3`` for the
+        congruences); the other unknowns' by two products each.
+        """
+        out = []
+        for b, ri in zip(self.blocks, Rinv, strict=True):
+            g = b.group
+            if g is None:
+                out.append(_congruence(ri, b.stack()))
+                continue
+            C = np.zeros((self.N, b.k, b.k))
+            C[b.dense] = _congruence(ri, b.Fd)
+            V = (g.G @ ri.T).reshape(g.p, g.q, b.k)
+            PV = np.einsum("st,btj->bsj", g.psi, V)
+            ia, ib = np.triu_indices(g.p)
+            Xab = np.swapaxes(V, 1, 2)[ia] @ PV[ib]  # (count, k, k): V_a' Psi V_b
+            Cg = C[g.lo : g.lo + g.count]
+            np.add(Xab, np.swapaxes(Xab, 1, 2), out=Cg)
+            Cg *= g.weight[:, None, None]
+            out.append(C)
+        return out
+
     # -- the Schur complement ----------------------------------------------------------------
     def schur(self, Rinv: list[np.ndarray], lower: bool = False) -> np.ndarray:
         """``M_ij = sum_b <R_b^-1 F_bi R_b^-T, R_b^-1 F_bj R_b^-T> = sum_b tr(F_bi W_b F_bj W_b)``.
@@ -361,6 +386,13 @@ def _add_cross(M: np.ndarray, g: KronGroup, dense: np.ndarray, Z: np.ndarray) ->
     sl = slice(g.lo, g.lo + g.count)
     M[dense, sl] += C
     M[sl, dense] += C.T
+
+
+def _congruence(Ri: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """``Ri @ F[j] @ Ri.T`` for every slice j, as two large matrix products."""
+    N, k, _ = F.shape
+    T = (Ri @ F.transpose(1, 0, 2).reshape(k, N * k)).reshape(k, N, k).transpose(1, 0, 2)
+    return (T.reshape(N * k, k) @ Ri.T).reshape(N, k, k)
 
 
 def _touched_products(

@@ -89,6 +89,20 @@ def test_structured_schur_equals_the_dense_one(ex41, spread) -> None:
     assert np.array_equal(np.tril(L), np.tril(M))
 
 
+@pytest.mark.parametrize("spread", [0.0, 2.0])
+def test_the_congruences_from_the_factors_are_the_dense_ones(ex41, spread) -> None:
+    c, F0, F, groups = ex41
+    S = Structure(F, c.size, groups)
+    d = np.random.default_rng(2).uniform(0.5, 2.0, c.size)
+    S.rescale(d)
+    Rinv = _random_scalings(F, 8, spread)
+    assert sum(b.group is not None for b in S.blocks) == 2
+    for C, f, ri in zip(S.congruences(Rinv), F, Rinv, strict=True):
+        fs = (f + np.swapaxes(f, 1, 2)) / 2 * d[:, None, None]
+        Cd = ri @ fs @ ri.T
+        assert np.abs(C - Cd).max() <= 1e-12 * np.abs(Cd).max()
+
+
 def test_without_groups_the_schur_is_the_same(ex41) -> None:
     c, F0, F, groups = ex41
     Rinv = _random_scalings(F, 3)
