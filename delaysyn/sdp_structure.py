@@ -39,6 +39,8 @@ REBUILD_TOL = 1e-12
 MIN_GROUP_SIDE = 4
 #: Random combinations of a group's coefficients it must rebuild.
 REBUILD_SAMPLES = 4
+#: Groups up to this side form their part of M from the whole p^4 tensor (2.6 MB at 24).
+WHOLE_TENSOR_SIDE = 24
 #: Blocks up to this size are congruenced densely (no per-coefficient loop).
 SMALL_BLOCK = 32
 
@@ -58,6 +60,7 @@ class KronGroup:
     G: np.ndarray  # (p * q, k)
     weight: np.ndarray  # (p(p+1)/2,) c_j, times the IPM's column scaling once scaled
     _panels: list = field(default_factory=list, repr=False)
+    _whole: list = field(default_factory=list, repr=False)
 
     @property
     def count(self) -> int:
@@ -84,6 +87,18 @@ class KronGroup:
                 c, d = ia[:end], ib[:end]
                 self._panels.append((a, first, end, c * p + d, d * (a + 1) + c))
         return self._panels
+
+    def whole(self) -> tuple[np.ndarray, np.ndarray]:
+        """The offsets of ``T4[a,b,c,d]`` and ``T4[b,a,c,d]`` in ``T = K4 Kt'`` for every (a,b), (c,d) (once)."""
+        if not self._whole:
+            p = self.p
+            ia, ib = np.triu_indices(p)
+            cols = ia * p * p + ib  # (c, d)
+            self._whole = [
+                (ib * p**3 + ia * p)[:, None] + cols[None, :],
+                (ia * p**3 + ib * p)[:, None] + cols[None, :],
+            ]
+        return self._whole[0], self._whole[1]
 
 
 @dataclass
@@ -433,7 +448,8 @@ def _gather(M: np.ndarray, g: KronGroup, pairs: list[tuple[np.ndarray, np.ndarra
     Kt[(a,d),m]`` (``K = G W G'``, :func:`_gram_factors`; m runs over every block's ``q^2``), for
     row j = (a, b) and column l = (c, d).  One panel per row a of X: the rows (a, b), b >= a,
     and the columns (c, d), c <= a, from two products with the small inner dimension m whose
-    outputs stay in cache (the whole ``p^4`` tensor at once is 215 MB at p = 72).
+    outputs stay in cache (the whole ``p^4`` tensor at once is 215 MB at p = 72).  A group of
+    side at most :data:`WHOLE_TENSOR_SIDE` uses the whole tensor, both triangles.
     """
     p = g.p
     K4 = np.hstack([k for k, _ in pairs]).reshape(p, p, -1)
@@ -441,6 +457,15 @@ def _gather(M: np.ndarray, g: KronGroup, pairs: list[tuple[np.ndarray, np.ndarra
     m = K4.shape[2]
     w = g.weight
     block = M[g.lo : g.lo + g.count, g.lo : g.lo + g.count]
+    if p <= WHOLE_TENSOR_SIDE:  # T = K4 Kt' in one product: fewer calls than p panels
+        T = (K4.reshape(p * p, m) @ Kt.reshape(p * p, m).T).ravel()
+        i1, i2 = g.whole()
+        part = np.take(T, i1)
+        part += np.take(T, i2)
+        part *= 2 * w[:, None]
+        part *= w[None, :]
+        block += part
+        return
     for a, first, end, idx1, idx2 in g.panels():
         X = (K4[a:, : a + 1].reshape(-1, m) @ Kt[a].T).reshape(p - a, -1)  # [b, (c, d)]: T4[a,b,c,d]
         Y = (Kt[a:].reshape(-1, m) @ K4[a, : a + 1].T).reshape(p - a, -1)  # [b, (d, c)]: T4[b,a,c,d]

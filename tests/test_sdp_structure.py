@@ -73,8 +73,11 @@ def test_theorem1_P_has_its_kronecker_form_in_33_and_35(ex41) -> None:
     assert g.lo == 0 and g.p == 18
 
 
+@pytest.mark.parametrize("whole", [True, False])
 @pytest.mark.parametrize("spread", [0.0, 1.0, 3.0])
-def test_structured_schur_equals_the_dense_one(ex41, spread) -> None:
+def test_structured_schur_equals_the_dense_one(ex41, spread, whole, monkeypatch) -> None:
+    # P is 18 x 18: the whole-tensor gather, and (WHOLE_TENSOR_SIDE = 0) the panels of larger P
+    monkeypatch.setattr(sdp_structure, "WHOLE_TENSOR_SIDE", 24 if whole else 0)
     c, F0, F, groups = ex41
     S = Structure(F, c.size, groups)
     d = np.random.default_rng(1).uniform(0.5, 2.0, c.size)
