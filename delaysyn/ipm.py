@@ -258,7 +258,7 @@ def solve_lmi(
     if size < opt.threads_from:
         with single_thread_blas():
             return _solve(c, F0, F, opt, groups)
-    with numpy_single_thread():  # the threads for scipy's factorisation of M (numpy_single_thread)
+    with numpy_single_thread():  # the cores for scipy's factorisation of M, numpy's BLAS on one
         return _solve(c, F0, F, opt, groups)
 
 
@@ -276,6 +276,7 @@ class _Scaled:
     R0: np.ndarray  # B0 B0' = R0' R0, B0 the stacked vec(F_k)
     clock: _Clock = field(default_factory=_Clock)  # the time of each phase
     regularised: list[float] = field(default_factory=lambda: [0.0])  # the Cholesky's last delta
+    dense: bool = False  # the dense fallback was needed: every later direction is solved by it
 
     def A(self, x: np.ndarray) -> list[np.ndarray]:
         """``sum_k x_k F_k``, per block."""
@@ -578,22 +579,25 @@ def _newton_system(
         The system, for any complementarity right-hand side.
     """
     rpt = [Ri @ rb @ Ri.T for Ri, rb in zip(Rinv, r.rp, strict=True)]
+    floor = 1e-2 * opt.tol_gap * (1 + P.nc)  # unit-norm coefficients: far below the tolerances
+    dense_ok = P.structure.dense_cost() <= opt.dense_limit
+
+    def accurate() -> Any:
+        P.dense = True  # from now on: M only grows more ill-conditioned towards the optimum
+        return P.clock.time("dense", _dense_solver, P.structure, Rinv)
+
+    if dense_ok and P.dense:  # the structured step was not accurate enough at an earlier iterate
+        return _Newton(lam, Rinv, rpt, P.structure, accurate(), r.rd, opt.refine, None, floor)
     M = P.clock.time("schur", P.structure.schur, Rinv, True)  # its lower triangle
     schur = P.clock.time("factor", _schur_solver, M, P.regularised)
-    dense_ok = P.structure.dense_cost() <= opt.dense_limit
     if schur is None:  # not positive definite even regularised
         if not dense_ok:
             raise np.linalg.LinAlgError("the Schur complement is not positive definite")
-        dense = P.clock.time("dense", _dense_solver, P.structure, Rinv)
-        return _Newton(lam, Rinv, rpt, P.structure, dense, r.rd, opt.refine)
+        return _Newton(lam, Rinv, rpt, P.structure, accurate(), r.rd, opt.refine, None, floor)
 
     def solve(Y: list[np.ndarray], v: np.ndarray) -> np.ndarray:
         return schur(_scaled_adjoint(P.structure, Rinv, Y) - v)
 
-    def accurate() -> Any:
-        return P.clock.time("dense", _dense_solver, P.structure, Rinv)
-
-    floor = 1e-2 * opt.tol_gap * (1 + P.nc)  # unit-norm coefficients: far below the tolerances
     fallback = accurate if dense_ok else None
     return _Newton(lam, Rinv, rpt, P.structure, solve, r.rd, opt.refine, fallback, floor)
 
@@ -995,8 +999,10 @@ def _dense_solver(structure: Structure, Rinv: list[np.ndarray]) -> Any:
 
     N, m = Bt.shape
     # B' = Q R by Householder reflectors, Q never formed (LAPACK geqrf, ormqr: half of a QR
-    # that forms Q); Bt' is Fortran-ordered, so it is factored in place
-    qr, tau, _, _ = sla.lapack.dgeqrf(Bt.T, overwrite_a=True)
+    # that forms Q); Bt' is Fortran-ordered, so it is factored in place.  The workspace is for
+    # the blocked algorithm: scipy's default (3 N) makes LAPACK fall back to the unblocked one,
+    # 1.5x slower at N = 188 and 2.9x at N = 723
+    qr, tau, _, _ = sla.lapack.dgeqrf(Bt.T, lwork=64 * max(N, 1), overwrite_a=True)
     R = np.triu(qr[:N])
     dR = np.abs(np.diag(R))
     if m >= N and np.min(dR) > 1e-12 * np.max(dR):

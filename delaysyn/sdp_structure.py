@@ -89,7 +89,7 @@ class KronGroup:
         return self._panels
 
     def whole(self) -> tuple[np.ndarray, np.ndarray]:
-        """The offsets of ``T4[a,b,c,d]`` and ``T4[b,a,c,d]`` in ``T = K4 Kt'`` for every (a,b), (c,d) (once)."""
+        """The offsets of ``T4[a,b,c,d]``, ``T4[b,a,c,d]`` in ``T = K4 Kt'`` for all (a,b), (c,d) (once)."""
         if not self._whole:
             p = self.p
             ia, ib = np.triu_indices(p)
