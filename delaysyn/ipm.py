@@ -25,7 +25,7 @@ Cholesky breakdown and returns gammas up to 7e-4 too large (measured in
   each Newton direction is refined against the exact operators, and where it stays
   inaccurate (and the problem is small enough) it is solved again through a QR
   factorisation of the dense ``B'``, ``B_k = svec(R^-1 F_k R^-T)`` (cond(B) instead
-  of cond(B)^2), or an SVD;
+  of cond(B)^2), or an SVD, and so is every later direction of the run;
 * once ``F(x)`` is positive definite the slack is set to ``F(x)`` exactly, and
   the best primal point is returned (an upper bound the caller re-checks);
 * the duality gap is a real bound (:func:`_dual_bound`): dual guesses are made
