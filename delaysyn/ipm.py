@@ -999,10 +999,8 @@ def _dense_solver(structure: Structure, Rinv: list[np.ndarray]) -> Any:
 
     N, m = Bt.shape
     # B' = Q R by Householder reflectors, Q never formed (LAPACK geqrf, ormqr: half of a QR
-    # that forms Q); Bt' is Fortran-ordered, so it is factored in place.  The workspace is for
-    # the blocked algorithm: scipy's default (3 N) makes LAPACK fall back to the unblocked one,
-    # 1.5x slower at N = 188 and 2.9x at N = 723
-    qr, tau, _, _ = sla.lapack.dgeqrf(Bt.T, lwork=64 * max(N, 1), overwrite_a=True)
+    # that forms Q); Bt' is Fortran-ordered, so it is factored in place
+    qr, tau, _, _ = sla.lapack.dgeqrf(Bt.T, overwrite_a=True)
     R = np.triu(qr[:N])
     dR = np.abs(np.diag(R))
     if m >= N and np.min(dR) > 1e-12 * np.max(dR):
