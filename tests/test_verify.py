@@ -223,8 +223,8 @@ def test_frequency_response_quadrature_is_converged(ex42) -> None:
 
     for k, wk in enumerate(w):
         rule = loop.rule_at_scale(int(loop.scales(wk)[0]) * 4)
-        A = loop.A0 + _laplace(rule.Ak, rule.tau, rule.weights, np.array([wk]))[0]
-        C = loop.C0 + _laplace(rule.Ck, rule.tau, rule.weights, np.array([wk]))[0]
+        LA, LC = _laplace((rule.Ak, rule.Ck), rule.tau, rule.weights, np.array([wk]))
+        A, C = loop.A0 + LA[0], loop.C0 + LC[0]
         G4 = C @ np.linalg.solve(1j * wk * np.eye(2) - A, loop.D1) + loop.D2
         assert np.max(np.abs(G4 - G[k])) < 1e-13
 

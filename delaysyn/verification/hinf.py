@@ -129,26 +129,34 @@ def frequency_response(loop: ConstantDelayLoop, omega: np.ndarray) -> np.ndarray
         for start in range(0, band.size, step):
             idx = band[start : start + step]
             w = omega[idx]
-            A = loop.A0 + _laplace(rule.Ak, rule.tau, rule.weights, w)  # (f, n, n)
-            C = loop.C0 + _laplace(rule.Ck, rule.tau, rule.weights, w)  # (f, m, n)
+            LA, LC = _laplace((rule.Ak, rule.Ck), rule.tau, rule.weights, w)
+            A = loop.A0 + LA  # (f, n, n)
+            C = loop.C0 + LC  # (f, m, n)
             X = np.linalg.solve(1j * w[:, None, None] * eye - A, np.broadcast_to(loop.D1, (w.size, n, q)))
             out[idx] = C @ X + loop.D2
     return out
 
 
-def _laplace(F: np.ndarray, tau: np.ndarray, weights: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """``sum_q weights_q e^{j w tau_q} F_q`` for every ``w``: ``(len(w), *F.shape[1:])``, complex.
+def _laplace(
+    Fs: tuple[np.ndarray, ...], tau: np.ndarray, weights: np.ndarray, w: np.ndarray
+) -> list[np.ndarray]:
+    """``sum_q weights_q e^{j w tau_q} F_q`` for every ``w`` and each F of ``Fs``: ``(len(w), *F.shape[1:])``.
 
     Done as two real products with cos and sin (a complex exponential and a complex-by-real
-    tensordot are several times slower).
+    tensordot are several times slower), the cos and sin made once for all of ``Fs``.
     """
-    if F.shape[0] == 0:  # r = 0: no delay, no integral
-        return np.zeros((w.size, *F.shape[1:]), dtype=complex)
-    flat = F.reshape(F.shape[0], -1)
+    if tau.size == 0:  # r = 0: no delay, no integral
+        return [np.zeros((w.size, *F.shape[1:]), dtype=complex) for F in Fs]
+    flat = np.hstack([F.reshape(F.shape[0], -1) for F in Fs])
     phase = np.outer(w, tau)
     re = (np.cos(phase) * weights) @ flat
     im = (np.sin(phase) * weights) @ flat
-    return (re + 1j * im).reshape(w.size, *F.shape[1:])
+    out, o = [], 0
+    for F in Fs:
+        size = int(np.prod(F.shape[1:]))
+        out.append((re[:, o : o + size] + 1j * im[:, o : o + size]).reshape(w.size, *F.shape[1:]))
+        o += size
+    return out
 
 
 def sigma_max(loop: ConstantDelayLoop, omega: np.ndarray) -> np.ndarray:
