@@ -20,12 +20,14 @@ The rules, the same for every command and documented in ``docs/outputs.md``:
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import enum
 import io
 import json
 import math
 import os
+import re
 import stat
 import sys
 import tempfile
@@ -178,7 +180,8 @@ def write_bytes(out: Target, data: bytes) -> None:
     mode = _mode_for(path)
     tmp = None
     try:
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        _remove_stale_temporaries(path)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.{os.getpid()}.", suffix=".tmp")
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
             fh.flush()
@@ -191,6 +194,36 @@ def write_bytes(out: Target, data: bytes) -> None:
     finally:
         if tmp is not None and os.path.exists(tmp):
             os.unlink(tmp)
+
+
+def _remove_stale_temporaries(path: Path) -> None:
+    """Remove ``path``'s temporary files left by writers that are gone (a kill -9 mid-write).
+
+    A temporary file is ``.<name>.<pid>.<random>.tmp`` (:func:`write_bytes`); it is stale when
+    no process ``pid`` runs.  A live writer's file is left alone.
+    """
+    pattern = re.compile(rf"\.{re.escape(path.name)}\.(\d+)\.[A-Za-z0-9_]+\.tmp")
+    try:
+        found = [(e.name, m) for e in os.scandir(path.parent) if (m := pattern.fullmatch(e.name))]
+    except OSError:
+        return
+    for name, m in found:
+        if not _alive(int(m.group(1))):
+            with contextlib.suppress(OSError):
+                os.unlink(path.parent / name)
+
+
+def _alive(pid: int) -> bool:
+    """Whether a process ``pid`` exists (one of another user's counts as alive)."""
+    if pid <= 0:
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:
+        return True
+    return True
 
 
 def write_text(out: Target, text: str) -> None:

@@ -261,14 +261,18 @@ def interrupted_batch(t: Tally, rng: random.Random, base: Path) -> None:
         cmd = ["synthesise", "constant_delay.yaml", "-o", "out/k.json", "--log", "out/k.csv",
                "--iterations", "3", "--starts", "1"]
         expect = ["k.json", "k.csv"]
-    code, out = _run(cmd, d, kill_after=rng.uniform(0.5, 6.0), sig=rng.choice([signal.SIGKILL,
-                                                                                 signal.SIGINT]))
+    kill_after = rng.uniform(0.5, 6.0)
+    sig = rng.choice([signal.SIGKILL, signal.SIGINT])
+    code, out = _run(cmd, d, kill_after=kill_after, sig=sig)
     _check(t, "interrupted " + cmd[0], cmd, code, out, {0, 1, 130, -9, -2})
     leftovers = [p.name for p in (d / "out").rglob("*") if p.name.endswith(".tmp")]
-    if leftovers:
+    if leftovers and sig != signal.SIGKILL:  # (kill -9 mid-write leaves one: the rerun removes it)
         t.fail("interrupted " + cmd[0], f"temporary files left: {leftovers}", cmd, out)
     code, out = _run(cmd, d)
     _check(t, "rerun " + cmd[0], cmd, code, out, {0, 1})
+    leftovers = [p.name for p in (d / "out").rglob("*") if p.name.endswith(".tmp")]
+    if leftovers:
+        t.fail("rerun " + cmd[0], f"temporary files left after the rerun: {leftovers}", cmd, out)
     folder = d / "out" / "batch" if cmd[0] == "analyse" else d / "out"
     missing = [e for e in expect if not (folder / e).exists()]
     if missing:

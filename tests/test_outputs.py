@@ -120,3 +120,22 @@ def test_unique_names_for_repeated_stems() -> None:
     assert names == ["a-sys.json", "b-sys.json", "c.json"]
     assert unique_names(["x/a/s.yaml", "y/a/s.yaml"], ".json") == ["x-a-s.json", "y-a-s.json"]
     assert unique_names(["s.yaml", "s.yaml"], ".json") == ["s.json", "s-2.json"]
+
+
+def test_a_killed_writers_temporary_file_is_removed_by_the_next_write(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True,
+                          text=True, check=True)  # fmt: skip
+    pid = int(dead.stdout)  # a process that has exited (kill -9 mid-write leaves such a file)
+    stale = tmp_path / f".r.json.{pid}.abc123_x.tmp"
+    live = tmp_path / f".r.json.{os.getpid()}.zz9_tmpq.tmp"  # a writer still running: kept
+    other = tmp_path / f".r.json.7.{pid}.abc.tmp"  # the temporary file of an output named r.json.7: kept
+    for p in (stale, live, other):
+        p.write_text("partial")
+    write_json(target(tmp_path / "r.json"), {"a": 1})
+    assert json.loads((tmp_path / "r.json").read_text()) == {"a": 1}
+    assert not stale.exists() and live.exists() and other.exists()
+    left = sorted(p.name for p in tmp_path.iterdir() if p.name.endswith(".tmp"))
+    assert left == sorted([live.name, other.name])
