@@ -72,6 +72,16 @@ class IPMResult:
     phases: dict[str, float] = field(default_factory=dict)  # seconds in each part of the method (PHASES)
     Z_iterate: list[np.ndarray] | None = None  # the last dual iterate (positive definite)
 
+    @property
+    def candidates(self) -> list[list[np.ndarray]]:
+        """The Farkas directions to re-check: the best bound's dual matrices and the last dual iterate.
+
+        The first is exactly dual feasible but may keep a small negative part; the second is
+        positive definite with a small residual.  Which makes the stronger certificate depends
+        on the rounding of the last iterations, so the caller re-checks both.
+        """
+        return [z for z in (self.Z, self.Z_iterate) if z is not None]
+
 
 #: The parts of the method timed in :attr:`IPMResult.phases`: setting up the structure of the
 #: data, forming the Schur complement, factoring it, the dense fallback (B and its QR), the
@@ -974,7 +984,7 @@ def _schur_solver(M: np.ndarray, regularised: list[float] | None = None) -> Any:
         regularised[:] = [delta]
 
     def solve(r: np.ndarray) -> np.ndarray:
-        y, info = sla.lapack.dpotrs(U, s * r, lower=0)
+        y, _ = sla.lapack.dpotrs(U, s * r, lower=0)
         return s * y
 
     return solve
@@ -1034,12 +1044,7 @@ class Phase1Result:
 
     @property
     def candidates(self) -> list[list[np.ndarray]]:
-        """The Farkas directions to re-check: the best bound's dual blocks and the last dual iterate's.
-
-        The first is exactly dual feasible but may keep a small negative part; the second is
-        positive definite with a small residual.  Which makes the stronger certificate depends
-        on the rounding of the last iterations, so the caller re-checks both.
-        """
+        """The Farkas directions to re-check, as :attr:`IPMResult.candidates` (the LMIs' blocks)."""
         return [z for z in (self.Z, self.Z_iterate) if z is not None]
 
 

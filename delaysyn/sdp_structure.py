@@ -60,7 +60,7 @@ class KronGroup:
     G: np.ndarray  # (p * q, k)
     weight: np.ndarray  # (p(p+1)/2,) c_j, times the IPM's column scaling once scaled
     _panels: list = field(default_factory=list, repr=False)
-    _whole: list = field(default_factory=list, repr=False)
+    _whole: tuple = field(default=(), repr=False)
 
     @property
     def count(self) -> int:
@@ -94,11 +94,11 @@ class KronGroup:
             p = self.p
             ia, ib = np.triu_indices(p)
             cols = ia * p * p + ib  # (c, d)
-            self._whole = [
+            self._whole = (
                 (ib * p**3 + ia * p)[:, None] + cols[None, :],
                 (ia * p**3 + ib * p)[:, None] + cols[None, :],
-            ]
-        return self._whole[0], self._whole[1]
+            )
+        return self._whole
 
 
 @dataclass

@@ -173,7 +173,7 @@ def prove_infeasible(
     is too weak; ``solver_error`` when phase 1 finds the LMIs strictly feasible or fails.
     """
     t0 = time.perf_counter()
-    fk = strongest_farkas(F0, F, [z for z in (res.Z, res.Z_iterate) if z is not None], "IPM")
+    fk = strongest_farkas(F0, F, res.candidates, "IPM")
     if fk is not None and fk.verified:
         msg = f"Farkas certificate (IPM dual, X_bound = {fk.x_bound_normalised:.1e})"
         return "infeasible", msg, {**fk.to_dict(), "phase1": None, "time": time.perf_counter() - t0}
