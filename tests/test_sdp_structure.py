@@ -175,8 +175,11 @@ def test_the_maps_are_the_dense_ones(ex41) -> None:
 
 def test_the_ipm_with_and_without_the_structure_agrees(ex41) -> None:
     c, F0, F, groups = ex41
-    with_groups = ipm.solve_lmi(c, F0, F, None, groups)
-    without = ipm.solve_lmi(c, F0, F, None, ())
+    # both asked for a gap of 1e-7, so that they must agree to it (at the default 1e-6 two
+    # correct answers may differ by up to 1e-6)
+    opt = ipm.Options(tol_gap=1e-7)
+    with_groups = ipm.solve_lmi(c, F0, F, opt, groups)
+    without = ipm.solve_lmi(c, F0, F, opt, ())
     assert with_groups.status == without.status == "optimal"
     assert with_groups.primal == pytest.approx(without.primal, rel=1e-7)
     assert set(with_groups.phases) == set(ipm.PHASES)
