@@ -227,11 +227,8 @@ def _scale(v: float) -> float:
 
 
 def _is_pd(S: np.ndarray) -> bool:
-    try:
-        np.linalg.cholesky(S)
-    except np.linalg.LinAlgError:
-        return False
-    return True
+    """Whether S has a Cholesky factor (LAPACK's directly: a quarter of numpy's call at k = 2)."""
+    return sla.lapack.dpotrf(S, lower=1, clean=0)[1] == 0
 
 
 def _max_step(L: np.ndarray, D: np.ndarray) -> float:

@@ -286,13 +286,13 @@ class Structure:
 
     def _block(self, f: np.ndarray, groups: list[tuple[int, int]]) -> Block:
         k = f.shape[1]
-        flat = f.reshape(self.N, -1)
-        rows, cols = np.nonzero(flat)
-        vals = flat[rows, cols]
-        upper = sp.csr_matrix((vals, (rows, cols)), shape=flat.shape)
-        lower = sp.csr_matrix((vals, (rows, (cols % k) * k + cols // k)), shape=flat.shape)
-        scaled = ((upper + lower) * 0.5).tocsr()  # the symmetric part of every slice
-        touched = np.bincount(rows, minlength=self.N) > 0
+        flat = (f + np.swapaxes(f, 1, 2)).reshape(self.N, -1)  # twice the symmetric part of each slice
+        nz = np.flatnonzero(flat)  # row by row: the CSR order
+        rows, cols = np.divmod(nz, k * k)
+        counts = np.bincount(rows, minlength=self.N)
+        indptr = np.concatenate([[0], np.cumsum(counts)])
+        scaled = sp.csr_matrix((flat.ravel()[nz] * 0.5, cols, indptr), shape=flat.shape)
+        touched = counts > 0
         group = next(
             (g for lo, p in groups if p >= MIN_GROUP_SIDE and (g := kron_group(f, lo, p)) is not None), None
         )  # one group per block: the first variable that has the form
