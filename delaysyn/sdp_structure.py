@@ -61,6 +61,7 @@ class KronGroup:
     weight: np.ndarray  # (p(p+1)/2,) c_j, times the IPM's column scaling once scaled
     _panels: list = field(default_factory=list, repr=False)
     _whole: tuple = field(default=(), repr=False)
+    _triu: tuple = field(default=(), repr=False)
 
     @property
     def count(self) -> int:
@@ -69,6 +70,12 @@ class KronGroup:
     @property
     def q(self) -> int:
         return self.psi.shape[0]
+
+    def triu(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(a_j, b_j)`` of the unknowns, ``np.triu_indices(p)`` (made once)."""
+        if not self._triu:
+            self._triu = np.triu_indices(self.p)
+        return self._triu
 
     def panels(self) -> list[tuple[int, int, int, np.ndarray, np.ndarray]]:
         """Per row a of X: ``(a, first, end, idx1, idx2)`` for :func:`_gather` (made once).
@@ -113,14 +120,24 @@ class Block:
     touched: list[np.ndarray]  # the rows each of them touches
     sparse_dense: sp.csr_matrix | None = None  # the rows of ``dense``
     _stack: np.ndarray | None = field(default=None, repr=False)  # sparse as a dense stack, once made
+    _pieces: list | None = field(default=None, repr=False)  # (T, F_j[T, T]) per unknown of ``dense``
+    dense_ix: tuple = ()  # ``np.ix_(dense, dense)``
 
     def __post_init__(self) -> None:
         self.refresh()
 
     def refresh(self) -> None:
-        """The derived matrices of :attr:`sparse` (made once: scipy's per-call set-up is not free)."""
+        """The derived matrices of :attr:`sparse` and :attr:`Fd` (made once: per-call set-up is not free)."""
         self.sparse_dense = self.sparse[self.dense].tocsr()
+        self.dense_ix = np.ix_(self.dense, self.dense)
         self._stack = None
+        self._pieces = None
+
+    def pieces(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """``(T, F_j[T, T])`` for each unknown j of :attr:`dense`, T the rows it touches (made once)."""
+        if self._pieces is None:
+            self._pieces = [(T, fj[np.ix_(T, T)]) for T, fj in zip(self.touched, self.Fd, strict=True)]
+        return self._pieces
 
     def stack(self) -> np.ndarray:
         """Every coefficient as a dense ``(N, k, k)`` stack (made once, for the IPM's dense fallback)."""
@@ -329,7 +346,7 @@ class Structure:
                 g = b.group
                 if g is not None:
                     Gu = (g.G @ u).reshape(g.p, g.q, r)
-                    ia, ib = np.triu_indices(g.p)
+                    ia, ib = g.triu()
                     half = np.swapaxes(Gu[ia], 1, 2) @ (g.psi @ Gu[ib])
                     Q[g.lo : g.lo + g.count] = (half + np.swapaxes(half, 1, 2)) * g.weight[:, None, None]
             out.append(Q)
@@ -352,7 +369,7 @@ class Structure:
             C[b.dense] = _congruence(ri, b.Fd)
             V = (g.G @ ri.T).reshape(g.p, g.q, b.k)
             PV = np.einsum("st,btj->bsj", g.psi, V)
-            ia, ib = np.triu_indices(g.p)
+            ia, ib = g.triu()
             Xab = np.swapaxes(V, 1, 2)[ia] @ PV[ib]  # (count, k, k): V_a' Psi V_b
             Cg = C[g.lo : g.lo + g.count]
             np.add(Xab, np.swapaxes(Xab, 1, 2), out=Cg)
@@ -375,9 +392,9 @@ class Structure:
             W = ri.T @ ri
             g = b.group
             GW = None if g is None else g.G @ W
-            Y, Z = _touched_products(b.Fd, b.touched, W, GW)
+            Y, Z = _touched_products(b, W, GW)
             if b.dense.size:
-                M[np.ix_(b.dense, b.dense)] += b.sparse_dense @ Y
+                M[b.dense_ix] += b.sparse_dense @ Y
             if g is not None:
                 factors.setdefault(g.lo, [g]).append(_gram_factors(g, GW @ g.G.T))
                 if b.dense.size:
@@ -393,7 +410,7 @@ class Structure:
 
 def _add_cross(M: np.ndarray, g: KronGroup, dense: np.ndarray, Z: np.ndarray) -> None:
     """Add the products of the group's unknowns with the block's others ``dense`` (both triangles)."""
-    ia, ib = np.triu_indices(g.p)
+    ia, ib = g.triu()
     q = g.q
     Zr = Z.reshape(-1, g.p, q, g.p, q).transpose(0, 1, 3, 2, 4).reshape(-1, q * q)
     cross = (Zr @ g.psi.ravel()).reshape(-1, g.p, g.p)[:, ia, ib]  # sum_st Z[j, a s, b t] psi_st
@@ -410,21 +427,20 @@ def _congruence(Ri: np.ndarray, F: np.ndarray) -> np.ndarray:
     return (T.reshape(N * k, k) @ Ri.T).reshape(N, k, k)
 
 
-def _touched_products(
-    Fd: np.ndarray, touched: list[np.ndarray], W: np.ndarray, GW: np.ndarray | None
-) -> tuple[np.ndarray, np.ndarray]:
+def _touched_products(b: Block, W: np.ndarray, GW: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
     """``vec(W F_j W)`` as columns ``(k*k, n)``, and ``(G W) F_j (G W)'`` as ``(n, pq, pq)``.
 
-    Each ``F_j`` touches few rows T: ``W F_j W = W[:, T] F_j[T, T] W[T, :]``.
+    The ``F_j`` are the block's unknowns outside its group (:attr:`Block.dense`).  Each touches
+    few rows T: ``W F_j W = W[:, T] F_j[T, T] W[T, :]``.
     """
+    Fd = b.Fd
     n, k, _ = Fd.shape
     if k <= SMALL_BLOCK or n == 0:
         Y = (W @ Fd @ W).reshape(n, k * k).T
         return Y, (GW @ Fd @ GW.T if GW is not None else None)
     Y = np.empty((k * k, n))
     Z = np.empty((n, *((GW.shape[0],) * 2))) if GW is not None else None
-    for j, T in enumerate(touched):
-        f = Fd[j][np.ix_(T, T)]
+    for j, (T, f) in enumerate(b.pieces()):
         WT = W[:, T]
         Y[:, j] = (WT @ f @ WT.T).ravel()
         if GW is not None:
