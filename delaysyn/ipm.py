@@ -1011,8 +1011,9 @@ def _dense_solver(structure: Structure, Rinv: list[np.ndarray]) -> Any:
 
     N, m = Bt.shape
     # B' = Q R by Householder reflectors, Q never formed (LAPACK geqrf, ormqr: half of a QR
-    # that forms Q); Bt' is Fortran-ordered, so it is factored in place
-    qr, tau, _, _ = sla.lapack.dgeqrf(Bt.T, overwrite_a=True)
+    # that forms Q); Bt' is Fortran-ordered, so it is factored in place; the workspace of 64 N
+    # lets geqrf run blocked (scipy's default is the unblocked minimum)
+    qr, tau, _, _ = sla.lapack.dgeqrf(Bt.T, lwork=64 * N, overwrite_a=True)
     R = np.triu(qr[:N])
     dR = np.abs(np.diag(R))
     if m >= N and np.min(dR) > 1e-12 * np.max(dR):
