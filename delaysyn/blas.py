@@ -5,7 +5,10 @@ The checks do many small dense eigenvalue problems (the collocation matrices are
 slower than one thread, by an order of magnitude when the cores are busy (the
 figure and the command that measures it: docs/benchmarks.md, "BLAS threads").
 The limit is set with threadpoolctl (the library scikit-learn uses for this),
-for the duration of a call only.
+for the duration of a call only.  Its view of the loaded libraries (a scan of the
+process's shared objects, 0.8 ms) is made once and made again only after a module
+was imported (which is how a further BLAS library would be loaded); entering a
+limit with it costs 0.02 ms.
 """
 
 from __future__ import annotations
@@ -13,19 +16,29 @@ from __future__ import annotations
 import contextlib
 import functools
 import os
+import sys
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any, TypeVar
 
 F = TypeVar("F", bound=Callable[..., Any])
 
+_controller_cache: list[Any] = []  # [(len(sys.modules) when made, the ThreadpoolController)]
+
+
+def _controller() -> Any:
+    """threadpoolctl's controller of the loaded libraries, made again when modules were imported since."""
+    from threadpoolctl import ThreadpoolController
+
+    if not _controller_cache or _controller_cache[0][0] != len(sys.modules):
+        _controller_cache[:] = [(len(sys.modules), ThreadpoolController())]
+    return _controller_cache[0][1]
+
 
 @contextlib.contextmanager
 def single_thread_blas() -> Iterator[None]:
     """Inside the block the BLAS libraries loaded by this process use one thread."""
-    from threadpoolctl import threadpool_limits
-
-    with threadpool_limits(limits=1, user_api="blas"):
+    with _controller().limit(limits=1, user_api="blas"):
         yield
 
 
@@ -41,9 +54,8 @@ def numpy_single_thread() -> Iterator[None]:
     is changed.
     """
     import numpy as np
-    from threadpoolctl import ThreadpoolController
 
-    ctl = ThreadpoolController().select(user_api="blas")
+    ctl = _controller().select(user_api="blas")
     here = Path(np.__file__).resolve().parent  # numpy's wheel: numpy/.dylibs or numpy.libs beside it
     roots = (f"{here}{os.sep}", f"{here}.libs{os.sep}")
     mine = [lib.filepath for lib in ctl.lib_controllers if lib.filepath.startswith(roots)]

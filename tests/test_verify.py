@@ -343,6 +343,21 @@ def test_single_thread_blas_restores_the_thread_count() -> None:
         assert blas_threads() == before
 
 
+def test_the_blas_view_is_made_once_and_again_after_an_import() -> None:
+    import importlib
+    import sys
+
+    import delaysyn.blas as blas
+
+    with blas.single_thread_blas():
+        pass
+    first = blas._controller()
+    assert blas._controller() is first  # nothing imported since: the same scan of the libraries
+    name = next(m for m in ("colorsys", "netrc", "tabnanny", "wave", "sched") if m not in sys.modules)
+    importlib.import_module(name)  # (how a further BLAS library would be loaded)
+    assert blas._controller() is not first
+
+
 def test_numpy_single_thread_leaves_scipys_lapack_its_threads() -> None:
     import scipy.linalg  # noqa: F401  (loads scipy's OpenBLAS, where its wheel ships one)
     from threadpoolctl import threadpool_info, threadpool_limits
