@@ -103,7 +103,8 @@ def analyse(
     policy = solvers.Policy(time_limit=_left(time_limit, t_start))
     run = solvers.solve_chain(program, chain, margin=margin, policy=policy, build_start=t)
     gamma_out = program.gamma(run.outcome.values) if run.status == Status.CERTIFIED else None
-    report = _lower_bound(problem, (r1, r2), K, gamma_out, _left(time_limit, t_start), conservatism)
+    limit = _left(time_limit, t_start)
+    report = _lower_bound(problem, (r1, r2), K, gamma_out, limit, conservatism, scale.loop)
     timing = Timing(scale=t_scale, decompose=t_decompose, build=run.build_time, solve=run.solve_time,
                     verify=run.verify_time)  # fmt: skip
     return _result(problem, program, dec, scale, run, (r1, r2), gamma_out, report, timing)
@@ -127,13 +128,16 @@ def _program(
 
 def _lower_bound(
     problem: Problem, interval: tuple[float, float], K: Any, gamma: float | None, limit: float | None,
-    wanted: bool,
+    wanted: bool, loop: Any = None,
 ) -> dict[str, Any] | None:  # fmt: skip
-    """The constant-delay lower bound of a certified positive gamma (not for hand-built decompositions)."""
+    """The constant-delay lower bound of a certified positive gamma (not for hand-built decompositions).
+
+    ``loop`` is the gain estimate's loop at r2 (:class:`delaysyn.normalise.GammaScale`), if any.
+    """
     if not wanted or gamma is None or gamma <= 0 or not all(k in problem.kernels for k in KERNEL_NAMES):
         return None
     return conservatism_report(
-        problem, *interval, K, gamma, **({} if limit is None else {"time_limit": limit})
+        problem, *interval, K, gamma, loop=loop, **({} if limit is None else {"time_limit": limit})
     )
 
 

@@ -102,7 +102,10 @@ class _Search:
         """The loop at ``r``, once its coarsest rule is known to fit ``MAX_RULE_NODES``."""
         if time.perf_counter() > self.deadline:
             raise _Stop("the time limit was reached")
-        loop = self._from_template(ConstantDelayLoop(self.problem, self.K, r, self.split))
+        if self.template is not None and r == self.template.r:
+            loop = self.template  # (the first delay's, or the gain estimate's at r2)
+        else:
+            loop = self._from_template(ConstantDelayLoop(self.problem, self.K, r, self.split))
         nodes = sum(e.size - 1 for e in loop._edges()) * ORDER  # before any kernel is sampled there
         if nodes <= MAX_RULE_NODES:
             nodes = rule_nodes(loop)
@@ -112,7 +115,7 @@ class _Search:
         return loop
 
     def _from_template(self, loop: ConstantDelayLoop) -> ConstantDelayLoop:
-        """``loop`` with the breakpoints and panel counts of the first (longest) delay's loop.
+        """``loop`` with the breakpoints, panel counts and kernel samples of the first (longest) delay's loop.
 
         On ``[-r, -r1]`` inside ``[-r2, -r1]`` the breakpoints of the longer piece, cut at
         ``-r``, still resolve every kernel feature (the panels only get shorter), and so do
@@ -123,6 +126,7 @@ class _Search:
         if tpl is None:
             self.template = loop
             return loop
+        loop.samples = tpl.samples  # one problem, gain and split: the nodes they share are sampled once
         if loop.r == 0 or loop.r > tpl.r or tpl._base is None:
             return loop
         edges, base = tpl._edges(), tpl.base_panels()
@@ -216,6 +220,7 @@ def conservatism_report(
     gamma: float,
     *,
     time_limit: float | None = DEFAULT_TIME_LIMIT,
+    loop: ConstantDelayLoop | None = None,
 ) -> dict[str, Any]:
     """gamma_lower = max_r ||G_r||_inf over constant delays r in [r1, r2], and gamma / gamma_lower.
 
@@ -232,6 +237,10 @@ def conservatism_report(
     time_limit
         Seconds for the whole report (None: no limit); when they run out the report holds
         what the searches finished so far proved, with ``partial`` True.
+    loop
+        The loop of this problem and gain at ``r2`` (split at ``r1``) that something before
+        has sampled, e.g. the gain estimate of :mod:`delaysyn.normalise`: the search starts
+        from it instead of partitioning and sampling the kernels again.  Any other is ignored.
 
     Returns
     -------
@@ -244,6 +253,8 @@ def conservatism_report(
     t = time.perf_counter()
     deadline = t + time_limit if time_limit is not None else math.inf
     search = _Search(problem, np.asarray(K, dtype=float), float(r1), deadline)
+    if _fits(loop, search, float(r2)):
+        search.template = loop
     stopped = None
     try:
         with single_thread_blas():
@@ -251,6 +262,17 @@ def conservatism_report(
     except (_Stop, DelaysynError) as exc:
         stopped = str(exc)
     return _report(search, gamma, stopped, time.perf_counter() - t)
+
+
+def _fits(loop: ConstantDelayLoop | None, search: _Search, r2: float) -> bool:
+    """Whether ``loop`` is the search's own loop at ``r2``: same problem, gain and split."""
+    return (
+        loop is not None
+        and loop.problem is search.problem
+        and loop.r == r2
+        and loop.split == search.split
+        and np.array_equal(loop.K, search.K)
+    )
 
 
 def _report(search: _Search, gamma: float, stopped: str | None, elapsed: float) -> dict[str, Any]:

@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -65,6 +65,8 @@ class GammaScale:
 
     value: float = 1.0
     source: str = "none"
+    #: The constant-delay loop at r2 that the estimate sampled (the lower bound starts from it).
+    loop: Any = field(default=None, repr=False, compare=False)
 
 
 def gamma_scale(
@@ -99,12 +101,13 @@ def gamma_scale(
     if gamma is not None:
         value, source = float(gamma), "gamma"
     else:
-        value, source = gain_estimate(problem, K, r1, r2), "estimate"
+        (value, loop), source = _estimate(problem, K, r1, r2), "estimate"
     if not (math.isfinite(value) and value > 0):
         return GammaScale()
     scale = min(max(value / NORMALISED_GAMMA, SCALE_MIN), SCALE_MAX)
     if source == "estimate":  # a power of two, the same for nearby gains: gamma*(K) stays one
         scale = 2.0 ** math.floor(math.log2(scale))  # smooth function of K (the direct synthesis)
+        return GammaScale(scale, source, loop)
     return GammaScale(scale, source)
 
 
@@ -116,13 +119,19 @@ def gain_estimate(problem: Problem, K: np.ndarray, r1: float, r2: float) -> floa
     unstable one it is still a finite size of the output against the disturbance (and
     Theorem 1 is infeasible whatever the scale).  NaN when nothing finite is found.
     """
+    return _estimate(problem, K, r1, r2)[0]
+
+
+def _estimate(problem: Problem, K: np.ndarray, r1: float, r2: float) -> tuple[float, Any]:
+    """:func:`gain_estimate` and the loop it sampled (None when it built none)."""
     from delaysyn.errors import DelaysynError
     from delaysyn.model import KERNEL_NAMES
     from delaysyn.verification.hinf import sigma_max, tail_constants
     from delaysyn.verification.loop import ConstantDelayLoop
 
     if not all(k in problem.kernels for k in KERNEL_NAMES):
-        return math.nan  # a hand-built problem without kernel formulas: nothing to sample
+        return math.nan, None  # a hand-built problem without kernel formulas: nothing to sample
+    loop = None
     try:
         loop = ConstantDelayLoop(problem, K, r2, r1)
         a, _ = tail_constants(loop)
@@ -131,10 +140,10 @@ def gain_estimate(problem: Problem, K: np.ndarray, r1: float, r2: float) -> floa
         with np.errstate(all="ignore"):
             sig = sigma_max(loop, omega)
     except (DelaysynError, np.linalg.LinAlgError, ValueError, ArithmeticError):
-        return math.nan  # e.g. a kernel that cannot be sampled: no scale, the SDP decides
+        return math.nan, None  # e.g. a kernel that cannot be sampled: no scale, the SDP decides
     d2 = float(np.linalg.norm(problem.D2, 2)) if problem.D2.size else 0.0
     finite = sig[np.isfinite(sig)]
-    return max(float(finite.max(initial=0.0)), d2) if finite.size or d2 > 0 else math.nan
+    return (max(float(finite.max(initial=0.0)), d2) if finite.size or d2 > 0 else math.nan), loop
 
 
 def scale_output(problem: Problem, dec: Decomposition, s: float) -> tuple[Problem, Decomposition]:

@@ -204,3 +204,64 @@ def test_analyse_no_conservatism(tmp_path: Path) -> None:
     data = json.loads(out.read_text())
     assert data["status"] == "certified" and data.get("conservatism") is None
     assert "conservatism" not in res.output
+
+
+def test_kernel_samples_are_the_kernels_at_every_node_and_sample_each_node_once(monkeypatch) -> None:
+    import delaysyn.verification.loop as loop_mod
+    from delaysyn.verification.loop import KernelSamples, closed_loop_kernels
+
+    pb = delaysyn.load_problem(PROBLEMS / "example_4_1.yaml")
+    K = check_gain(pb, None)
+    sampled: list[int] = []
+
+    def counting(problem, K, tau, split):
+        sampled.append(np.size(tau))
+        return closed_loop_kernels(problem, K, tau, split)
+
+    monkeypatch.setattr(loop_mod, "closed_loop_kernels", counting)
+    cache = KernelSamples()
+    assert cache.at(pb, K, 0.98, np.zeros(0))[0].shape == (0, pb.n, pb.n)  # no node first (r = 0)
+    rng = np.random.default_rng(3)
+    a = -1.25 * rng.random(40)
+    b = np.concatenate([a[::3], -1.25 * rng.random(25), a[:4]])  # old, new and repeated nodes
+    for tau in (a, b, b[::-1]):
+        Ak, Ck = cache.at(pb, K, 0.98, tau)
+        ref_A, ref_C = closed_loop_kernels(pb, K, tau, 0.98)
+        assert np.array_equal(Ak, ref_A) and np.array_equal(Ck, ref_C)
+    assert sampled == [0, 40, 25]  # each node once: the last call samples nothing
+
+
+def test_the_search_starts_from_the_gain_estimates_loop_with_the_same_answer(monkeypatch) -> None:
+    import delaysyn.verification.loop as loop_mod
+    from delaysyn.conservatism import _fits, _Search
+    from delaysyn.normalise import gamma_scale
+
+    pb = delaysyn.load_problem(PROBLEMS / "example_4_1.yaml")
+    K = check_gain(pb, None)
+    scale = gamma_scale(pb, K, 0.8, 1.07)
+    assert scale.loop is not None and scale.loop.r == 1.07
+    sampled: list[int] = []
+    plain = loop_mod.closed_loop_kernels
+
+    def counting(problem, K, tau, split):
+        sampled.append(np.size(tau))
+        return plain(problem, K, tau, split)
+
+    monkeypatch.setattr(loop_mod, "closed_loop_kernels", counting)
+    keys = ("gamma_lower", "at_r", "points", "full_points", "evaluations", "verdict")
+    alone = conservatism_report(pb, 0.8, 1.07, K, 0.355557)
+    alone_nodes, sampled[:] = sum(sampled), []
+    started = conservatism_report(pb, 0.8, 1.07, K, 0.355557, loop=scale.loop)
+    assert {k: started[k] for k in keys} == {k: alone[k] for k in keys}
+    assert alone_nodes > 0 and sum(sampled) < alone_nodes / 2  # the estimate's nodes are not sampled again
+    search = _Search(pb, K, 0.8, math.inf)
+    assert _fits(scale.loop, search, 1.07)
+    assert not _fits(scale.loop, search, 1.0)  # another delay
+    assert not _fits(scale.loop, _Search(pb, np.zeros((1, 2)), 0.8, math.inf), 1.07)  # another gain
+    assert not _fits(scale.loop, _Search(pb, K, 0.9, math.inf), 1.07)  # another split
+    other = delaysyn.load_problem(PROBLEMS / "example_4_1.yaml")
+    assert not _fits(scale.loop, _Search(other, K, 0.8, math.inf), 1.07)  # another problem
+    pb2 = delaysyn.load_problem(PROBLEMS / "example_4_2.yaml")
+    loop2 = gamma_scale(pb2, pb2.K, pb2.r1, pb2.r2).loop
+    assert _fits(loop2, _Search(pb2, pb2.K, pb2.r1, math.inf), pb2.r2)
+    assert not _fits(loop2, _Search(pb2, pb2.K + 0.5, pb2.r1, math.inf), pb2.r2)  # another gain

@@ -113,6 +113,46 @@ def closed_loop_kernels(
     return v["A2"] + v["B2"] @ K, v["C2"] + v["B5"] @ K
 
 
+@dataclass
+class KernelSamples:
+    """The closed-loop kernels at every node sampled so far, for one problem, gain and split.
+
+    Loops of one problem and gain at several delays (the conservatism search) share one: the
+    panels they have in common (the piece ``[-r1, 0]``, and the breakpoint panels of
+    ``[-r, -r1]`` past the cut at ``-r``) have the same nodes, whose kernels are then sampled
+    once.  A node's kernels depend on its value alone (``near`` where ``tau >= -r1``).
+    """
+
+    tau: np.ndarray = field(default_factory=lambda: np.zeros(0))  # sorted, distinct
+    Ak: np.ndarray | None = None  # (len(tau), n, n)
+    Ck: np.ndarray | None = None  # (len(tau), m, n)
+
+    def at(
+        self, problem: Problem, K: np.ndarray, split: float, tau: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:func:`closed_loop_kernels` at ``tau``, sampling only the nodes not seen before."""
+        known = self._positions(tau)
+        if self.Ak is None or (known < 0).any():  # (the first call makes the arrays, even for no node)
+            new = np.unique(tau[known < 0])
+            Ak, Ck = closed_loop_kernels(problem, K, new, split)
+            if self.Ak is None:
+                self.tau, self.Ak, self.Ck = new, Ak, Ck
+            else:
+                order = np.argsort(np.concatenate([self.tau, new]), kind="stable")
+                self.tau = np.concatenate([self.tau, new])[order]
+                self.Ak = np.concatenate([self.Ak, Ak])[order]
+                self.Ck = np.concatenate([self.Ck, Ck])[order]
+            known = self._positions(tau)
+        return self.Ak[known], self.Ck[known]
+
+    def _positions(self, tau: np.ndarray) -> np.ndarray:
+        """The index of each node in :attr:`tau`, -1 where it has not been sampled."""
+        if not self.tau.size:
+            return np.full(tau.shape, -1)
+        pos = np.minimum(np.searchsorted(self.tau, tau), self.tau.size - 1)
+        return np.where(self.tau[pos] == tau, pos, -1)
+
+
 @dataclass(frozen=True)
 class Rule:
     """A quadrature rule on ``[-r, 0]`` with the closed-loop kernels at its nodes."""
@@ -150,6 +190,7 @@ class ConstantDelayLoop:
     _rules: dict[int, Rule] = field(default_factory=dict, init=False, repr=False)
     _base: tuple[int, ...] | None = field(default=None, init=False, repr=False)
     _breaks: list[np.ndarray] | None = field(default=None, init=False, repr=False)
+    samples: KernelSamples = field(default_factory=KernelSamples, init=False, repr=False)
 
     def __post_init__(self) -> None:
         pb = self.problem
@@ -195,7 +236,7 @@ class ConstantDelayLoop:
         parts = [composite_rule(split_panels(e, k)) for e, k in zip(self._edges(), panels, strict=True)]
         tau = np.concatenate([p[0] for p in parts]) if parts else np.zeros(0)
         w = np.concatenate([p[1] for p in parts]) if parts else np.zeros(0)
-        Ak, Ck = closed_loop_kernels(self.problem, self.K, tau, self.split)
+        Ak, Ck = self.samples.at(self.problem, self.K, self.split, tau)
         return Rule(tau, w, Ak, Ck)
 
     def base_panels(self) -> tuple[int, ...]:
@@ -208,7 +249,7 @@ class ConstantDelayLoop:
                 converged = False
                 while True:
                     t, w = composite_rule(split_panels(edges, k))
-                    Ak, Ck = closed_loop_kernels(self.problem, self.K, t, self.split)
+                    Ak, Ck = self.samples.at(self.problem, self.K, self.split, t)
                     val = np.concatenate(
                         [np.tensordot(w, Ak, 1).ravel(), np.tensordot(w * t, Ak, 1).ravel()]
                         + [np.tensordot(w, Ck, 1).ravel()]
