@@ -43,6 +43,8 @@ REBUILD_SAMPLES = 4
 WHOLE_TENSOR_SIDE = 24
 #: Blocks up to this size are congruenced densely (no per-coefficient loop).
 SMALL_BLOCK = 32
+#: Entries of the coefficients symmetrised at a time when they are stored (8 MB of doubles).
+SYMMETRIC_CHUNK = 1 << 20
 
 
 @dataclass
@@ -303,13 +305,8 @@ class Structure:
 
     def _block(self, f: np.ndarray, groups: list[tuple[int, int]]) -> Block:
         k = f.shape[1]
-        flat = (f + np.swapaxes(f, 1, 2)).reshape(self.N, -1)  # twice the symmetric part of each slice
-        nz = np.flatnonzero(flat)  # row by row: the CSR order
-        rows, cols = np.divmod(nz, k * k)
-        counts = np.bincount(rows, minlength=self.N)
-        indptr = np.concatenate([[0], np.cumsum(counts)])
-        scaled = sp.csr_matrix((flat.ravel()[nz] * 0.5, cols, indptr), shape=flat.shape)
-        touched = counts > 0
+        scaled = _symmetric_rows(f)
+        touched = np.diff(scaled.indptr) > 0
         group = next(
             (g for lo, p in groups if p >= MIN_GROUP_SIDE and (g := kron_group(f, lo, p)) is not None), None
         )  # one group per block: the first variable that has the form
@@ -406,6 +403,23 @@ class Structure:
         L = np.tril(M)
         L += np.tril(L, -1).T  # symmetric to the last bit
         return L
+
+
+def _symmetric_rows(f: np.ndarray) -> sp.csr_matrix:
+    """Row j: ``vec((f_j + f_j') / 2)``, in CSR order (a few slices at a time: no copy of ``f``)."""
+    N, k, _ = f.shape
+    step = max(1, SYMMETRIC_CHUNK // (k * k))
+    data, cols, counts = [np.zeros(0)], [np.zeros(0, int)], [np.zeros(0, int)]
+    for lo in range(0, N, step):
+        part = f[lo : lo + step]
+        flat = (part + np.swapaxes(part, 1, 2)).reshape(part.shape[0], -1)  # twice the symmetric part
+        nz = np.flatnonzero(flat)  # row by row: the CSR order
+        rows, c = np.divmod(nz, k * k)
+        data.append(flat.ravel()[nz] * 0.5)
+        cols.append(c)
+        counts.append(np.bincount(rows, minlength=part.shape[0]))
+    indptr = np.concatenate([[0], np.cumsum(np.concatenate(counts))])
+    return sp.csr_matrix((np.concatenate(data), np.concatenate(cols), indptr), shape=(N, k * k))
 
 
 def _add_cross(M: np.ndarray, g: KronGroup, dense: np.ndarray, Z: np.ndarray) -> None:

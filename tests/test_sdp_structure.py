@@ -193,3 +193,16 @@ def test_a_nonsymmetric_slice_is_stored_by_its_symmetric_part() -> None:
     x = rng.standard_normal(4)
     sym = (F + np.swapaxes(F, 1, 2)) / 2
     assert np.allclose(S.A(x)[0], np.tensordot(x, sym, 1), atol=1e-14)
+
+
+def test_the_symmetric_rows_are_the_same_in_any_chunks(monkeypatch) -> None:
+    rng = np.random.default_rng(11)
+    F = rng.standard_normal((23, 6, 6)) * (rng.random((23, 6, 6)) < 0.2)
+    F[4] = F[4] - F[4].T  # a slice with no symmetric part: an empty row
+    sym = ((F + np.swapaxes(F, 1, 2)) / 2).reshape(23, -1)
+    for chunk in (1 << 20, 36, 50, 1):  # one chunk, one slice at a time, chunks across slices
+        monkeypatch.setattr(sdp_structure, "SYMMETRIC_CHUNK", chunk)
+        rows = sdp_structure._symmetric_rows(F)
+        assert rows.has_sorted_indices and np.array_equal(rows.toarray(), sym)
+        assert np.array_equal(np.diff(rows.indptr), np.count_nonzero(sym, axis=1))
+    assert sdp_structure._symmetric_rows(np.zeros((0, 3, 3))).shape == (0, 9)
