@@ -3,7 +3,8 @@
 A warm-up call (another interval, untimed in the ratio: it imports scipy and the solver stack,
 ``first_call_s``) comes first.  The ratio is for Theorem 1 alone (``conservatism=False``); the
 constant-delay lower bound that `delaysyn analyse` adds by default is timed separately
-(``conservatism_report_s``).
+(``conservatism_report_s``: its own time in a default `analyse` of the same interval; the
+difference of two whole analyses would also count the enclosures' warm caches).
 
 It also measures, on every shipped problem, the share of `analyse` spent in the rigorous
 enclosures (proving the kernels bounded, the breakpoints, the reconstruction bounds; caches
@@ -90,9 +91,8 @@ def main() -> None:
     res = delaysyn.analyse(pb, conservatism=False)
     total = time.perf_counter() - t + t_load
     parts = {"load": t_load, **res.timing}
-    t = time.perf_counter()
     with_report = delaysyn.analyse(pb)
-    t_report = time.perf_counter() - t - (total - t_load)
+    t_report = with_report.conservatism["time_s"]
     # the solver's own time: Clarabel's reported solve time for the same problem, read from cvxpy
     out = {
         "problem": "example_4_1 [0.98, 1.25]",
