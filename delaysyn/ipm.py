@@ -859,15 +859,18 @@ def _dual_polish(P: _Scaled, x: np.ndarray) -> list[list]:
     At an optimum ``S Z = 0``, so ``Z = U W U'`` with ``U`` the near-null eigenvectors of
     ``S = F(x)``.  ``W`` is found by least squares from ``<F_k, U W U'> = c_k`` and projected
     onto the PSD cone; one guess for each threshold of "near-null" (1e-6 ... 1e-3 of the
-    block's largest eigenvalue).
+    block's largest eigenvalue) that selects another subspace (near the optimum most select the
+    same one: it is tried once).
     """
-    out = []
+    out, seen = [], set()
     S = [f0 + ax for f0, ax in zip(P.F0, P.A(x), strict=True)]
     eig = [np.linalg.eigh(s) for s in S]
     for rel in (1e-6, 1e-5, 1e-4, 1e-3):
         Us = [V[:, w <= rel * max(abs(w[-1]), 1e-300)] for w, V in eig]
-        if not any(U.shape[1] for U in Us):
+        ranks = tuple(U.shape[1] for U in Us)  # (the same leading eigenvectors: the same guess)
+        if not any(ranks) or ranks in seen:
             continue
+        seen.add(ranks)
         cols, tris = [], []
         for U, G in zip(Us, P.structure.quadratic(Us), strict=True):  # G = U' F_k U, (N, r, r)
             iu, ju = np.triu_indices(U.shape[1])
