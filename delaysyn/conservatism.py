@@ -267,7 +267,7 @@ def conservatism_report(
 def _fits(loop: ConstantDelayLoop | None, search: _Search, r2: float) -> bool:
     """Whether ``loop`` is the search's own loop at ``r2``: same problem, gain and split."""
     return (
-        loop is not None
+        isinstance(loop, ConstantDelayLoop)
         and loop.problem is search.problem
         and loop.r == r2
         and loop.split == search.split

@@ -108,7 +108,6 @@ class Options:
     tol_inaccurate: float = 1e-6  # below this gap the result is "optimal_inaccurate"
     tol_dual_bound: float = 1e-5  # dual iterates with a larger relative residual give no bound
     refine: int = 4  # at most this many iterative-refinement steps of each Newton direction
-    tol_direction: float = 1e-8  # a direction's dual equation may be off by this (times 1 + |c|)
     exact_slack: bool = True  # S = F(x) as soon as F(x) is positive definite
     init_s: float = (
         10.0  # initial slack: least-squares S + (init_s + shift) I  (measured in bench/solvers.py)
@@ -122,7 +121,7 @@ class Options:
     farkas: float = 1e-9  # infeasible when trace-normalised Z has |A*Z| <= farkas * (-<F0, Z>) ...
     farkas_trace: float = 1e12  # ... and tr Z has grown past this, with no feasible x found
     stall: int = 4  # stop when the best iterate has not improved for this many iterations
-    step: float = 0.93  # fraction of the distance to the boundary (measured in bench/solvers.py)
+    step: float = 0.99  # fraction of the distance to the boundary
 
 
 def _sym(X: np.ndarray) -> np.ndarray:
@@ -181,22 +180,21 @@ class _Newton:
             dx = dx + self.solve([-z for z in dZt], -self.rd)
         return (dx, dSt, dZt), size
 
-    def step(self, dSt: list, dZt: list) -> tuple[float, float]:
-        """The largest steps keeping diag(lam) + a dS~ and diag(lam) + b dZ~ in the cone: (a, b).
+    def step(self, dSt: list, dZt: list) -> float:
+        """The largest step keeping both diag(lam) + a dS~ and diag(lam) + a dZ~ in the cone.
 
         The small blocks share one eigenvalue problem (block diagonal: one call costs less than
         one per block); a block of more than 64 rows has its own (cheaper than a larger one).
         """
         big = [i for i, lb in enumerate(self.lam) if lb.size > 64]
         small = [i for i in range(len(self.lam)) if i not in big]
-        out = []
+        steps = []
         for D in (dSt, dZt):
-            steps = [_max_step(self.lam[i], _sym(D[i])) for i in big]
+            steps += [_max_step(self.lam[i], _sym(D[i])) for i in big]
             if small:
                 lam = np.concatenate([self.lam[i] for i in small])
                 steps.append(_max_step(lam, _block_diag([D[i] for i in small])))
-            out.append(min(steps))
-        return out[0], out[1]
+        return min(steps)
 
 
 def _scaled_adjoint(structure: Structure, Rinv: list[np.ndarray], Y: list[np.ndarray]) -> np.ndarray:
@@ -588,7 +586,7 @@ def _newton_system(
         The system, for any complementarity right-hand side.
     """
     rpt = [Ri @ rb @ Ri.T for Ri, rb in zip(Rinv, r.rp, strict=True)]
-    floor = opt.tol_direction * (1 + P.nc)  # unit-norm coefficients: far below the tolerances
+    floor = 1e-2 * opt.tol_gap * (1 + P.nc)  # unit-norm coefficients: far below the tolerances
     dense_ok = P.structure.dense_cost() <= opt.dense_limit
 
     def accurate() -> Any:
@@ -613,8 +611,8 @@ def _newton_system(
 
 def _predictor_corrector(
     newton: _Newton, lam: list[np.ndarray], mu: float, nu: int, opt: Options
-) -> tuple[np.ndarray, list[np.ndarray], list[np.ndarray], float, float]:
-    """Mehrotra's predictor-corrector direction and its primal and dual step lengths.
+) -> tuple[np.ndarray, list[np.ndarray], list[np.ndarray], float]:
+    """Mehrotra's predictor-corrector direction and its step length.
 
     Parameters
     ----------
@@ -631,18 +629,17 @@ def _predictor_corrector(
 
     Returns
     -------
-    dx, dSt, dZt, alpha, beta
-        The direction (dS~ and dZ~ in the scaled space) and the steps of (x, S) and of Z, each at
-        most 1 (separate lengths: SDPT3's and SDPA's rule).
+    dx, dSt, dZt, alpha
+        The direction (dS~ and dZ~ in the scaled space) and the step, at most 1.
     """
     direction, step = newton.direction, newton.step
     # Predictor (sigma = 0): lam o Y = -lam o lam
     rc_aff = [-np.diag(lb * lb) for lb in lam]
     dx_a, dSt_a, dZt_a = direction(rc_aff)
-    a_aff, b_aff = (min(1.0, a) for a in step(dSt_a, dZt_a))
+    a_aff = min(1.0, step(dSt_a, dZt_a))
     mu_aff = (
         sum(
-            np.sum((np.diag(lb) + a_aff * ds) * (np.diag(lb) + b_aff * dz))
+            np.sum((np.diag(lb) + a_aff * ds) * (np.diag(lb) + a_aff * dz))
             for lb, ds, dz in zip(lam, dSt_a, dZt_a, strict=True)
         )
         / nu
@@ -654,8 +651,8 @@ def _predictor_corrector(
         for lb, ds, dz in zip(lam, dSt_a, dZt_a, strict=True)
     ]
     dx, dSt, dZt = direction(rc)
-    alpha, beta = (min(1.0, opt.step * a) for a in step(dSt, dZt))
-    return dx, dSt, dZt, alpha, beta
+    alpha = min(1.0, opt.step * step(dSt, dZt))
+    return dx, dSt, dZt, alpha
 
 
 def _step_in_cone(
@@ -664,9 +661,8 @@ def _step_in_cone(
     dS: list[np.ndarray],
     dZ: list[np.ndarray],
     alpha: float,
-    beta: float,
-) -> tuple[list[np.ndarray], list[np.ndarray], float, float] | None:
-    """``S + alpha dS`` and ``Z + beta dZ``, both steps backed off while rounding leaves the cone.
+) -> tuple[list[np.ndarray], list[np.ndarray], float] | None:
+    """``S + alpha dS`` and ``Z + alpha dZ``, with alpha backed off while rounding leaves the cone.
 
     Parameters
     ----------
@@ -674,21 +670,20 @@ def _step_in_cone(
         The current point.
     dS, dZ
         The direction, unscaled.
-    alpha, beta
-        The primal and dual step lengths to try first.
+    alpha
+        The step length to try first.
 
     Returns
     -------
     tuple or None
-        ``(S_new, Z_new, alpha, beta)``, or None when 20 back-offs did not reach the cone.
+        ``(S_new, Z_new, alpha)``, or None when 20 back-offs did not reach the cone.
     """
     for _ in range(20):
         S_new = [_sym(s + alpha * ds) for s, ds in zip(S, dS, strict=True)]
-        Z_new = [_sym(zb + beta * dz) for zb, dz in zip(Z, dZ, strict=True)]
+        Z_new = [_sym(zb + alpha * dz) for zb, dz in zip(Z, dZ, strict=True)]
         if all(_is_pd(m) for m in S_new + Z_new):
-            return S_new, Z_new, alpha, beta
+            return S_new, Z_new, alpha
         alpha *= 0.7
-        beta *= 0.7
     return None
 
 
@@ -831,14 +826,14 @@ def _solve(
             message = "lost positive definiteness"
             break
         newton = _newton_system(P, Rinv, lam, r, opt)
-        dx, dSt, dZt, alpha, beta = _predictor_corrector(newton, lam, r.mu, P.nu, opt)
+        dx, dSt, dZt, alpha = _predictor_corrector(newton, lam, r.mu, P.nu, opt)
         dS = [R @ ds @ R.T for R, ds in zip(Rs, dSt, strict=True)]
         dZ = [Ri.T @ dz @ Ri for Ri, dz in zip(Rinv, dZt, strict=True)]
-        stepped = _step_in_cone(S, Z, dS, dZ, alpha, beta)
+        stepped = _step_in_cone(S, Z, dS, dZ, alpha)
         if stepped is None:
             message = "lost positive definiteness"
             break
-        S, Z, alpha, beta = stepped
+        S, Z, alpha = stepped
         x = x + alpha * dx
         if opt.exact_slack or (1 - alpha) * r.pres <= opt.tol_feas:
             # S = F(x) exactly as soon as F(x) is in the cone, so rounding cannot drift it away
@@ -846,7 +841,7 @@ def _solve(
             s_exact = all(_is_pd(s) for s in exact)
             if s_exact:
                 S = exact
-        if min(alpha, beta) < 1e-8:
+        if alpha < 1e-8:
             message = "step too short"
             break
     status, message = P.clock.time("bounds", _final_bounds, P, best, Z, status, message, opt)
@@ -1014,9 +1009,8 @@ def _dense_solver(structure: Structure, Rinv: list[np.ndarray]) -> Any:
 
     N, m = Bt.shape
     # B' = Q R by Householder reflectors, Q never formed (LAPACK geqrf, ormqr: half of a QR
-    # that forms Q); Bt' is Fortran-ordered, so it is factored in place; the workspace of 64 N
-    # lets geqrf run blocked (scipy's default is the unblocked minimum)
-    qr, tau, _, _ = sla.lapack.dgeqrf(Bt.T, lwork=64 * N, overwrite_a=True)
+    # that forms Q); Bt' is Fortran-ordered, so it is factored in place
+    qr, tau, _, _ = sla.lapack.dgeqrf(Bt.T, overwrite_a=True)
     R = np.triu(qr[:N])
     dR = np.abs(np.diag(R))
     if m >= N and np.min(dR) > 1e-12 * np.max(dR):

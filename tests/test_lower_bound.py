@@ -265,3 +265,8 @@ def test_the_search_starts_from_the_gain_estimates_loop_with_the_same_answer(mon
     loop2 = gamma_scale(pb2, pb2.K, pb2.r1, pb2.r2).loop
     assert _fits(loop2, _Search(pb2, pb2.K, pb2.r1, math.inf), pb2.r2)
     assert not _fits(loop2, _Search(pb2, pb2.K + 0.5, pb2.r1, math.inf), pb2.r2)  # another gain
+    K2 = np.array(pb2.K, dtype=float)
+    loop3 = gamma_scale(pb2, K2, pb2.r1, pb2.r2).loop
+    K2[0, 0] += 0.5  # the caller's gain changed in place after the estimate
+    assert not _fits(loop3, _Search(pb2, K2, pb2.r1, math.inf), pb2.r2)
+    assert not _fits("a loop", search, 1.07)

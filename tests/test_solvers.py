@@ -244,3 +244,24 @@ def test_gamma_check_with_the_fast_path(ex41) -> None:
     assert res.status == "certified" and res.solver["name"] == "IPM"
     res = delaysyn.analyse(ex41, 0.98, 1.25, gamma=0.55, conservatism=False)
     assert res.status != "certified"
+
+
+def test_the_ipm_finds_a_feasible_point_where_the_optimal_slack_is_singular() -> None:
+    """A 3 x 3 LMI in 2 unknowns whose F(x*) is singular: the method must still record a point
+    with F(x) >= 0 exactly (a step rule that leaves a primal residual above the slack's smallest
+    eigenvalue never does, and ends without a feasible point)."""
+    c = np.array([-12.874000000000002, 5.162])
+    F0 = [np.array([[5.910000000000001, 3.19, 2.5199999999999996], [3.19, 7.6899999999999995, -1.44],
+                    [2.5199999999999996, -1.44, 7.21]])]  # fmt: skip
+    F = [np.array([[[0.2, -0.1, -0.3], [-0.1, -2.0, 0.6], [-0.3, 0.6, -0.8]],
+                   [[1.2, 0.2, 0.0], [0.2, -0.4, -0.7], [0.0, -0.7, 0.6]]])]  # fmt: skip
+    res = ipm.solve_lmi(c, F0, F)
+    assert res.status == "optimal" and res.feasible
+    assert np.linalg.eigvalsh(F0[0] + np.tensordot(res.x, F[0], 1))[0] >= 0
+    import cvxpy as cp
+
+    x = cp.Variable(2)
+    lmi = F0[0] + x[0] * F[0][0] + x[1] * F[0][1]
+    ref = cp.Problem(cp.Minimize(c @ x), [(lmi + lmi.T) / 2 >> 0]).solve(solver="CLARABEL")
+    assert res.primal == pytest.approx(ref, rel=1e-6)
+

@@ -131,6 +131,8 @@ class KernelSamples:
         self, problem: Problem, K: np.ndarray, split: float, tau: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
         """:func:`closed_loop_kernels` at ``tau``, sampling only the nodes not seen before."""
+        if not np.isfinite(tau).all():  # (no quadrature rule has such a node: nothing to keep)
+            return closed_loop_kernels(problem, K, tau, split)
         known = self._positions(tau)
         if self.Ak is None or (known < 0).any():  # (the first call makes the arrays, even for no node)
             new = np.unique(tau[known < 0])
@@ -194,7 +196,7 @@ class ConstantDelayLoop:
 
     def __post_init__(self) -> None:
         pb = self.problem
-        self.K = np.asarray(self.K, dtype=float).reshape(pb.p, pb.n)
+        self.K = np.array(self.K, dtype=float).reshape(pb.p, pb.n)  # its own copy: samples are cached for it
         self.r = float(self.r)
         if not (math.isfinite(self.r) and self.r >= 0):
             raise DelaysynError(f"the constant delay must be finite and >= 0, got {self.r}")
