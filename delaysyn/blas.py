@@ -7,8 +7,9 @@ figure and the command that measures it: docs/benchmarks.md, "BLAS threads").
 The limit is set with threadpoolctl (the library scikit-learn uses for this),
 for the duration of a call only.  Its view of the loaded libraries (a scan of the
 process's shared objects, 0.8 ms) is made once and made again only after a module
-was imported (which is how a further BLAS library would be loaded); entering a
-limit with it costs 0.02 ms.
+was imported (which is how a further BLAS library would be loaded; one loaded by
+``ctypes`` alone is not seen until the next import); entering a limit with it costs
+0.02 ms.
 """
 
 from __future__ import annotations
