@@ -99,7 +99,7 @@ def gamma_scale(
     if problem.supply.kind != "l2_gain" or problem.m == 0 or problem.q == 0:
         return GammaScale()  # not an L2 gain, or gamma = 0 (no output or no disturbance)
     if gamma is not None:
-        value, source = float(gamma), "gamma"
+        (value, loop), source = (float(gamma), None), "gamma"
     else:
         (value, loop), source = _estimate(problem, K, r1, r2), "estimate"
     if not (math.isfinite(value) and value > 0):
@@ -107,8 +107,7 @@ def gamma_scale(
     scale = min(max(value / NORMALISED_GAMMA, SCALE_MIN), SCALE_MAX)
     if source == "estimate":  # a power of two, the same for nearby gains: gamma*(K) stays one
         scale = 2.0 ** math.floor(math.log2(scale))  # smooth function of K (the direct synthesis)
-        return GammaScale(scale, source, loop)
-    return GammaScale(scale, source)
+    return GammaScale(scale, source, loop)
 
 
 def gain_estimate(problem: Problem, K: np.ndarray, r1: float, r2: float) -> float:
@@ -131,7 +130,6 @@ def _estimate(problem: Problem, K: np.ndarray, r1: float, r2: float) -> tuple[fl
 
     if not all(k in problem.kernels for k in KERNEL_NAMES):
         return math.nan, None  # a hand-built problem without kernel formulas: nothing to sample
-    loop = None
     try:
         loop = ConstantDelayLoop(problem, K, r2, r1)
         a, _ = tail_constants(loop)

@@ -88,7 +88,7 @@ class KronGroup:
         """
         if not self._panels:
             p = self.p
-            ia, ib = np.triu_indices(p)
+            ia, ib = self.triu()
             ends = np.cumsum(np.arange(p, 0, -1))
             for a in range(p):
                 end = int(ends[a])
@@ -101,7 +101,7 @@ class KronGroup:
         """The offsets of ``T4[a,b,c,d]``, ``T4[b,a,c,d]`` in ``T = K4 Kt'`` for all (a,b), (c,d) (once)."""
         if not self._whole:
             p = self.p
-            ia, ib = np.triu_indices(p)
+            ia, ib = self.triu()
             cols = ia * p * p + ib  # (c, d)
             self._whole = (
                 (ib * p**3 + ia * p)[:, None] + cols[None, :],

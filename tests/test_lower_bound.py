@@ -28,6 +28,7 @@ from delaysyn.model import check_gain
 from delaysyn.problem import load_problem_text
 from delaysyn.verification import ConstantDelayLoop, hinf_norm, spectrum, verify
 from delaysyn.verification.hinf import peak_search
+from delaysyn.verification.loop import KernelSamples, closed_loop_kernels  # (unpatched: the references)
 
 ROOT = Path(__file__).resolve().parents[1]
 PROBLEMS = ROOT / "problems"
@@ -206,19 +207,24 @@ def test_analyse_no_conservatism(tmp_path: Path) -> None:
     assert "conservatism" not in res.output
 
 
-def test_kernel_samples_are_the_kernels_at_every_node_and_sample_each_node_once(monkeypatch) -> None:
+@pytest.fixture
+def sampled(monkeypatch) -> list[int]:
+    """The number of nodes of each call of ``closed_loop_kernels`` made through the loop module."""
     import delaysyn.verification.loop as loop_mod
-    from delaysyn.verification.loop import KernelSamples, closed_loop_kernels
 
-    pb = delaysyn.load_problem(PROBLEMS / "example_4_1.yaml")
-    K = check_gain(pb, None)
-    sampled: list[int] = []
+    plain, calls = loop_mod.closed_loop_kernels, []
 
     def counting(problem, K, tau, split):
-        sampled.append(np.size(tau))
-        return closed_loop_kernels(problem, K, tau, split)
+        calls.append(np.size(tau))
+        return plain(problem, K, tau, split)
 
     monkeypatch.setattr(loop_mod, "closed_loop_kernels", counting)
+    return calls
+
+
+def test_kernel_samples_are_the_kernels_at_every_node_and_sample_each_node_once(sampled) -> None:
+    pb = delaysyn.load_problem(PROBLEMS / "example_4_1.yaml")
+    K = check_gain(pb, None)
     cache = KernelSamples()
     assert cache.at(pb, K, 0.98, np.zeros(0))[0].shape == (0, pb.n, pb.n)  # no node first (r = 0)
     rng = np.random.default_rng(3)
@@ -231,8 +237,7 @@ def test_kernel_samples_are_the_kernels_at_every_node_and_sample_each_node_once(
     assert sampled == [0, 40, 25]  # each node once: the last call samples nothing
 
 
-def test_the_search_starts_from_the_gain_estimates_loop_with_the_same_answer(monkeypatch) -> None:
-    import delaysyn.verification.loop as loop_mod
+def test_the_search_starts_from_the_gain_estimates_loop_with_the_same_answer(sampled) -> None:
     from delaysyn.conservatism import _fits, _Search
     from delaysyn.normalise import gamma_scale
 
@@ -240,14 +245,7 @@ def test_the_search_starts_from_the_gain_estimates_loop_with_the_same_answer(mon
     K = check_gain(pb, None)
     scale = gamma_scale(pb, K, 0.8, 1.07)
     assert scale.loop is not None and scale.loop.r == 1.07
-    sampled: list[int] = []
-    plain = loop_mod.closed_loop_kernels
-
-    def counting(problem, K, tau, split):
-        sampled.append(np.size(tau))
-        return plain(problem, K, tau, split)
-
-    monkeypatch.setattr(loop_mod, "closed_loop_kernels", counting)
+    sampled.clear()
     keys = ("gamma_lower", "at_r", "points", "full_points", "evaluations", "verdict")
     alone = conservatism_report(pb, 0.8, 1.07, K, 0.355557)
     alone_nodes, sampled[:] = sum(sampled), []
