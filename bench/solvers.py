@@ -2,7 +2,8 @@
 
 Run: `make bench-solvers` (or `python bench/solvers.py [--solvers A,B] [--slow]`).  Writes
 bench/results/solvers.json, quoted in the README ("Solvers").  One run, this machine, BLAS on one
-thread (as in a sweep worker), after an untimed warm-up of each path (imports).
+thread (as in a sweep worker), after an untimed warm-up of each path (imports) and of each case
+(its enclosures are cached for every solver alike, whatever the order of the solvers).
 
 For each solver and case: the status of `analyse` (Theorem 1, K = 0 for Example 4.1, the paper's
 K for Example 4.2), gamma, the certificate margin (the smallest signed eigenvalue over the
@@ -86,10 +87,12 @@ def main() -> None:
         names = [n for n in names if n != "SCS"]
     all_cases = cases()
 
-    # warm-up (imports, first calls) of both paths, untimed
+    # warm-up, untimed: imports and first calls of both paths, and every case once, so that each
+    # solver finds the case's enclosures (kernels, Gram matrices) cached, whatever the order
     label, path, r1, r2, K = all_cases[0]
-    run_case("IPM", path, r1, r2, K)
     run_case("CLARABEL", path, 1.0, 1.23, K)
+    for _label, path, r1, r2, K in all_cases:
+        run_case("IPM", path, r1, r2, K)
 
     ref_file = ROOT / "bench" / "results" / "reference_gmp.json"
     ref = {}

@@ -27,7 +27,10 @@ Cholesky breakdown and returns gammas up to 7e-4 too large (measured in
   factorisation of the dense ``B'``, ``B_k = svec(R^-1 F_k R^-T)`` (cond(B) instead
   of cond(B)^2), or an SVD, and so is every later direction of the run;
 * once ``F(x)`` is positive definite the slack is set to ``F(x)`` exactly, and
-  the best primal point is returned (an upper bound the caller re-checks);
+  the best primal point is returned (an upper bound the caller re-checks); from
+  then on the primal and the dual step have lengths of their own (before, one
+  length for both, so that the primal residual falls with the dual one), and a
+  primal ray (``c'd < 0``, ``A(d) >= 0``) ends the run as ``unbounded``;
 * the duality gap is a real bound (:func:`_dual_bound`): dual guesses are made
   exactly dual feasible before weak duality is applied.
 
@@ -55,7 +58,7 @@ from delaysyn.sdp_structure import Structure
 class IPMResult:
     """Outcome of :func:`solve_lmi`."""
 
-    status: str  # "optimal", "optimal_inaccurate", "solver_error"
+    status: str  # "optimal", "optimal_inaccurate", "infeasible", "unbounded", "user_limit", "solver_error"
     x: np.ndarray
     primal: float  # c' x
     dual: float  # -sum <F0, Z>
@@ -121,7 +124,8 @@ class Options:
     farkas: float = 1e-9  # infeasible when trace-normalised Z has |A*Z| <= farkas * (-<F0, Z>) ...
     farkas_trace: float = 1e12  # ... and tr Z has grown past this, with no feasible x found
     stall: int = 4  # stop when the best iterate has not improved for this many iterations
-    step: float = 0.99  # fraction of the distance to the boundary
+    step: float = 0.99  # fraction of the distance to the boundary, one length for both (x infeasible)
+    split: bool = True  # once x is feasible: primal and dual lengths of their own (_split_fraction)
 
 
 def _sym(X: np.ndarray) -> np.ndarray:
@@ -180,21 +184,22 @@ class _Newton:
             dx = dx + self.solve([-z for z in dZt], -self.rd)
         return (dx, dSt, dZt), size
 
-    def step(self, dSt: list, dZt: list) -> float:
-        """The largest step keeping both diag(lam) + a dS~ and diag(lam) + a dZ~ in the cone.
+    def steps(self, dSt: list, dZt: list) -> tuple[float, float]:
+        """The largest a with diag(lam) + a dS~ in the cone, and the same for dZ~ (inf: none).
 
         The small blocks share one eigenvalue problem (block diagonal: one call costs less than
         one per block); a block of more than 64 rows has its own (cheaper than a larger one).
         """
         big = [i for i, lb in enumerate(self.lam) if lb.size > 64]
         small = [i for i in range(len(self.lam)) if i not in big]
-        steps = []
+        lam = np.concatenate([self.lam[i] for i in small]) if small else None
+        out = []
         for D in (dSt, dZt):
-            steps += [_max_step(self.lam[i], _sym(D[i])) for i in big]
+            steps = [_max_step(self.lam[i], _sym(D[i])) for i in big]
             if small:
-                lam = np.concatenate([self.lam[i] for i in small])
                 steps.append(_max_step(lam, _block_diag([D[i] for i in small])))
-        return min(steps)
+            out.append(min(steps))
+        return out[0], out[1]
 
 
 def _scaled_adjoint(structure: Structure, Rinv: list[np.ndarray], Y: list[np.ndarray]) -> np.ndarray:
@@ -552,16 +557,27 @@ def _nt_scaling(
     numpy.linalg.LinAlgError
         When S or Z is not numerically positive definite.
     """
-    Rs, Rinv, lam = [], [], []
-    for s, zb in zip(S, Z, strict=True):
-        Ls = np.linalg.cholesky(s)
-        Lz = np.linalg.cholesky(zb)
-        U, sv, Vt = np.linalg.svd(Lz.T @ Ls)
-        R = Ls @ Vt.T / np.sqrt(sv)[None, :]
-        Rs.append(R)
-        Rinv.append(np.sqrt(sv)[:, None] * (Vt @ np.linalg.inv(Ls)))
-        lam.append(sv)
+    n = len(S)
+    Rs: list[Any] = [None] * n
+    Rinv: list[Any] = [None] * n
+    lam: list[Any] = [None] * n
+    for ix in _same_size(S):  # blocks of one size in one stacked LAPACK call each
+        Ls = np.linalg.cholesky(np.stack([S[i] for i in ix]))
+        Lz = np.linalg.cholesky(np.stack([Z[i] for i in ix]))
+        _, sv, Vt = np.linalg.svd(np.swapaxes(Lz, 1, 2) @ Ls)
+        R = Ls @ np.swapaxes(Vt, 1, 2) / np.sqrt(sv)[:, None, :]
+        Ri = np.sqrt(sv)[:, :, None] * (Vt @ np.linalg.inv(Ls))
+        for j, i in enumerate(ix):
+            Rs[i], Rinv[i], lam[i] = R[j], Ri[j], sv[j]
     return Rs, Rinv, lam
+
+
+def _same_size(blocks: list[np.ndarray]) -> list[list[int]]:
+    """The indices of the blocks, grouped by size (in order of first appearance)."""
+    groups: dict[int, list[int]] = {}
+    for i, b in enumerate(blocks):
+        groups.setdefault(b.shape[0], []).append(i)
+    return list(groups.values())
 
 
 def _newton_system(
@@ -610,9 +626,9 @@ def _newton_system(
 
 
 def _predictor_corrector(
-    newton: _Newton, lam: list[np.ndarray], mu: float, nu: int, opt: Options
-) -> tuple[np.ndarray, list[np.ndarray], list[np.ndarray], float]:
-    """Mehrotra's predictor-corrector direction and its step length.
+    newton: _Newton, lam: list[np.ndarray], mu: float, nu: int, opt: Options, split: bool
+) -> tuple[np.ndarray, list[np.ndarray], list[np.ndarray], tuple[float, float], float]:
+    """Mehrotra's predictor-corrector direction and its step lengths.
 
     Parameters
     ----------
@@ -626,20 +642,23 @@ def _predictor_corrector(
         The order of the cone.
     opt
         The settings (``step``).
+    split
+        Whether the primal and the dual step have lengths of their own (x is feasible).
 
     Returns
     -------
-    dx, dSt, dZt, alpha
-        The direction (dS~ and dZ~ in the scaled space) and the step, at most 1.
+    dx, dSt, dZt, (alpha_p, alpha_d), reach_p
+        The direction (dS~ and dZ~ in the scaled space), the step lengths, at most 1, and the
+        primal one's distance to the boundary (inf when ``S + a dS`` stays in the cone for every a).
     """
-    direction, step = newton.direction, newton.step
+    direction = newton.direction
     # Predictor (sigma = 0): lam o Y = -lam o lam
     rc_aff = [-np.diag(lb * lb) for lb in lam]
     dx_a, dSt_a, dZt_a = direction(rc_aff)
-    a_aff = min(1.0, step(dSt_a, dZt_a))
+    ap, ad = _lengths(newton.steps(dSt_a, dZt_a), split)
     mu_aff = (
         sum(
-            np.sum((np.diag(lb) + a_aff * ds) * (np.diag(lb) + a_aff * dz))
+            np.sum((np.diag(lb) + ap * ds) * (np.diag(lb) + ad * dz))
             for lb, ds, dz in zip(lam, dSt_a, dZt_a, strict=True)
         )
         / nu
@@ -651,8 +670,28 @@ def _predictor_corrector(
         for lb, ds, dz in zip(lam, dSt_a, dZt_a, strict=True)
     ]
     dx, dSt, dZt = direction(rc)
-    alpha = min(1.0, opt.step * step(dSt, dZt))
-    return dx, dSt, dZt, alpha
+    reach = newton.steps(dSt, dZt)
+    fraction = _split_fraction(*reach) if split else opt.step
+    return dx, dSt, dZt, _lengths(reach, split, fraction), reach[0]
+
+
+def _lengths(reach: tuple[float, float], split: bool, fraction: float = 1.0) -> tuple[float, float]:
+    """``fraction`` of the primal and the dual distance to the boundary, at most 1 (unless split, the
+    lesser distance for both)."""
+    if split:
+        return min(1.0, fraction * reach[0]), min(1.0, fraction * reach[1])
+    joint = min(1.0, fraction * min(reach))
+    return joint, joint
+
+
+def _split_fraction(reach_p: float, reach_d: float) -> float:
+    """The fraction of the way to the boundary of split steps: 0.9, up to 0.99 as steps near 1.
+
+    SDPT3's default rule (Toh, Todd and Tutuncu, SDPT3 guide, ``gam = 0``).  A long step while
+    the iterate is off-centre costs the next ones; measured on the SDPs of ``bench/solvers.py``,
+    the scaling family and 200 random LMIs (docs/solvers.md).
+    """
+    return 0.9 + 0.09 * min(reach_p, reach_d, 1.0)
 
 
 def _step_in_cone(
@@ -660,9 +699,9 @@ def _step_in_cone(
     Z: list[np.ndarray],
     dS: list[np.ndarray],
     dZ: list[np.ndarray],
-    alpha: float,
-) -> tuple[list[np.ndarray], list[np.ndarray], float] | None:
-    """``S + alpha dS`` and ``Z + alpha dZ``, with alpha backed off while rounding leaves the cone.
+    alpha: tuple[float, float],
+) -> tuple[list[np.ndarray], list[np.ndarray], tuple[float, float]] | None:
+    """``S + alpha_p dS`` and ``Z + alpha_d dZ``, both backed off while rounding leaves the cone.
 
     Parameters
     ----------
@@ -671,20 +710,34 @@ def _step_in_cone(
     dS, dZ
         The direction, unscaled.
     alpha
-        The step length to try first.
+        The primal and dual step lengths to try first.
 
     Returns
     -------
     tuple or None
-        ``(S_new, Z_new, alpha)``, or None when 20 back-offs did not reach the cone.
+        ``(S_new, Z_new, (alpha_p, alpha_d))``, or None when 20 back-offs did not reach the cone.
     """
+    ap, ad = alpha
     for _ in range(20):
-        S_new = [_sym(s + alpha * ds) for s, ds in zip(S, dS, strict=True)]
-        Z_new = [_sym(zb + alpha * dz) for zb, dz in zip(Z, dZ, strict=True)]
+        S_new = [_sym(s + ap * ds) for s, ds in zip(S, dS, strict=True)]
+        Z_new = [_sym(zb + ad * dz) for zb, dz in zip(Z, dZ, strict=True)]
         if all(_is_pd(m) for m in S_new + Z_new):
-            return S_new, Z_new, alpha
-        alpha *= 0.7
+            return S_new, Z_new, (ap, ad)
+        ap, ad = 0.7 * ap, 0.7 * ad
     return None
+
+
+def _is_ray(P: _Scaled, dx: np.ndarray) -> bool:
+    """Whether ``c'd < 0`` and ``A(d) >= 0``: from a feasible x, c'x falls without bound along d.
+
+    A(d) is tested by its eigenvalues, to 1e-12 of its largest: a numerical judgement, which
+    ends the run without a claim that the caller's certificate would rely on.
+    """
+    if not np.all(np.isfinite(dx)) or float(P.c @ dx) >= 0:
+        return False
+    lam = [np.linalg.eigvalsh(ad) for ad in P.A(dx)]
+    top = max(float(np.max(np.abs(lb))) for lb in lam)
+    return top > 0 and all(float(lb[0]) >= -1e-12 * top for lb in lam)
 
 
 def _final_bounds(P: _Scaled, best: _Best, Z: list[np.ndarray], status: str, message: str, opt: Options):
@@ -708,7 +761,7 @@ def _final_bounds(P: _Scaled, best: _Best, Z: list[np.ndarray], status: str, mes
     status, message
         Updated: ``optimal`` when the bounds now meet.
     """
-    if best.x is not None and status not in ("optimal", "infeasible", "user_limit"):
+    if best.x is not None and status not in ("optimal", "infeasible", "unbounded", "user_limit"):
         weighted = _weighted_correction(best.S, P.structure)
         for cand in [*_dual_polish(P, best.x), Z]:
             best.take_bound(_dual_bound(cand, P, best.S, weighted))
@@ -826,14 +879,21 @@ def _solve(
             message = "lost positive definiteness"
             break
         newton = _newton_system(P, Rinv, lam, r, opt)
-        dx, dSt, dZt, alpha = _predictor_corrector(newton, lam, r.mu, P.nu, opt)
+        split = opt.split and s_exact
+        dx, dSt, dZt, alpha, reach = _predictor_corrector(newton, lam, r.mu, P.nu, opt, split)
+        if split and np.isinf(reach) and _is_ray(P, dx):
+            status, message = "unbounded", "a primal ray: c'd < 0 and A(d) >= 0 from a feasible x"
+            break
+        if not np.all(np.isfinite(dx)):
+            message = "the Newton direction is not finite"
+            break
         dS = [R @ ds @ R.T for R, ds in zip(Rs, dSt, strict=True)]
         dZ = [Ri.T @ dz @ Ri for Ri, dz in zip(Rinv, dZt, strict=True)]
         stepped = _step_in_cone(S, Z, dS, dZ, alpha)
         if stepped is None:
             message = "lost positive definiteness"
             break
-        S, Z, alpha = stepped
+        S, Z, (alpha, alpha_d) = stepped
         x = x + alpha * dx
         if opt.exact_slack or (1 - alpha) * r.pres <= opt.tol_feas:
             # S = F(x) exactly as soon as F(x) is in the cone, so rounding cannot drift it away
@@ -841,7 +901,7 @@ def _solve(
             s_exact = all(_is_pd(s) for s in exact)
             if s_exact:
                 S = exact
-        if alpha < 1e-8:
+        if min(alpha, alpha_d) < 1e-8:
             message = "step too short"
             break
     status, message = P.clock.time("bounds", _final_bounds, P, best, Z, status, message, opt)
@@ -906,6 +966,8 @@ def _dual_bound(
     rd = P.c - P.At(Z)
     if weighted is not None:  # first the S-weighted correction: it lands where S is small
         Z = [z + dz for z, dz in zip(Z, weighted(rd), strict=True)]
+    if not all(np.all(np.isfinite(m)) for m in (*Z, *S_ref)):  # (a point run off to infinity)
+        return -np.inf, np.inf, Z
     y = _gram_solve(P.R0, P.c - P.At(Z))
     Zc = [z + ay for z, ay in zip(Z, P.A(y), strict=True)]
     neg = 0.0
@@ -1009,8 +1071,9 @@ def _dense_solver(structure: Structure, Rinv: list[np.ndarray]) -> Any:
 
     N, m = Bt.shape
     # B' = Q R by Householder reflectors, Q never formed (LAPACK geqrf, ormqr: half of a QR
-    # that forms Q); Bt' is Fortran-ordered, so it is factored in place
-    qr, tau, _, _ = sla.lapack.dgeqrf(Bt.T, overwrite_a=True)
+    # that forms Q); Bt' is Fortran-ordered, so it is factored in place, in LAPACK's blocks
+    lwork = int(sla.lapack.dgeqrf_lwork(m, N)[0])
+    qr, tau, _, _ = sla.lapack.dgeqrf(Bt.T, lwork=lwork, overwrite_a=True)
     R = np.triu(qr[:N])
     dR = np.abs(np.diag(R))
     if m >= N and np.min(dR) > 1e-12 * np.max(dR):

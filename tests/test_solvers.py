@@ -122,6 +122,74 @@ def test_ipm_feasibility_problem_stops_at_a_feasible_point() -> None:
     assert np.linalg.eigvalsh(S)[0] > 0
 
 
+def test_ipm_reports_an_unbounded_lmi_with_its_feasible_point() -> None:
+    # min -x s.t. (1 + x) I >= 0: x grows without bound along the ray d = 1 (A(d) = I >= 0)
+    F0 = [np.eye(2)]
+    F = [np.eye(2)[None]]
+    res = ipm.solve_lmi(np.array([-1.0]), F0, F)
+    assert res.status == "unbounded" and res.feasible
+    assert "ray" in res.message
+    assert np.linalg.eigvalsh(F0[0] + res.x[0] * F[0][0])[0] > 0
+    assert ipm_backend.STATUS_MAP[res.status] == "unbounded"
+
+
+def test_ipm_unboundedness_needs_a_positive_semidefinite_ray() -> None:
+    """``_is_ray``: c'd < 0 and A(d) >= 0; an indefinite A(d), or c'd >= 0, is no ray."""
+    P = ipm._scaled_problem(np.array([-1.0, 0.0]), [np.eye(2)], [np.stack([np.eye(2), np.diag([1.0, -1.0])])])
+    assert ipm._is_ray(P, np.array([1.0, 0.0]))
+    assert not ipm._is_ray(P, np.array([1.0, 1.5]))  # A(d) = diag(2.5, -0.5)
+    assert not ipm._is_ray(P, np.array([-1.0, 0.0]))  # c'd > 0
+    assert not ipm._is_ray(P, np.array([np.nan, 0.0]))
+
+
+def test_ipm_bounded_lmi_with_a_recession_direction_is_not_called_unbounded() -> None:
+    # min x s.t. (1 + x) I >= 0: the ray d = 1 (A(d) >= 0) goes uphill; the optimum is x = -1
+    res = ipm.solve_lmi(np.array([1.0]), [np.eye(2)], [np.eye(2)[None]])
+    assert res.status == "optimal" and res.x[0] == pytest.approx(-1.0, abs=1e-6)
+
+
+def test_an_lmi_whose_point_runs_off_to_infinity_ends_without_an_exception() -> None:
+    """A random unbounded LMI (ray A(d) >= 0 singular): with one step length throughout, x grows
+    until its dual bounds overflow; that ends the run (no bound from non-finite data), and the
+    default rule finds the ray."""
+    c = np.array([-1.0, -0.359521065335165, 1.8016464007600275])
+    F0 = [np.array([[2.3609057985940582]]), np.array([[3.3349381658039254]]),
+          np.array([[-1.0516335273001405, -1.7367554333850006],
+                    [-1.7367554333850006, 4.448932945947286]])]  # fmt: skip
+    F = [np.array([[[0.01233393742245235]], [[0.26422513067312847]], [[-1.1319326790230988]]]),
+         np.array([[[0.22048793730629015]], [[-0.02867830165208063]], [[-0.658637703746437]]]),
+         np.array([[[0.9134722926675796, 0.16813643539006798], [0.16813643539006798, 0.12774397537258864]],
+                   [[-0.14073931488330965, -1.0087359663155337], [-1.0087359663155337, 1.0600501079244398]],
+                   [[1.6180535016910722, 1.0995625172530246],
+                    [1.0995625172530246, 0.6631481210650124]]])]  # fmt: skip
+    with np.errstate(all="ignore"):
+        one = ipm.solve_lmi(c, F0, F, ipm.Options(split=False))
+    assert one.status == "solver_error" and one.feasible
+    assert ipm.solve_lmi(c, F0, F).status == "unbounded"
+
+
+def test_split_steps_give_each_side_its_own_length() -> None:
+    assert ipm._lengths((2.0, 0.5), True, 0.945) == (1.0, 0.4725)
+    assert ipm._lengths((2.0, 0.5), False, 0.99) == (0.495, 0.495)
+    assert ipm._lengths((np.inf, np.inf), True, 0.99) == (1.0, 1.0)
+    assert ipm._split_fraction(0.5, 2.0) == pytest.approx(0.945)
+    assert ipm._split_fraction(3.0, 2.0) == pytest.approx(0.99)
+
+
+def test_the_ipm_stops_cleanly_on_a_direction_that_is_not_finite(monkeypatch) -> None:
+    real = ipm._predictor_corrector
+
+    def poisoned(*args, **kwargs):
+        dx, dSt, dZt, alpha, reach = real(*args, **kwargs)
+        return np.full_like(dx, np.nan), dSt, dZt, alpha, reach
+
+    monkeypatch.setattr(ipm, "_predictor_corrector", poisoned)
+    F0 = [np.zeros((1, 1)), -np.array([[1.0, 0.0], [0.0, 0.0]])]
+    F = [np.array([[[1.0]], [[0.0]]]), -np.array([[[-6.0, 2.0], [2.0, 0.0]], [[0.0, 0.0], [0.0, -1.0]]])]
+    res = ipm.solve_lmi(np.array([0.0, 1.0]), F0, F)
+    assert res.status == "solver_error" and "not finite" in res.message
+
+
 # -- the default path on the paper's tables ---------------------------------------------------
 
 

@@ -24,6 +24,7 @@ STATUS_MAP = {
     "optimal_inaccurate": SolverStatus.OPTIMAL_INACCURATE,
     "infeasible": SolverStatus.INFEASIBLE,
     "infeasible_unverified": SolverStatus.INFEASIBLE_UNVERIFIED,
+    "unbounded": SolverStatus.UNBOUNDED,
     "user_limit": SolverStatus.USER_LIMIT,
     "solver_error": SolverStatus.SOLVER_ERROR,
 }
