@@ -188,9 +188,10 @@ class _Newton:
         """The largest a with diag(lam) + a dS~ in the cone, and the same for dZ~ (inf: none).
 
         The small blocks share one eigenvalue problem (block diagonal: one call costs less than
-        one per block); a block of more than 64 rows has its own (cheaper than a larger one).
+        one per block); a block of more than 24 rows has its own (measured: blocks of 47 and 28
+        rows take 130 us, one of 75 rows 222 us).
         """
-        big = [i for i, lb in enumerate(self.lam) if lb.size > 64]
+        big = [i for i, lb in enumerate(self.lam) if lb.size > 24]
         small = [i for i in range(len(self.lam)) if i not in big]
         lam = np.concatenate([self.lam[i] for i in small]) if small else None
         out = []
@@ -602,7 +603,7 @@ def _newton_system(
         The system, for any complementarity right-hand side.
     """
     rpt = [Ri @ rb @ Ri.T for Ri, rb in zip(Rinv, r.rp, strict=True)]
-    floor = 1e-2 * opt.tol_gap * (1 + P.nc)  # unit-norm coefficients: far below the tolerances
+    floor = 0.1 * opt.tol_gap * (1 + P.nc)  # unit-norm coefficients: below the tolerances
     dense_ok = P.structure.dense_cost() <= opt.dense_limit
 
     def accurate() -> Any:
