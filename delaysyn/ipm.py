@@ -879,7 +879,11 @@ def _solve(
         except np.linalg.LinAlgError:
             message = "lost positive definiteness"
             break
-        newton = _newton_system(P, Rinv, lam, r, opt)
+        try:
+            newton = _newton_system(P, Rinv, lam, r, opt)
+        except np.linalg.LinAlgError as exc:  # M not positive definite even regularised: the best point
+            message = str(exc)
+            break
         split = opt.split and s_exact
         dx, dSt, dZt, alpha, reach = _predictor_corrector(newton, lam, r.mu, P.nu, opt, split)
         if split and np.isinf(reach) and _is_ray(P, dx):

@@ -168,6 +168,23 @@ def test_an_lmi_whose_point_runs_off_to_infinity_ends_without_an_exception() -> 
     assert ipm.solve_lmi(c, F0, F).status == "unbounded"
 
 
+def test_a_schur_complement_that_breaks_down_ends_the_run_with_the_best_point(monkeypatch) -> None:
+    """Where M is not positive definite even regularised and the dense fallback is not allowed,
+    the run stops with the best feasible point so far instead of raising."""
+    real, calls = ipm._schur_solver, []
+
+    def failing_late(M, regularised=None):
+        calls.append(1)
+        return None if len(calls) > 6 else real(M, regularised)
+
+    monkeypatch.setattr(ipm, "_schur_solver", failing_late)
+    F0 = [np.zeros((1, 1)), -np.array([[1.0, 0.0], [0.0, 0.0]])]
+    F = [np.array([[[1.0]], [[0.0]]]), -np.array([[[-6.0, 2.0], [2.0, 0.0]], [[0.0, 0.0], [0.0, -1.0]]])]
+    res = ipm.solve_lmi(np.array([0.0, 1.0]), F0, F, ipm.Options(dense_limit=0.0))
+    assert res.feasible and "Schur complement" in res.message
+    assert np.linalg.eigvalsh(F0[1] + np.tensordot(res.x, F[1], 1))[0] >= 0
+
+
 def test_split_steps_give_each_side_its_own_length() -> None:
     assert ipm._lengths((2.0, 0.5), True, 0.945) == (1.0, 0.4725)
     assert ipm._lengths((2.0, 0.5), False, 0.99) == (0.495, 0.495)
