@@ -28,8 +28,8 @@ Cholesky breakdown and returns gammas up to 7e-4 too large (measured in
   of cond(B)^2), or an SVD, and so is every later direction of the run;
 * once ``F(x)`` is positive definite the slack is set to ``F(x)`` exactly, and
   the best primal point is returned (an upper bound the caller re-checks); from
-  then on the primal and the dual step have lengths of their own (before, one
-  length for both, so that the primal residual falls with the dual one), and a
+  then on the primal and the dual step have lengths of their own (until then one
+  length serves both, so that the primal residual falls with the dual one), and a
   primal ray (``c'd < 0``, ``A(d) >= 0``) ends the run as ``unbounded``;
 * the duality gap is a real bound (:func:`_dual_bound`): dual guesses are made
   exactly dual feasible before weak duality is applied.
@@ -688,7 +688,8 @@ def _lengths(reach: tuple[float, float], split: bool, fraction: float = 1.0) -> 
 def _split_fraction(reach_p: float, reach_d: float) -> float:
     """The fraction of the way to the boundary of split steps: 0.9, up to 0.99 as steps near 1.
 
-    SDPT3's default rule (Toh, Todd and Tutuncu, SDPT3 guide, ``gam = 0``).  A long step while
+    SDPT3's default rule (Toh, Todd and Tutuncu, SDPT3 guide, ``gam = 0``), here from this step's
+    own distances rather than the previous step's lengths.  A long step while
     the iterate is off-centre costs the next ones; measured on the SDPs of ``bench/solvers.py``,
     the scaling family and 200 random LMIs (docs/solvers.md).
     """
@@ -736,7 +737,7 @@ def _is_ray(P: _Scaled, dx: np.ndarray) -> bool:
     """
     if not np.all(np.isfinite(dx)) or float(P.c @ dx) >= 0:
         return False
-    lam = [np.linalg.eigvalsh(ad) for ad in P.A(dx)]
+    lam = [np.linalg.eigvalsh(a) for a in P.A(dx)]
     top = max(float(np.max(np.abs(lb))) for lb in lam)
     return top > 0 and all(float(lb[0]) >= -1e-12 * top for lb in lam)
 

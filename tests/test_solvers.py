@@ -193,6 +193,29 @@ def test_split_steps_give_each_side_its_own_length() -> None:
     assert ipm._split_fraction(3.0, 2.0) == pytest.approx(0.99)
 
 
+def test_steps_are_joint_until_x_is_feasible_and_split_after(monkeypatch) -> None:
+    """From an infeasible start one length serves both sides; once F(x) >= 0 (the splits start),
+    the primal and the dual lengths differ; with ``split=False`` they never do."""
+    real, seen = ipm._predictor_corrector, []
+
+    def spy(newton, lam, mu, nu, opt, split):
+        out = real(newton, lam, mu, nu, opt, split)
+        seen.append((split, out[3]))
+        return out
+
+    monkeypatch.setattr(ipm, "_predictor_corrector", spy)
+    F0 = [np.zeros((1, 1)), -np.array([[1.0, 0.0], [0.0, 0.0]])]
+    F = [np.array([[[1.0]], [[0.0]]]), -np.array([[[-6.0, 2.0], [2.0, 0.0]], [[0.0, 0.0], [0.0, -1.0]]])]
+    c = np.array([0.0, 1.0])
+    assert ipm.solve_lmi(c, F0, F).status == "optimal"
+    assert seen[0][0] is False and any(split for split, _ in seen)
+    assert all(ap == ad for split, (ap, ad) in seen if not split)
+    assert any(ap != ad for split, (ap, ad) in seen if split)
+    seen.clear()
+    assert ipm.solve_lmi(c, F0, F, ipm.Options(split=False)).status == "optimal"
+    assert all(not split and ap == ad for split, (ap, ad) in seen)
+
+
 def test_the_ipm_stops_cleanly_on_a_direction_that_is_not_finite(monkeypatch) -> None:
     real = ipm._predictor_corrector
 
