@@ -74,7 +74,7 @@ def _check_descent(res) -> None:
 
 
 def test_direct_example_4_2_no_feedthrough() -> None:
-    """Example 4.2 with D2 = 0: gamma <= 0.00389 (Algorithm 1's default: 0.0040575), each step certified."""
+    """Example 4.2 with D2 = 0: gamma <= 0.00389 (Algorithm 1's default: 0.0040574), each step certified."""
     pb = load_problem(EX42_NF)
     seen = []
     res = synthesise(pb, conservatism=False, callback=seen.append)

@@ -89,15 +89,20 @@ def test_unknowns_round_trip() -> None:
 # -- the interior-point method on problems with known answers ---------------------------------
 
 
-def test_ipm_bounded_real_lemma_gives_the_hinf_norm() -> None:
-    # G(s) = 2 / (s + 3): ||G||_inf = 2/3.  min mu s.t. [[2aP + c^2, P b], [b P, -mu]] < 0, P > 0.
+def _bounded_real_lemma() -> tuple[np.ndarray, list[np.ndarray], list[np.ndarray]]:
+    """G(s) = 2 / (s + 3), ||G||_inf = 2/3: min mu s.t. [[2aP + c^2, P b], [b P, -mu]] < 0, P > 0."""
     a, b, c = -3.0, 2.0, 1.0
     F0 = [np.zeros((1, 1)), -np.array([[c * c, 0.0], [0.0, 0.0]])]
     F = [
         np.array([[[1.0]], [[0.0]]]),
         -np.array([[[2 * a, b], [b, 0.0]], [[0.0, 0.0], [0.0, -1.0]]]),
     ]
-    res = ipm.solve_lmi(np.array([0.0, 1.0]), F0, F)
+    return np.array([0.0, 1.0]), F0, F
+
+
+def test_ipm_bounded_real_lemma_gives_the_hinf_norm() -> None:
+    c, F0, F = _bounded_real_lemma()
+    res = ipm.solve_lmi(c, F0, F)
     assert res.status == "optimal"
     assert np.sqrt(res.x[1]) == pytest.approx(2 / 3, rel=1e-7)
     assert -1e-12 <= res.gap <= ipm.Options().tol_gap  # the dual bound is a lower bound
@@ -178,9 +183,8 @@ def test_a_schur_complement_that_breaks_down_ends_the_run_with_the_best_point(mo
         return None if len(calls) > 6 else real(M, regularised)
 
     monkeypatch.setattr(ipm, "_schur_solver", failing_late)
-    F0 = [np.zeros((1, 1)), -np.array([[1.0, 0.0], [0.0, 0.0]])]
-    F = [np.array([[[1.0]], [[0.0]]]), -np.array([[[-6.0, 2.0], [2.0, 0.0]], [[0.0, 0.0], [0.0, -1.0]]])]
-    res = ipm.solve_lmi(np.array([0.0, 1.0]), F0, F, ipm.Options(dense_limit=0.0))
+    c, F0, F = _bounded_real_lemma()
+    res = ipm.solve_lmi(c, F0, F, ipm.Options(dense_limit=0.0))
     assert res.feasible and "Schur complement" in res.message
     assert np.linalg.eigvalsh(F0[1] + np.tensordot(res.x, F[1], 1))[0] >= 0
 
@@ -204,9 +208,7 @@ def test_steps_are_joint_until_x_is_feasible_and_split_after(monkeypatch) -> Non
         return out
 
     monkeypatch.setattr(ipm, "_predictor_corrector", spy)
-    F0 = [np.zeros((1, 1)), -np.array([[1.0, 0.0], [0.0, 0.0]])]
-    F = [np.array([[[1.0]], [[0.0]]]), -np.array([[[-6.0, 2.0], [2.0, 0.0]], [[0.0, 0.0], [0.0, -1.0]]])]
-    c = np.array([0.0, 1.0])
+    c, F0, F = _bounded_real_lemma()
     assert ipm.solve_lmi(c, F0, F).status == "optimal"
     assert seen[0][0] is False and any(split for split, _ in seen)
     assert all(ap == ad for split, (ap, ad) in seen if not split)
@@ -224,9 +226,8 @@ def test_the_ipm_stops_cleanly_on_a_direction_that_is_not_finite(monkeypatch) ->
         return np.full_like(dx, np.nan), dSt, dZt, alpha, reach
 
     monkeypatch.setattr(ipm, "_predictor_corrector", poisoned)
-    F0 = [np.zeros((1, 1)), -np.array([[1.0, 0.0], [0.0, 0.0]])]
-    F = [np.array([[[1.0]], [[0.0]]]), -np.array([[[-6.0, 2.0], [2.0, 0.0]], [[0.0, 0.0], [0.0, -1.0]]])]
-    res = ipm.solve_lmi(np.array([0.0, 1.0]), F0, F)
+    c, F0, F = _bounded_real_lemma()
+    res = ipm.solve_lmi(c, F0, F)
     assert res.status == "solver_error" and "not finite" in res.message
 
 
