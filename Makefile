@@ -10,8 +10,9 @@ install:
 	$(BIN)/python -m pip install --upgrade pip
 	$(BIN)/python -m pip install -e '.[dev,plot,distributed]'
 
+# The suite on both cores (pytest-xdist): every test is independent of the others.
 test:
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n 2
 
 lint:
 	$(BIN)/ruff check delaysyn tests bench examples

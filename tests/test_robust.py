@@ -182,11 +182,29 @@ def _wait_for(path: Path, seconds: float = 600) -> None:  # (a hang guard, gener
         time.sleep(0.05)
 
 
+# A plant whose descent does not end on its own: z = x, w and u enter x' without delay, so gamma
+# keeps falling as ||K|| grows (each step about 1 s, for 300 steps). The SIGINT is sent once the
+# descent has logged two steps, so the run is still searching when it arrives, however loaded.
+HIGH_GAIN = """\
+delay: {r1: 0.1, r2: 0.5}
+system: {A1: [[1]], A2: [['0.5*exp(tau)']], B1: [[1]], D1: [[1]], C1: [[1]]}
+supply: {type: l2_gain}
+"""
+
+
+def _wait_for_step(path: Path, step: int, seconds: float = 600) -> None:
+    t0 = time.monotonic()
+    while not (path.exists() and f"\n{step}," in path.read_text()):
+        assert time.monotonic() - t0 < seconds, f"{path} never logged step {step}"
+        time.sleep(0.05)
+
+
 def test_ctrl_c_in_synthesise_keeps_the_iterations_and_the_best_gain(work: Path) -> None:
-    shutil.copy(PROBLEMS / "example_4_2.yaml", work)
-    args = ["synthesise", "example_4_2.yaml", "-o", "k.json", "--log", "k.csv", "--iterations", "50"]
+    (work / "high_gain.yaml").write_text(HIGH_GAIN)
+    args = ["synthesise", "high_gain.yaml", "-o", "k.json", "--log", "k.csv", "--iterations", "300",
+            "--time-limit", "600"]  # fmt: skip
     proc = _start(args, work)
-    _wait_for(work / "k.csv")
+    _wait_for_step(work / "k.csv", 2)
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=600)
     assert proc.returncode == 130, err
@@ -194,8 +212,9 @@ def test_ctrl_c_in_synthesise_keeps_the_iterations_and_the_best_gain(work: Path)
     assert err.strip().splitlines()[-1].startswith("interrupted:")
     rows = list(csv.DictReader((work / "k.csv").open()))
     assert rows and rows[0]["status"] == "start"
+    assert any(row["iteration"] == "2" for row in rows)
     kept = json.loads((work / "k.json").read_text())
-    assert kept["status"] == "interrupted" and kept["gamma"] > 0 and len(kept["K"][0]) == 2
+    assert kept["status"] == "interrupted" and kept["gamma"] > 0 and len(kept["K"][0]) == 1
 
 
 def test_ctrl_c_in_an_analyse_batch_keeps_the_finished_results(work: Path) -> None:
