@@ -4,7 +4,8 @@ Run: `python bench/synthesis_vs_nelder_mead.py [NAME ...]` (default: every shipp
 problem of :data:`PROBLEMS`).  For each problem: the default ``delaysyn.synthesise`` (its
 certified gamma, ||K||_2, time), and ``scipy.optimize.minimize(method="Nelder-Mead",
 options={"maxfev": 80})`` on Theorem 1's certified gamma (an uncertified gain counts as +inf)
-from the LQR gain of the delay-free plant (:func:`delaysyn.synthesis_lqr.lqr_gain`), at the basis
+from the LQR gain of the delay-free plant (:func:`delaysyn.synthesis_lqr.lqr_gain`; with point
+delays the delay-aware one, :func:`delaysyn.synthesis_lqr.delay_aware_gain`), at the basis
 degree of the default's result (the degree its refinement reached).  Writes
 bench/results/synthesis_vs_nelder_mead.json (quoted in docs/benchmarks.md).  BLAS on one thread.
 """
@@ -25,10 +26,10 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-#: The shipped problems with an input and an L2 gain to minimise.
+#: The shipped problems with an input (p >= 1) and an L2 gain to minimise.
 PROBLEMS = (
-    "example_4_2", "example_4_2_no_feedthrough", "constant_delay", "three_state_two_input", "r1_zero",
-    "jumps", "population", "wind_tunnel",
+    "example_4_2", "example_4_2_no_feedthrough", "constant_delay", "three_state_two_input",
+    "jumps", "population", "wind_tunnel", "input_delay_gain", "input_delay_double_integrator",
 )  # fmt: skip
 #: Nelder-Mead's budget of Theorem 1 analyses.
 MAXFEV = 80
@@ -40,9 +41,11 @@ def nelder_mead(pb) -> dict:
 
     from delaysyn.analysis import analyse
     from delaysyn.decomposition import decompose
-    from delaysyn.synthesis_lqr import lqr_gain
+    from delaysyn.synthesis_lqr import delay_aware_gain, lqr_gain
 
     K0 = lqr_gain(pb, 0.5 * (pb.r1 + pb.r2))
+    if pb.has_points:  # (the default's start there: an input delay may need a slower LQR gain)
+        K0 = delay_aware_gain(pb, pb.r1, pb.r2)
     if K0 is None:
         return {"gamma": None, "note": "no LQR gain"}
     dec = decompose(pb, pb.r1, pb.r2)

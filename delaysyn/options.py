@@ -20,6 +20,8 @@ if TYPE_CHECKING:
 
 #: The synthesis methods (``--method``).
 METHODS = ("direct", "algorithm1")
+#: The default number of steps of each method (docs/synthesis.md, "Defaults").
+ITERATIONS = MappingProxyType({"direct": 50, "algorithm1": 20})
 
 
 @dataclass(frozen=True)
@@ -32,7 +34,8 @@ class SynthesisOptions:
         ``direct`` (quasi-Newton descent on Theorem 1's gamma*(K) from several starts) or
         ``algorithm1`` (the paper's (64)-(71)).
     iterations
-        The largest number of steps (of Algorithm 1; of the direct method, per start); 0 = the starts only.
+        The largest number of steps (of Algorithm 1; of the direct method, per start); 0 = the starts
+        only; None: the method's default, :data:`ITERATIONS` (direct 50, algorithm1 20).
     starts
         Direct method: the number of starts (the best by gamma) the descent runs from.
     time_limit
@@ -50,7 +53,7 @@ class SynthesisOptions:
     """
 
     method: str = "direct"
-    iterations: int = 20
+    iterations: int | None = None
     starts: int = 2
     time_limit: float | None = 90.0
     rho1: float = 1e-2
@@ -74,8 +77,9 @@ class SynthesisOptions:
         if out.method not in METHODS:
             raise DelaysynError(f"'{out.method}' is not one of {', '.join(METHODS)}", field="method")
         alpha = None if out.alpha is None else {int(k): float(v) for k, v in dict(out.alpha).items()}
+        iterations = ITERATIONS[out.method] if out.iterations is None else int(out.iterations)
         return dataclasses.replace(
-            out, iterations=int(out.iterations), starts=int(out.starts), alpha=alpha,
+            out, iterations=iterations, starts=int(out.starts), alpha=alpha,
             time_limit=None if out.time_limit is None else float(out.time_limit),
             max_gain=None if out.max_gain is None else float(out.max_gain),
             **{k: float(getattr(out, k)) for k in ("rho1", "rho2", "epsilon", "gamma_tol", "w_gamma")},
@@ -87,7 +91,8 @@ class SynthesisOptions:
 
     def planned_steps(self) -> int:
         """The largest number of steps of the whole synthesis (a progress bar's length)."""
-        return self.iterations * (self.starts if self.method == "direct" else 1)
+        steps = ITERATIONS[self.method] if self.iterations is None else self.iterations
+        return steps * (self.starts if self.method == "direct" else 1)
 
 
 #: The defaults, read-only (every key but ``alpha``).

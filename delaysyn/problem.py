@@ -10,7 +10,7 @@ The format is described for users in ``docs/problem-format.md``.  In short::
     supply: {type: l2_gain}  # or passivity, or general (32)
     controller: {K: [[0, 0]]}
     basis: {extra_f: ["exp(tau)"], degree: 1}
-    synthesis: {method: direct, iterations: 20}   # checked: parse_synthesis
+    synthesis: {method: direct, iterations: 50}   # checked: parse_synthesis
     sweep: {}                # kept as a plain mapping
 
 Every problem with the input is raised as a :class:`~delaysyn.errors.DelaysynError`

@@ -262,3 +262,13 @@ def test_solve_theorem2_reports_infeasible_without_exception(tmp_path: Path) -> 
     assert supply.minimise and (supply.m_eff, supply.q) == (pb.m, pb.q)  # the set-up of this test
     res = solve_theorem2(cl, supply, th2.alpha_vector(cl.layout), SolverOptions("CLARABEL", 1e-7))
     assert res["status"] != "certified"
+
+
+def test_the_default_steps_depend_on_the_method() -> None:
+    from delaysyn.options import ITERATIONS, SynthesisOptions
+
+    pb = load_problem(EX42)
+    assert SynthesisOptions.resolve(pb).iterations == ITERATIONS["direct"] == 50
+    assert SynthesisOptions.resolve(pb, method="algorithm1").iterations == ITERATIONS["algorithm1"] == 20
+    assert SynthesisOptions.resolve(pb, method="algorithm1", iterations=7).iterations == 7
+    assert SynthesisOptions.resolve(pb, iterations=0).iterations == 0

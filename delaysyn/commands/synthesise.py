@@ -41,7 +41,7 @@ from delaysyn.commands._common import (
 )
 from delaysyn.commands.verify import verify_json, verify_ok, verify_result
 from delaysyn.errors import DelaysynError
-from delaysyn.options import DEFAULTS, SynthesisOptions
+from delaysyn.options import DEFAULTS, ITERATIONS, SynthesisOptions
 
 
 @click.command()
@@ -59,7 +59,7 @@ from delaysyn.options import DEFAULTS, SynthesisOptions
 @click.option(
     "--iterations",
     type=COUNT_NUMBER,
-    show_default=str(DEFAULTS["iterations"]),
+    show_default=", ".join(f"{k} {v}" for k, v in ITERATIONS.items()),
     help="Maximum number of steps (direct: per start; 0: the starts only).",
 )
 @click.option(
