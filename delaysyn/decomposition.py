@@ -1026,6 +1026,7 @@ def _segment(problem: Problem, segment: str, a: float, b: float) -> Segment:
         breaks=fit.edges,
         gram_error=basis.quad.error,
         reconstruction_error=fit.worst,
+        root=basis.quad.samples[idx] * np.sqrt(basis.quad.weights),
     )
 
 

@@ -305,6 +305,10 @@ class Segment:
         matrix when every panel was halved)
     reconstruction_error : a rigorous bound of the worst relative error of (3)-(7): the L2 norm
         of kernel - coeff @ (fhat kron I) over sup |kernel| sqrt(b - a) (0 when exact)
+    root : (kappa, N) fhat at the N nodes of the Gram quadrature times the square roots of its
+        weights, so that ``G = root @ root.T`` (to rounding); the factors of the LMI layer are
+        taken from its SVD, which is accurate where G's eigen-decomposition is not
+        (docs/derivation.md, "Gram factors"); None for a segment built by hand
     """
 
     name: str
@@ -321,6 +325,7 @@ class Segment:
     breaks: np.ndarray | None = None
     gram_error: float = 0.0
     reconstruction_error: float = 0.0
+    root: np.ndarray | None = None
 
     @property
     def d(self) -> int:

@@ -29,23 +29,44 @@ from delaysyn.model import Decomposition, Problem, Segment
 GRAM_RTOL = 1e-14
 
 
-def gram_factor(G: np.ndarray, rtol: float = GRAM_RTOL) -> np.ndarray:
+def _spectrum(G: np.ndarray, root: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """Eigenvalues (ascending) and eigenvectors of ``G``, from the SVD of ``root`` when given.
+
+    With ``G = root root'``, ``root = W diag(sigma) V'`` gives ``G = W diag(sigma^2) W'``. The
+    singular values and vectors are computed to rounding of ``root`` itself, so that
+    ``sigma_k^2`` is accurate to about ``eps sigma_max sigma_k`` where ``eigh(G)`` is accurate
+    only to ``eps sigma_max^2``: the orthonormal functions built from them are orthonormal in
+    exact arithmetic to about ``eps sqrt(cond G)`` instead of ``eps cond G``
+    (docs/derivation.md, "Gram factors").
+    """
+    if root is None:
+        return np.linalg.eigh((G + G.T) / 2)
+    if root.shape[0] == 0:
+        return np.zeros(0), np.zeros((0, 0))
+    W, sigma, _ = np.linalg.svd(root, full_matrices=False)
+    return sigma[::-1] ** 2, W[:, ::-1]
+
+
+def gram_factor(G: np.ndarray, rtol: float = GRAM_RTOL, root: np.ndarray | None = None) -> np.ndarray:
     """A factor ``S`` (kappa x s) with ``S S' = G`` up to the dropped null directions.
 
     The LMIs contain only ``S`` (never its inverse) and are unchanged when
     ``S`` is replaced by ``S U`` with ``U`` orthogonal, so the eigenvector
     factor ``U_s diag(sqrt(lambda_s))`` of the ``s`` eigenvalues above
-    ``rtol * lambda_max`` is used (docs/derivation.md, "Gram factors").
+    ``rtol * lambda_max`` is used (docs/derivation.md, "Gram factors").  ``root``
+    (``G = root root'``, the weighted samples of the Gram quadrature) gives the
+    eigen-pairs by its SVD (:func:`_spectrum`).
     """
-    G = (G + G.T) / 2
-    lam, U = np.linalg.eigh(G)
+    lam, U = _spectrum(G, root)
     if lam.size == 0:
         return np.zeros((0, 0))
     keep = lam > rtol * lam[-1]
     return U[:, keep] * np.sqrt(lam[keep])
 
 
-def f_orthonormaliser(F: np.ndarray, rtol: float = GRAM_RTOL, cond_max: float = 1e12) -> np.ndarray:
+def f_orthonormaliser(
+    F: np.ndarray, rtol: float = GRAM_RTOL, cond_max: float = 1e12, root: np.ndarray | None = None
+) -> np.ndarray:
     """A matrix ``T`` (r x d) with ``T F T' = I_r``, used in eta (C.2) in place of ``F^{-1/2}``.
 
     When F is well conditioned (cond <= ``cond_max``) this is the paper's symmetric
@@ -54,10 +75,10 @@ def f_orthonormaliser(F: np.ndarray, rtol: float = GRAM_RTOL, cond_max: float = 
     working precision (a short segment, or Legendre polynomials on top of smooth
     kernel atoms), the eigen-directions below ``rtol * lambda_max`` are dropped: the
     functional then ignores combinations of f whose L2 norm on the segment is
-    numerically zero (docs/derivation.md, "Gram factors").
+    numerically zero (docs/derivation.md, "Gram factors").  ``root`` (``F = root
+    root'``) gives the eigen-pairs by its SVD (:func:`_spectrum`).
     """
-    F = (F + F.T) / 2
-    lam, U = np.linalg.eigh(F)
+    lam, U = _spectrum(F, root)
     if lam.size == 0 or lam[-1] <= 0:
         raise NumericalError("the Gram matrix F of f is zero: the segment has zero length", field="delay")
     if lam[0] > lam[-1] / cond_max:
@@ -88,7 +109,10 @@ class SegmentFactors:
 
 def segment_factors(seg: Segment) -> SegmentFactors:
     E = np.hstack([np.zeros((seg.d, seg.delta)), np.eye(seg.d)])
-    return SegmentFactors(seg=seg, S=gram_factor(seg.G), T=f_orthonormaliser(seg.F), E=E)
+    root_f = None if seg.root is None else seg.root[seg.delta :]
+    return SegmentFactors(
+        seg=seg, S=gram_factor(seg.G, root=seg.root), T=f_orthonormaliser(seg.F, root=root_f), E=E
+    )
 
 
 @dataclass(frozen=True)

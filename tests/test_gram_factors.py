@@ -1,0 +1,90 @@
+"""The functional's orthonormal functions g = S^+ fhat and T f are orthonormal in exact arithmetic.
+
+Lemma 5 and Bessel's inequality need ``int g g' = I`` and ``int (T f)(T f)' = I`` for the S and T
+the SDP uses (docs/derivation.md, "Gram factors"). Here the Gram matrices are recomputed at 40
+digits (mpmath) and the deviation is measured with S and T taken exactly as floats. Factors from
+the eigen-decomposition of the double-precision G were off by up to 6.5e-5 on Table 1's
+[1.04, 1.19] (cond G 3e18); from the SVD of the weighted quadrature samples they are off by
+about eps sqrt(cond G).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import mpmath as mp
+import numpy as np
+import pytest
+
+import delaysyn
+from delaysyn.decomposition import decompose
+from delaysyn.expr import Add, Cmp, Const, Mul, Pow, Var
+from delaysyn.lmi.closed_loop import gram_factor, segment_factors
+
+PROBLEMS = Path(__file__).resolve().parents[1] / "problems"
+_CMP = {
+    "<": lambda a, b: a < b,
+    "<=": lambda a, b: a <= b,
+    ">": lambda a, b: a > b,
+    ">=": lambda a, b: a >= b,
+}
+
+
+def _value(e, t):
+    if isinstance(e, Const):
+        return mp.mpf(e.value)
+    if isinstance(e, Var):
+        return t
+    if isinstance(e, Add):
+        return mp.fsum(_value(u, t) for u in e.terms)
+    if isinstance(e, Mul):
+        return mp.fprod(_value(u, t) for u in e.factors)
+    if isinstance(e, Pow):
+        return _value(e.base, t) ** _value(e.exponent, t)
+    if isinstance(e, Cmp):
+        return mp.mpf(1 if _CMP[e.op](_value(e.left, t), _value(e.right, t)) else 0)
+    return getattr(mp, {"abs": "fabs"}.get(e.name, e.name))(_value(e.arg, t))
+
+
+def _gram(funcs, edges) -> mp.matrix:
+    pts = [mp.mpf(float(x)) for x in edges]
+    G = mp.matrix(len(funcs), len(funcs))
+    for i, fi in enumerate(funcs):
+        for j in range(i, len(funcs)):
+            G[i, j] = G[j, i] = mp.quad(lambda t, fi=fi, j=j: _value(fi, t) * _value(funcs[j], t), pts)
+    return G
+
+
+def _deviation(W: np.ndarray, G: mp.matrix) -> float:
+    """``||W G W' - I||_1`` with the float W taken exactly (an upper bound of the 2-norm)."""
+    Wm = mp.matrix(W.tolist())
+    return float(mp.mnorm(Wm * G * Wm.T - mp.eye(W.shape[0]), 1))
+
+
+@pytest.mark.parametrize(
+    ("name", "r1", "r2", "segment"),
+    [
+        ("example_4_1", 1.04, 1.19, "far"),
+        ("example_4_2", None, None, "far"),
+        ("example_4_2", None, None, "near"),
+    ],
+)
+def test_the_orthonormal_functions_are_orthonormal_at_40_digits(name, r1, r2, segment) -> None:
+    dec = decompose(delaysyn.load_problem(PROBLEMS / f"{name}.yaml"), r1, r2)
+    seg = dec.far if segment == "far" else dec.fixed[0]
+    sf = segment_factors(seg)
+    with mp.workdps(40):
+        G, F = _gram([*seg.phi, *seg.f], seg.breaks), _gram(list(seg.f), seg.breaks)
+        assert _deviation(np.linalg.pinv(sf.S), G) < 1e-8
+        assert _deviation(sf.T, F) < 1e-8
+        if name == "example_4_1":  # (the factor of the double-precision G is far less accurate)
+            assert _deviation(np.linalg.pinv(gram_factor(seg.G)), G) > 1e-6
+
+
+def test_the_factors_from_samples_agree_with_those_from_g_where_g_is_well_conditioned() -> None:
+    rng = np.random.default_rng(0)
+    root = rng.standard_normal((4, 50))
+    G = root @ root.T
+    S1, S2 = gram_factor(G), gram_factor(G, root=root)
+    assert np.allclose(S1 @ S1.T, G, rtol=1e-12) and np.allclose(S2 @ S2.T, G, rtol=1e-12)
+    assert np.allclose(np.abs(S1), np.abs(S2), rtol=1e-10)  # (the same eigenvectors, up to sign)
