@@ -25,10 +25,12 @@ NOT_FOR_ANALYSE = (
     "scipy.optimize", "scipy.integrate", "scipy.interpolate", "scipy.special",
     "delaysyn.sweeps", "delaysyn.synthesis", "delaysyn.plots", "delaysyn.simulation", "delaysyn.tvbound",
 )  # fmt: skip
-#: Never for ``--help``: the numerical stack, the output rendering, the problem loader, the IPM.
+#: Never for ``--help``: the numerical stack, the output rendering, the problem loader, the IPM,
+#: the writers of the output files and the rerun commands (a run needs them, a help text not).
 NOT_FOR_HELP = (
-    "numpy", "scipy", "cvxpy", "rich", "yaml",
+    "numpy", "scipy", "cvxpy", "rich", "yaml", "matplotlib", "dask", "distributed",
     "delaysyn.ipm", "delaysyn.analysis", "delaysyn.problem", "delaysyn.sweeps", "delaysyn.results",
+    "delaysyn.outputs", "delaysyn.rerun",
 )  # fmt: skip
 
 

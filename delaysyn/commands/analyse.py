@@ -6,7 +6,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import click
 
@@ -50,8 +50,10 @@ from delaysyn.commands.bound import tv_lower, tv_lower_ok
 from delaysyn.commands.verify import verify_json, verify_ok, verify_result
 from delaysyn.errors import DelaysynError
 from delaysyn.lmi.names import LMI_35
-from delaysyn.outputs import Target, is_null_device, unique_names, write_bytes, write_csv, write_json
-from delaysyn.rerun import Rerun
+
+if TYPE_CHECKING:  # the writers and the rerun commands are imported where a run uses them
+    from delaysyn.outputs import Target
+    from delaysyn.rerun import Rerun
 
 
 @click.command()
@@ -218,6 +220,8 @@ def rerun(path: str, s: Settings, r1: float | None, r2: float | None) -> Rerun:
     ``r1``, ``r2`` are the interval analysed when given or taken from ``--from`` (so that a
     command without ``--from`` keeps it too).
     """
+    from delaysyn.rerun import Rerun
+
     return Rerun(
         path, source=s.source, gain=s.K, r1=r1, r2=r2, degree=s.degree, refine=s.refine_given,
         solver=s.solver, gamma=s.gamma, margin=s.margin, time_limit=s.time_limit,
@@ -291,6 +295,8 @@ class Batch:
     """
 
     def __init__(self, problems: tuple[str, ...], output: str | None, certificate: str | None) -> None:
+        from delaysyn.outputs import is_null_device, unique_names
+
         self.problems, self.items = problems, []  # type: list[Item]
         self.single = len(problems) == 1
         to_file = output == "-" or (
@@ -313,6 +319,8 @@ class Batch:
 
     def update(self, item: Item) -> None:
         """Write ``item``'s JSON and the summary again (after ``--verify`` or ``--tv-bound``)."""
+        from delaysyn.outputs import Target, write_csv, write_json
+
         if self.folder is None:
             if item.result is not None and self.out is not None and not self.out.is_stdout:  # -o x.json
                 write(write_json, self.out, item.json())
@@ -326,6 +334,8 @@ class Batch:
 
     def finish(self) -> None:
         """The outputs written at the end: ``-o -`` (standard output) and ``--certificate``."""
+        from delaysyn.outputs import write_bytes, write_json
+
         done = [it for it in self.items if it.result is not None]
         if self.out is not None and self.out.is_stdout and done:  # (a file was written by update)
             data = done[0].json() if self.single else [it.json() for it in done]

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from importlib import resources
-
 import click
 
 SCHEMAS = ("analysis",)
@@ -11,6 +9,8 @@ SCHEMAS = ("analysis",)
 
 def schema_text(name: str = "analysis") -> str:
     """The JSON Schema shipped in the package (``delaysyn/schemas/<name>.schema.json``)."""
+    from importlib import resources
+
     return resources.files("delaysyn.schemas").joinpath(f"{name}.schema.json").read_text(encoding="utf-8")
 
 

@@ -40,7 +40,6 @@ from delaysyn.commands._common import (
     solver_option,
 )
 from delaysyn.errors import DelaysynError
-from delaysyn.outputs import OutputError
 
 EXIT_INTERRUPTED = 130
 CLI_NAMES = {"intervals": "--intervals", "r1": "--r1", "r2": "--r2", "width": "--width"}
@@ -369,6 +368,7 @@ def _run(plan: dict[str, Any], output: Any, executor: Any, opts: dict[str, Any])
     from rich.console import Console
 
     from delaysyn import sweeps as sw
+    from delaysyn.outputs import OutputError
 
     err_con = Console(stderr=True)
     progress = _Progress(err_con)
