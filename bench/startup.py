@@ -8,9 +8,14 @@ system) of the process, which a loaded machine inflates less.  The commands:
 
 * ``delaysyn --help``;
 * ``delaysyn analyse problems/example_4_1.yaml -o <tmp>.json`` (Theorem 1 on [0.98, 1.25] with
-  the default solver chain and the constant-delay lower bound); the phases it reports itself
-  (``timing`` of the JSON: load, scale, decompose, build, solve, verify) are kept; the rest of
-  the wall time is the interpreter's start, the imports outside the load phase and the output.
+  the default solver chain, the default refinement and the constant-delay lower bound); the
+  phases it reports itself (``timing`` of the JSON: load, scale, decompose, build, solve,
+  verify) are kept; the rest of the wall time is the interpreter's start, the imports outside
+  the load phase, the refinement's work outside those phases and the output;
+* the same with ``--refine off``: Theorem 1 once, so that the rest is mostly the start;
+* ``libraries``: ``python -c "import numpy, scipy.linalg, scipy.sparse, yaml, rich.table, click"``,
+  the third-party modules an analysis imports, without any of delaysyn's own code, and
+  ``libraries_without_scipy``: the same without the two scipy modules.
 
 Then each command :data:`RUNS` more times under ``python -X importtime``: per module the median
 cumulative import time, the modules imported and the self time by top-level package.  The load
@@ -38,13 +43,16 @@ ROOT = Path(__file__).resolve().parents[1]
 RUNS = 5
 #: What the installed ``delaysyn`` script does (``[project.scripts]`` of pyproject.toml).
 SCRIPT = "import sys; from delaysyn.cli import main; sys.exit(main())"
-#: The acceptance figures (seconds, median wall time from a warm disk cache).
+#: The acceptance figures (seconds, median wall time from a warm disk cache), by command.
 TARGETS = {"help": 0.15, "analyse": 0.5}
+#: The third-party modules that ``delaysyn analyse`` imports, alone (see the module docstring).
+LIBRARIES = "import numpy, scipy.linalg, scipy.sparse, yaml, rich.table, click"
+LIBRARIES_WITHOUT_SCIPY = "import numpy, yaml, rich.table, click"
 #: Modules whose cumulative import time is always reported (when imported).
 WATCHED = (
-    "numpy", "scipy", "scipy.linalg", "scipy.sparse", "click", "rich", "yaml", "cvxpy", "matplotlib",
-    "dask", "distributed", "delaysyn.cli", "delaysyn.analysis", "delaysyn.ipm", "delaysyn.problem",
-    "delaysyn.sweeps",
+    "numpy", "scipy", "scipy.linalg", "scipy.sparse", "click", "rich.console", "rich.table", "yaml",
+    "cvxpy", "matplotlib", "dask", "distributed", "delaysyn.cli", "delaysyn.analysis", "delaysyn.ipm",
+    "delaysyn.problem", "delaysyn.sweeps",
 )  # fmt: skip
 _LINE = re.compile(r"import time:\s+(\d+) \|\s+(\d+) \|( *)(\S+)")
 
@@ -62,8 +70,9 @@ def _cpu() -> float:
 
 
 def _run(args: list[str], importtime: bool = False) -> tuple[float, float, str]:
-    """(wall seconds, CPU seconds, stderr) of one ``delaysyn ARGS`` in a fresh interpreter."""
-    cmd = [sys.executable, *(["-X", "importtime"] if importtime else []), "-c", SCRIPT, *args]
+    """(wall seconds, CPU seconds, stderr) of one ``python -c ARGS`` in a fresh interpreter
+    (``[SCRIPT, *argv]``: ``delaysyn ARGV``)."""
+    cmd = [sys.executable, *(["-X", "importtime"] if importtime else []), "-c", *args]
     t, c = time.perf_counter(), _cpu()
     run = subprocess.run(cmd, cwd=ROOT, env=_env(), capture_output=True, text=True)
     wall, cpu = time.perf_counter() - t, _cpu() - c
@@ -134,9 +143,13 @@ def wall_times(args: list[str], result: Path | None = None) -> tuple[list[float]
 def main() -> None:
     load_before = os.getloadavg()
     out_json = Path(tempfile.mkdtemp()) / "startup_analyse.json"
+    analyse = [SCRIPT, "analyse", "problems/example_4_1.yaml", "-o", str(out_json)]
     commands = {
-        "help": ["--help"],
-        "analyse": ["analyse", "problems/example_4_1.yaml", "-o", str(out_json)],
+        "help": [SCRIPT, "--help"],
+        "analyse": analyse,
+        "analyse_refine_off": [*analyse, "--refine", "off"],
+        "libraries": [LIBRARIES],
+        "libraries_without_scipy": [LIBRARIES_WITHOUT_SCIPY],
     }
     report: dict = {
         "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
@@ -147,9 +160,10 @@ def main() -> None:
         "load_average_before": [round(x, 2) for x in load_before],
     }  # fmt: skip
     for key, args in commands.items():
-        walls, cpus, phases = wall_times(args, out_json if key == "analyse" else None)
+        walls, cpus, phases = wall_times(args, out_json if key.startswith("analyse") else None)
+        shown = "delaysyn " + " ".join(args[1:]) if args[0] == SCRIPT else f"python -c '{args[0]}'"
         entry = {
-            "command": "delaysyn " + " ".join(a if a != str(out_json) else "tmp.json" for a in args),
+            "command": shown.replace(str(out_json), "tmp.json"),
             "wall_s": [round(w, 4) for w in walls],
             "median_s": round(statistics.median(walls), 4),
             "cpu_median_s": round(statistics.median(cpus), 4),  # user + system: less hit by the load
@@ -164,8 +178,9 @@ def main() -> None:
         entry["imports"] = import_breakdown(args)
         report[key] = entry
         modules = entry["imports"]["modules"]
+        target = f"target {TARGETS[key]} s" if key in TARGETS else "no target"
         print(f"{entry['command']}: median {entry['median_s']:.3f} s (CPU {entry['cpu_median_s']:.3f} s) "
-              f"of {RUNS}, target {TARGETS[key]} s; {modules:.0f} modules imported")  # fmt: skip
+              f"of {RUNS}, {target}; {modules:.0f} modules imported")  # fmt: skip
     report["load_average_after"] = [round(x, 2) for x in os.getloadavg()]
     print(f"load average before {report['load_average_before']}, after {report['load_average_after']}")
     path = ROOT / "bench" / "results" / "startup.json"

@@ -54,9 +54,12 @@ def _cli(args: list[str]) -> str:
     )
 
 
-def test_analyse_on_the_default_path_imports_no_cvxpy_plotting_or_dask(tmp_path: Path) -> None:
+@pytest.mark.parametrize("refine", [[], ["--refine", "off"]])
+def test_analyse_on_the_default_path_imports_no_cvxpy_plotting_or_dask(
+    tmp_path: Path, refine: list[str]
+) -> None:
     out = tmp_path / "r.json"
-    imported, _ = _imported(_cli(["analyse", str(EXAMPLE), "-o", str(out)]), NOT_FOR_ANALYSE)
+    imported, _ = _imported(_cli(["analyse", str(EXAMPLE), "-o", str(out), *refine]), NOT_FOR_ANALYSE)
     assert imported == []
     result = json.loads(out.read_text())
     assert result["status"] == "certified"
