@@ -25,10 +25,12 @@ NOT_FOR_ANALYSE = (
     "scipy.optimize", "scipy.integrate", "scipy.interpolate", "scipy.special",
     "delaysyn.sweeps", "delaysyn.synthesis", "delaysyn.plots", "delaysyn.simulation", "delaysyn.tvbound",
 )  # fmt: skip
-#: Never for ``--help``: the numerical stack, the output rendering, the problem loader, the IPM.
+#: Never for ``--help``: the numerical stack, the output rendering, the problem loader, the IPM,
+#: the writers of the output files and the rerun commands (a run needs them, a help text not).
 NOT_FOR_HELP = (
-    "numpy", "scipy", "cvxpy", "rich", "yaml",
+    "numpy", "scipy", "cvxpy", "rich", "yaml", "matplotlib", "dask", "distributed",
     "delaysyn.ipm", "delaysyn.analysis", "delaysyn.problem", "delaysyn.sweeps", "delaysyn.results",
+    "delaysyn.outputs", "delaysyn.rerun",
 )  # fmt: skip
 
 
@@ -52,9 +54,12 @@ def _cli(args: list[str]) -> str:
     )
 
 
-def test_analyse_on_the_default_path_imports_no_cvxpy_plotting_or_dask(tmp_path: Path) -> None:
+@pytest.mark.parametrize("refine", [[], ["--refine", "off"]])
+def test_analyse_on_the_default_path_imports_no_cvxpy_plotting_or_dask(
+    tmp_path: Path, refine: list[str]
+) -> None:
     out = tmp_path / "r.json"
-    imported, _ = _imported(_cli(["analyse", str(EXAMPLE), "-o", str(out)]), NOT_FOR_ANALYSE)
+    imported, _ = _imported(_cli(["analyse", str(EXAMPLE), "-o", str(out), *refine]), NOT_FOR_ANALYSE)
     assert imported == []
     result = json.loads(out.read_text())
     assert result["status"] == "certified"
