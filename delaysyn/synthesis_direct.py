@@ -14,9 +14,10 @@ of :meth:`delaysyn.synthesis_stages.Context.analyse_refined`, before it counts; 
 * :func:`delaysyn.hinf_start.hinf_gain`: the gain with the smallest worst constant-delay
   H-infinity norm on [r1, r2], from the best certified start so far.
 
-:func:`delaysyn.direct.descend` then runs from the ``starts`` best of them (by gamma),
-each at the basis degree its start was certified at, and with an equal share of what is left
-of the time limit; the best certified gain of all runs gets the final, fresh analysis.  A start
+:func:`delaysyn.direct.descend` then runs from the ``starts`` best of them (by gamma), each at
+the basis degree its start was certified at: :data:`PROBE_STEPS` steps from each, with an equal
+share of half the time left, then the one that ended lowest continues with the rest of the steps
+and of the time; the best certified gain of all runs gets the final, fresh analysis.  A start
 or check that raises (e.g. a spectrum that cannot be computed) is a ``partial`` note.
 """
 
@@ -204,26 +205,62 @@ def _theorem2_start(ctx: Context, fs: Objectives, c: dict[str, Any]) -> Start:
     return f"theorem2 alpha3={c['alpha3']:g}", fs(degree).point(c["res"]["K"], c["analysis"]), degree
 
 
+#: Accepted steps each start takes before the rest of the search goes to the best of them.
+PROBE_STEPS = 3
+
+
+def _deadline(seconds: float | None) -> float | None:
+    return None if seconds is None else time.perf_counter() + max(seconds, 0.0)
+
+
 def _descents(
     ctx: Context, fs: Objectives, chosen: list[Start], options: SynthesisOptions,
     report: Callable[[dict[str, Any]], None],
 ) -> tuple[list[dict[str, Any]], list[tuple[str, Point, int, Descent]]]:  # fmt: skip
-    """The descent from each chosen start, in order, each with an equal share of the time left."""
+    """The descents from the chosen starts: a probe from each, then the best one continued.
+
+    Each start descends :data:`PROBE_STEPS` steps, with an equal share of half the time left; the
+    start whose probe ends lowest then continues, from its last point, with the rest of the steps
+    and all the time left (a start that looks worse at first may descend faster: the LQR start of
+    ``problems/population.yaml``). A single start descends at once with everything.
+    """
+    iters = options.iterations if ctx.minimise else 0
+    probe = iters if len(chosen) == 1 else min(iters, PROBE_STEPS)
+    left = ctx.time_left()
+    probe_end = _deadline(None if left is None else left / 2 if len(chosen) > 1 else left)
     rows: list[dict[str, Any]] = []
     runs: list[tuple[str, Point, int, Descent]] = []
     for k, (source, p, degree) in enumerate(chosen):
-
-        def step(row: dict[str, Any], source: str = source, degree: int = degree) -> None:
-            ctx.best.offer(row["K"], row["gamma"], source, degree)
-            report({"phase": "iteration", "start": source, "degree": degree, **row})
-
         f = fs(degree)
-        left = ctx.time_left()
-        f.deadline = None if left is None else time.perf_counter() + max(left, 0.0) / (len(chosen) - k)
-        iters = options.iterations if ctx.minimise else 0
-        run = descend(f, p, iterations=iters, callback=step)
+        f.deadline = None if probe_end is None else time.perf_counter() + max(
+            probe_end - time.perf_counter(), 0.0) / (len(chosen) - k)  # fmt: skip
+        run = descend(f, p, iterations=probe, callback=_step(ctx, report, source, degree, 0))
+        runs.append((source, p, degree, run))
+    k = min(range(len(runs)), key=lambda j: runs[j][3].best.mu)
+    source, p, degree, run = runs[k]
+    if iters > probe and run.stop == "maximum number of iterations":
+        f = fs(degree)
+        f.deadline = _deadline(ctx.time_left())
+        step = _step(ctx, report, source, degree, probe)
+        more = descend(f, run.best, iterations=iters - probe, callback=step)
+        for row in more.rows:
+            row["iteration"] += probe
+        runs[k] = (source, p, degree, Descent(best=more.best, rows=run.rows + more.rows, stop=more.stop))
+    for source, _, degree, run in runs:
         if not ctx.minimise:
             run.stop = "no gamma to minimise (not a minimised L2 gain): the best certified start"
         rows += [{"start": source, "degree": degree, **r} for r in run.rows]
-        runs.append((source, p, degree, run))
     return rows, runs
+
+
+def _step(
+    ctx: Context, report: Callable[[dict[str, Any]], None], source: str, degree: int, offset: int
+) -> Callable[[dict[str, Any]], None]:
+    """The callback of one descent: offer the step's gain as the best so far, and report it."""
+
+    def step(row: dict[str, Any]) -> None:
+        ctx.best.offer(row["K"], row["gamma"], source, degree)
+        report({"phase": "iteration", "start": source, "degree": degree, **row,
+                "iteration": row["iteration"] + offset})  # fmt: skip
+
+    return step

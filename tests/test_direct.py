@@ -185,3 +185,36 @@ def test_time_limit_keeps_the_best_certified_start() -> None:
     res = synthesise(pb, time_limit=1e-3, conservatism=False)
     assert res.status == "certified" and res.stop == "time limit" and res.iterations == []
     assert res.gamma == pytest.approx(res.start["gamma"], rel=1e-6)
+
+
+def test_the_descents_probe_every_start_then_continue_the_best(monkeypatch) -> None:
+    """Two starts, 10 steps: 3 from each, then the one that ended lowest continues for 7 more."""
+    from types import SimpleNamespace
+
+    from delaysyn import synthesis_direct as sd
+    from delaysyn.direct import Descent
+
+    calls: list[tuple[float, int]] = []
+
+    def fake_descend(f, start, *, iterations, callback=None):
+        calls.append((start.mu, iterations))
+        rows = [{"iteration": i + 1, "K": start.K, "gamma": start.gamma} for i in range(iterations)]
+        for row in rows:
+            callback(row)
+        end = SimpleNamespace(mu=start.mu / (2.0 if start.mu == 4.0 else 1.1), K=start.K, gamma=start.gamma)
+        return Descent(best=end, rows=rows, stop="maximum number of iterations")
+
+    monkeypatch.setattr(sd, "descend", fake_descend)
+    offered: list = []
+    reported: list = []
+    ctx = SimpleNamespace(minimise=True, time_left=lambda: None,
+                          best=SimpleNamespace(offer=lambda *a: offered.append(a)))  # fmt: skip
+    fs = lambda degree: SimpleNamespace(deadline=None)  # noqa: E731
+    a = SimpleNamespace(mu=3.0, K=np.zeros((1, 1)), gamma=1.7)  # the better start
+    b = SimpleNamespace(mu=4.0, K=np.ones((1, 1)), gamma=2.0)  # the faster descent
+    options = SimpleNamespace(iterations=10)
+    rows, runs = sd._descents(ctx, fs, [("a", a, 0), ("b", b, 0)], options, reported.append)
+    assert calls == [(3.0, 3), (4.0, 3), (2.0, 7)]
+    assert [r["iteration"] for r in rows if r["start"] == "b"] == list(range(1, 11))
+    assert [r["iteration"] for r in reported if r["start"] == "b"][-1] == 10
+    assert runs[1][3].best.mu < runs[0][3].best.mu and len(offered) == 13
