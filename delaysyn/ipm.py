@@ -51,6 +51,11 @@ import numpy as np
 import scipy.linalg as sla
 
 from delaysyn.blas import numpy_single_thread, single_thread_blas
+from delaysyn.ipm_dual import _dual_bound, _dual_polish, _weighted_correction
+from delaysyn.ipm_linalg import _dense_solver, _gram_solve, _is_pd, _schur_solver, _sym
+from delaysyn.ipm_steps import _block_diag, _max_step, _predictor_corrector, _step_in_cone
+from delaysyn.ipm_steps import _lengths as _lengths  # (re-exported)
+from delaysyn.ipm_steps import _split_fraction as _split_fraction  # (re-exported)
 from delaysyn.sdp_structure import Structure
 
 
@@ -126,10 +131,6 @@ class Options:
     stall: int = 4  # stop when the best iterate has not improved for this many iterations
     step: float = 0.99  # fraction of the distance to the boundary, one length for both (x infeasible)
     split: bool = True  # once x is feasible: primal and dual lengths of their own (_split_fraction)
-
-
-def _sym(X: np.ndarray) -> np.ndarray:
-    return (X + np.swapaxes(X, -1, -2)) / 2
 
 
 @dataclass
@@ -208,38 +209,9 @@ def _scaled_adjoint(structure: Structure, Rinv: list[np.ndarray], Y: list[np.nda
     return structure.At([ri.T @ y @ ri for ri, y in zip(Rinv, Y, strict=True)])
 
 
-def _block_diag(D: list[np.ndarray]) -> np.ndarray:
-    """The block-diagonal matrix of the symmetric parts of ``D``."""
-    n = sum(d.shape[0] for d in D)
-    out = np.zeros((n, n))
-    o = 0
-    for d in D:
-        k = d.shape[0]
-        out[o : o + k, o : o + k] = d
-        o += k
-    return _sym(out)
-
-
-def _gram_solve(R0: np.ndarray, r: np.ndarray) -> np.ndarray:
-    """``(R0' R0)^-1 r``."""
-    return sla.solve_triangular(R0, sla.solve_triangular(R0, r, trans="T"))
-
-
 def _scale(v: float) -> float:
     """Denominator of the relative gaps: |v|, floored at 1e-10 (gamma^2 = 1.7e-5 occurs in Example 4.2)."""
     return max(abs(v), 1e-10)
-
-
-def _is_pd(S: np.ndarray) -> bool:
-    """Whether S has a Cholesky factor (LAPACK's directly: a quarter of numpy's call at k = 2)."""
-    return sla.lapack.dpotrf(S, lower=1, clean=0)[1] == 0
-
-
-def _max_step(L: np.ndarray, D: np.ndarray) -> float:
-    """Largest alpha with diag(L) + alpha D >= 0 (L a positive vector, D symmetric)."""
-    s = 1 / np.sqrt(L)
-    lam = np.linalg.eigvalsh(s[:, None] * D * s[None, :])[0]
-    return np.inf if lam >= 0 else -1.0 / lam
 
 
 def solve_lmi(
@@ -626,109 +598,6 @@ def _newton_system(
     return _Newton(lam, Rinv, rpt, P.structure, solve, r.rd, opt.refine, fallback, floor)
 
 
-def _predictor_corrector(
-    newton: _Newton, lam: list[np.ndarray], mu: float, nu: int, opt: Options, split: bool
-) -> tuple[np.ndarray, list[np.ndarray], list[np.ndarray], tuple[float, float], float]:
-    """Mehrotra's predictor-corrector direction and its step lengths.
-
-    Parameters
-    ----------
-    newton
-        The Newton system of the iteration.
-    lam
-        The scaled point, per block.
-    mu
-        The complementarity ``<S, Z> / nu``.
-    nu
-        The order of the cone.
-    opt
-        The settings (``step``).
-    split
-        Whether the primal and the dual step have lengths of their own (x is feasible).
-
-    Returns
-    -------
-    dx, dSt, dZt, (alpha_p, alpha_d), reach_p
-        The direction (dS~ and dZ~ in the scaled space), the step lengths, at most 1, and the
-        primal one's distance to the boundary (inf when ``S + a dS`` stays in the cone for every a).
-    """
-    direction = newton.direction
-    # Predictor (sigma = 0): lam o Y = -lam o lam
-    rc_aff = [-np.diag(lb * lb) for lb in lam]
-    dx_a, dSt_a, dZt_a = direction(rc_aff)
-    ap, ad = _lengths(newton.steps(dSt_a, dZt_a), split)
-    mu_aff = (
-        sum(
-            np.sum((np.diag(lb) + ap * ds) * (np.diag(lb) + ad * dz))
-            for lb, ds, dz in zip(lam, dSt_a, dZt_a, strict=True)
-        )
-        / nu
-    )
-    sigma = min(1.0, max(0.0, mu_aff / mu)) ** 3
-    # Corrector: lam o Y = sigma mu I - lam o lam - sym(dS~_a dZ~_a)
-    rc = [
-        sigma * mu * np.eye(lb.size) - np.diag(lb * lb) - _sym(ds @ dz)
-        for lb, ds, dz in zip(lam, dSt_a, dZt_a, strict=True)
-    ]
-    dx, dSt, dZt = direction(rc)
-    reach = newton.steps(dSt, dZt)
-    fraction = _split_fraction(*reach) if split else opt.step
-    return dx, dSt, dZt, _lengths(reach, split, fraction), reach[0]
-
-
-def _lengths(reach: tuple[float, float], split: bool, fraction: float = 1.0) -> tuple[float, float]:
-    """``fraction`` of the primal and the dual distance to the boundary, at most 1 (unless split, the
-    lesser distance for both)."""
-    if split:
-        return min(1.0, fraction * reach[0]), min(1.0, fraction * reach[1])
-    joint = min(1.0, fraction * min(reach))
-    return joint, joint
-
-
-def _split_fraction(reach_p: float, reach_d: float) -> float:
-    """The fraction of the way to the boundary of split steps: 0.9, up to 0.99 as steps near 1.
-
-    SDPT3's default rule (Toh, Todd and Tutuncu, SDPT3 guide, ``gam = 0``), here from this step's
-    own distances rather than the previous step's lengths.  A long step while
-    the iterate is off-centre costs the next ones; measured on the SDPs of ``bench/solvers.py``,
-    the scaling family and 200 random LMIs (docs/solvers.md).
-    """
-    return 0.9 + 0.09 * min(reach_p, reach_d, 1.0)
-
-
-def _step_in_cone(
-    S: list[np.ndarray],
-    Z: list[np.ndarray],
-    dS: list[np.ndarray],
-    dZ: list[np.ndarray],
-    alpha: tuple[float, float],
-) -> tuple[list[np.ndarray], list[np.ndarray], tuple[float, float]] | None:
-    """``S + alpha_p dS`` and ``Z + alpha_d dZ``, both backed off while rounding leaves the cone.
-
-    Parameters
-    ----------
-    S, Z
-        The current point.
-    dS, dZ
-        The direction, unscaled.
-    alpha
-        The primal and dual step lengths to try first.
-
-    Returns
-    -------
-    tuple or None
-        ``(S_new, Z_new, (alpha_p, alpha_d))``, or None when 20 back-offs did not reach the cone.
-    """
-    ap, ad = alpha
-    for _ in range(20):
-        S_new = [_sym(s + ap * ds) for s, ds in zip(S, dS, strict=True)]
-        Z_new = [_sym(zb + ad * dz) for zb, dz in zip(Z, dZ, strict=True)]
-        if all(_is_pd(m) for m in S_new + Z_new):
-            return S_new, Z_new, (ap, ad)
-        ap, ad = 0.7 * ap, 0.7 * ad
-    return None
-
-
 def _is_ray(P: _Scaled, dx: np.ndarray) -> bool:
     """Whether ``c'd < 0`` and ``A(d) >= 0``: from a feasible x, c'x falls without bound along d.
 
@@ -912,193 +781,6 @@ def _solve(
             break
     status, message = P.clock.time("bounds", _final_bounds, P, best, Z, status, message, opt)
     return _result(P, best, Z, status, message, it, history, t0, opt)
-
-
-def _dual_polish(P: _Scaled, x: np.ndarray) -> list[list]:
-    """Dual guesses from complementarity at the primal point ``x`` (for :func:`_dual_bound`).
-
-    At an optimum ``S Z = 0``, so ``Z = U W U'`` with ``U`` the near-null eigenvectors of
-    ``S = F(x)``.  ``W`` is found by least squares from ``<F_k, U W U'> = c_k`` and projected
-    onto the PSD cone; one guess for each threshold of "near-null" (1e-6 ... 1e-3 of the
-    block's largest eigenvalue) that selects another subspace (near the optimum most select the
-    same one: it is tried once).
-    """
-    out, seen = [], set()
-    S = [f0 + ax for f0, ax in zip(P.F0, P.A(x), strict=True)]
-    eig = [np.linalg.eigh(s) for s in S]
-    for rel in (1e-6, 1e-5, 1e-4, 1e-3):
-        Us = [V[:, w <= rel * max(abs(w[-1]), 1e-300)] for w, V in eig]
-        ranks = tuple(U.shape[1] for U in Us)  # (the same leading eigenvectors: the same guess)
-        if not any(ranks) or ranks in seen:
-            continue
-        seen.add(ranks)
-        cols, tris = [], []
-        for U, G in zip(Us, P.structure.quadratic(Us), strict=True):  # G = U' F_k U, (N, r, r)
-            iu, ju = np.triu_indices(U.shape[1])
-            cols.append(G[:, iu, ju] * np.where(iu == ju, 1.0, 2.0))
-            tris.append((iu, ju))
-        w_vec = np.linalg.lstsq(np.hstack(cols), P.c, rcond=None)[0]
-        Z, o = [], 0
-        for U, t in zip(Us, tris, strict=True):
-            r = U.shape[1]
-            W = np.zeros((r, r))
-            W[t] = w_vec[o : o + len(t[0])]
-            o += len(t[0])
-            W = W + np.triu(W, 1).T
-            lam, V = np.linalg.eigh(W)
-            Z.append(U @ ((V * np.maximum(lam, 0)) @ V.T) @ U.T)
-        out.append(Z)
-    return out
-
-
-def _dual_bound(
-    Z: list[np.ndarray], P: _Scaled, S_ref: list[np.ndarray], weighted: Any = None
-) -> tuple[float, float, list[np.ndarray]]:
-    """A lower bound on the optimum from a dual guess ``Z``: (bound, relative residual, corrected guess).
-
-    ``Z`` is first made exactly dual feasible by the least-norm correction
-    ``Z' = Z + sum_k y_k F_k`` with ``(B0 B0') y = c - A*(Z)`` (``B0 B0' = R0' R0``), so that
-    ``A*(Z') = c``.  Then for every feasible x, with ``S = F(x) >= 0``:
-    ``c'x = <S, Z'> - <F0, Z'> >= -<F0, Z'> - <S, Z'_->`` with ``Z'_-`` the negative part of
-    ``Z'``.  ``<S*, Z'_->`` at the optimum is estimated by its value at ``S_ref`` (the best
-    primal point); ``Z'_-`` is small and lives where ``S_ref`` is nearly singular, so this
-    estimate is what limits the bound (it is exact when ``Z' >= 0``).
-
-    With ``weighted`` (:func:`_weighted_correction`) most of the residual is first removed by
-    a correction weighted by ``S_ref``, which keeps ``Z'_-`` in the near-null space of ``S_ref``
-    (measured: on Table 2's [1.32, 1.59] the gap at the solution goes from 1e-4 to 5.5e-8, and
-    every bound stays below the SDPA-GMP optimum, tests/test_solvers.py).
-    """
-    rd = P.c - P.At(Z)
-    if weighted is not None:  # first the S-weighted correction: it lands where S is small
-        Z = [z + dz for z, dz in zip(Z, weighted(rd), strict=True)]
-    if not all(np.all(np.isfinite(m)) for m in (*Z, *S_ref)):  # (a point run off to infinity)
-        return -np.inf, np.inf, Z
-    y = _gram_solve(P.R0, P.c - P.At(Z))
-    Zc = [z + ay for z, ay in zip(Z, P.A(y), strict=True)]
-    neg = 0.0
-    for z, s in zip(Zc, S_ref, strict=True):
-        lam, V = np.linalg.eigh(_sym(z))
-        if lam[0] < 0:
-            Vn = V[:, lam < 0]
-            neg += float(np.sum(-lam[lam < 0] * np.einsum("ij,ik,kj->j", Vn, s, Vn)))  # <S, Z'_->
-    lower = -float(sum(np.sum(f0 * z) for f0, z in zip(P.F0, Zc, strict=True))) - neg
-    return lower, float(np.linalg.norm(rd) / (1 + np.linalg.norm(P.c))), Zc
-
-
-def _weighted_correction(S_ref: list[np.ndarray], structure: Structure, delta: float = 1e-10) -> Any:
-    """``rd -> dZ`` with ``A*(dZ) = rd`` and dZ of least ``||W^1/2 dZ W^1/2||``, ``W = S_ref + delta I``.
-
-    ``dZ = W^-1 (sum_k y_k F_k) W^-1`` with ``M y = rd``, ``M_ij = tr(F_i W^-1 F_j W^-1)``: the
-    Schur complement of the scaling ``R^-1 = W^-1/2``, at the best primal point.
-    """
-    Wih, Winv = [], []
-    for s in S_ref:
-        w, V = np.linalg.eigh(_sym(s))
-        w = np.maximum(w, 0.0) + delta * max(abs(w[-1]), 1e-300)
-        Wih.append((V / np.sqrt(w)) @ V.T)
-        Winv.append((V / w) @ V.T)
-    M = structure.schur(Wih, lower=True)
-    solve = _schur_solver(M.copy())  # (it scales its argument in place)
-    if solve is None:  # singular at the optimum: the least-squares solution
-        solve = _eigen_solver(M)
-
-    def correct(rd: np.ndarray) -> list[np.ndarray]:
-        y = solve(rd)
-        return [W @ ay @ W for W, ay in zip(Winv, structure.A(y), strict=True)]
-
-    return correct
-
-
-def _eigen_solver(M: np.ndarray) -> Any:
-    """``r -> M^+ r`` with the eigenvalues below ``1e-13`` of the largest dropped (M's lower triangle)."""
-    lam, V = np.linalg.eigh(M, UPLO="L")
-    keep = lam > 1e-13 * lam[-1]
-    V, lam = V[:, keep], lam[keep]
-    return lambda r: V @ ((V.T @ r) / lam)
-
-
-#: The regularisations of a numerically singular Schur complement (relative: unit diagonal).
-DELTAS = (0.0, 1e-14, 1e-12, 1e-10, 1e-8, 1e-6)
-
-
-def _schur_solver(M: np.ndarray, regularised: list[float] | None = None) -> Any:
-    """``r -> M^-1 r`` by a Cholesky factorisation of the Schur complement M (Jacobi-scaled).
-
-    Where M is numerically singular (a degenerate optimum), of ``M + delta I`` with the least
-    ``delta`` of :data:`DELTAS` that works; the caller's refinement against the exact operators
-    corrects the step, and checks it.  ``regularised`` holds the delta that worked last: the
-    search starts there (M only grows more singular towards the optimum) and it is updated.
-    None when even the largest fails.  M is scaled in place and only its lower triangle is read.
-    """
-    diag = np.diag(M).copy()
-    s = 1 / np.sqrt(np.where(diag > 0, diag, max(float(diag.max()), 1e-300)))
-    M *= s[:, None]
-    M *= s[None, :]  # unit diagonal: Jacobi scaling
-    start = regularised[0] if regularised else 0.0
-    base = M.diagonal().copy()
-    work = np.empty_like(M)
-    for delta in (d for d in DELTAS if d >= start):
-        np.copyto(work, M)
-        work[np.diag_indices_from(work)] = base + delta
-        # scipy's LAPACK on the Fortran view (M' = M: its upper triangle is M's lower one), in
-        # place: numpy's Cholesky copies M in and out, which doubles its cost at N = 2837
-        U, info = sla.lapack.dpotrf(work.T, lower=0, clean=0, overwrite_a=1)
-        if info == 0:
-            break
-    else:
-        return None
-    if regularised is not None:
-        regularised[:] = [delta]
-
-    def solve(r: np.ndarray) -> np.ndarray:
-        y, _ = sla.lapack.dpotrs(U, s * r, lower=0)
-        return s * y
-
-    return solve
-
-
-def _dense_solver(structure: Structure, Rinv: list[np.ndarray]) -> Any:
-    """``(Y, v) -> M^-1 (B svec(Y) - v)``, ``M = B B'``, ``B_k = svec(R^-1 F_k R^-T)``, dense.
-
-    QR of ``B'`` (cond(B) instead of cond(B)^2), and where even that is singular the SVD of
-    ``B'`` with the directions below ``1e-13 sigma_max`` dropped (the minimum-norm step): the
-    accurate and expensive way, for the iterations where M is too ill-conditioned.
-    """
-    tri = [np.triu_indices(ri.shape[0]) for ri in Rinv]
-    w = [np.where(iu == ju, 1.0, np.sqrt(2.0)) for iu, ju in tri]
-    cols = [
-        Ft[:, iu, ju] * wb for Ft, (iu, ju), wb in zip(structure.congruences(Rinv), tri, w, strict=True)
-    ]
-    Bt = np.hstack(cols)
-
-    def svec(Y: list[np.ndarray]) -> np.ndarray:
-        return np.concatenate([y[iu, ju] * wb for y, (iu, ju), wb in zip(Y, tri, w, strict=True)])
-
-    N, m = Bt.shape
-    # B' = Q R by Householder reflectors, Q never formed (LAPACK geqrf, ormqr: half of a QR
-    # that forms Q); Bt' is Fortran-ordered, so it is factored in place, in LAPACK's blocks
-    lwork = int(sla.lapack.dgeqrf_lwork(m, N)[0])
-    qr, tau, _, _ = sla.lapack.dgeqrf(Bt.T, lwork=lwork, overwrite_a=True)
-    R = np.triu(qr[:N])
-    dR = np.abs(np.diag(R))
-    if m >= N and np.min(dR) > 1e-12 * np.max(dR):
-
-        def solve_qr(Y: list[np.ndarray], v: np.ndarray) -> np.ndarray:
-            # R'R dx = R'Q' r - v  ->  dx = R^-1 (Q' r - R^-T v)
-            qt, _, _ = sla.lapack.dormqr("L", "T", qr, tau, svec(Y)[:, None], lwork=64)
-            return sla.solve_triangular(R, qt[:N, 0] - sla.solve_triangular(R, v, trans="T"))
-
-        return solve_qr
-    U, sv, Vt = np.linalg.svd(np.hstack(cols).T, full_matrices=False)  # (Bt was factored in place)
-    keep = sv > 1e-13 * sv[0]
-    U, sv, Vt = U[:, keep], sv[keep], Vt[keep]
-
-    def solve_svd(Y: list[np.ndarray], v: np.ndarray) -> np.ndarray:
-        # B' = U s V'  ->  M = V s^2 V',  B r = V s U' r
-        return Vt.T @ ((U.T @ svec(Y)) / sv - (Vt @ v) / sv**2)
-
-    return solve_svd
 
 
 @dataclass

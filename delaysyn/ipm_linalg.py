@@ -1,0 +1,121 @@
+"""The linear algebra of :mod:`delaysyn.ipm`: the Schur complement's solvers and small helpers.
+
+The Newton direction of an iteration solves ``M dx = r`` with the Schur complement ``M``: by
+a Jacobi-scaled Cholesky factorisation, regularised where M is numerically singular
+(:func:`_schur_solver`), or, where that is not accurate enough, through a QR factorisation
+(or an SVD) of the dense ``B'`` (:func:`_dense_solver`).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import scipy.linalg as sla
+
+from delaysyn.sdp_structure import Structure
+
+
+def _sym(X: np.ndarray) -> np.ndarray:
+    return (X + np.swapaxes(X, -1, -2)) / 2
+
+
+def _gram_solve(R0: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """``(R0' R0)^-1 r``."""
+    return sla.solve_triangular(R0, sla.solve_triangular(R0, r, trans="T"))
+
+
+def _is_pd(S: np.ndarray) -> bool:
+    """Whether S has a Cholesky factor (LAPACK's directly: a quarter of numpy's call at k = 2)."""
+    return sla.lapack.dpotrf(S, lower=1, clean=0)[1] == 0
+
+
+def _eigen_solver(M: np.ndarray) -> Any:
+    """``r -> M^+ r`` with the eigenvalues below ``1e-13`` of the largest dropped (M's lower triangle)."""
+    lam, V = np.linalg.eigh(M, UPLO="L")
+    keep = lam > 1e-13 * lam[-1]
+    V, lam = V[:, keep], lam[keep]
+    return lambda r: V @ ((V.T @ r) / lam)
+
+
+#: The regularisations of a numerically singular Schur complement (relative: unit diagonal).
+DELTAS = (0.0, 1e-14, 1e-12, 1e-10, 1e-8, 1e-6)
+
+
+def _schur_solver(M: np.ndarray, regularised: list[float] | None = None) -> Any:
+    """``r -> M^-1 r`` by a Cholesky factorisation of the Schur complement M (Jacobi-scaled).
+
+    Where M is numerically singular (a degenerate optimum), of ``M + delta I`` with the least
+    ``delta`` of :data:`DELTAS` that works; the caller's refinement against the exact operators
+    corrects the step, and checks it.  ``regularised`` holds the delta that worked last: the
+    search starts there (M only grows more singular towards the optimum) and it is updated.
+    None when even the largest fails.  M is scaled in place and only its lower triangle is read.
+    """
+    diag = np.diag(M).copy()
+    s = 1 / np.sqrt(np.where(diag > 0, diag, max(float(diag.max()), 1e-300)))
+    M *= s[:, None]
+    M *= s[None, :]  # unit diagonal: Jacobi scaling
+    start = regularised[0] if regularised else 0.0
+    base = M.diagonal().copy()
+    work = np.empty_like(M)
+    for delta in (d for d in DELTAS if d >= start):
+        np.copyto(work, M)
+        work[np.diag_indices_from(work)] = base + delta
+        # scipy's LAPACK on the Fortran view (M' = M: its upper triangle is M's lower one), in
+        # place: numpy's Cholesky copies M in and out, which doubles its cost at N = 2837
+        U, info = sla.lapack.dpotrf(work.T, lower=0, clean=0, overwrite_a=1)
+        if info == 0:
+            break
+    else:
+        return None
+    if regularised is not None:
+        regularised[:] = [delta]
+
+    def solve(r: np.ndarray) -> np.ndarray:
+        y, _ = sla.lapack.dpotrs(U, s * r, lower=0)
+        return s * y
+
+    return solve
+
+
+def _dense_solver(structure: Structure, Rinv: list[np.ndarray]) -> Any:
+    """``(Y, v) -> M^-1 (B svec(Y) - v)``, ``M = B B'``, ``B_k = svec(R^-1 F_k R^-T)``, dense.
+
+    QR of ``B'`` (cond(B) instead of cond(B)^2), and where even that is singular the SVD of
+    ``B'`` with the directions below ``1e-13 sigma_max`` dropped (the minimum-norm step): the
+    accurate and expensive way, for the iterations where M is too ill-conditioned.
+    """
+    tri = [np.triu_indices(ri.shape[0]) for ri in Rinv]
+    w = [np.where(iu == ju, 1.0, np.sqrt(2.0)) for iu, ju in tri]
+    cols = [
+        Ft[:, iu, ju] * wb for Ft, (iu, ju), wb in zip(structure.congruences(Rinv), tri, w, strict=True)
+    ]
+    Bt = np.hstack(cols)
+
+    def svec(Y: list[np.ndarray]) -> np.ndarray:
+        return np.concatenate([y[iu, ju] * wb for y, (iu, ju), wb in zip(Y, tri, w, strict=True)])
+
+    N, m = Bt.shape
+    # B' = Q R by Householder reflectors, Q never formed (LAPACK geqrf, ormqr: half of a QR
+    # that forms Q); Bt' is Fortran-ordered, so it is factored in place, in LAPACK's blocks
+    lwork = int(sla.lapack.dgeqrf_lwork(m, N)[0])
+    qr, tau, _, _ = sla.lapack.dgeqrf(Bt.T, lwork=lwork, overwrite_a=True)
+    R = np.triu(qr[:N])
+    dR = np.abs(np.diag(R))
+    if m >= N and np.min(dR) > 1e-12 * np.max(dR):
+
+        def solve_qr(Y: list[np.ndarray], v: np.ndarray) -> np.ndarray:
+            # R'R dx = R'Q' r - v  ->  dx = R^-1 (Q' r - R^-T v)
+            qt, _, _ = sla.lapack.dormqr("L", "T", qr, tau, svec(Y)[:, None], lwork=64)
+            return sla.solve_triangular(R, qt[:N, 0] - sla.solve_triangular(R, v, trans="T"))
+
+        return solve_qr
+    U, sv, Vt = np.linalg.svd(np.hstack(cols).T, full_matrices=False)  # (Bt was factored in place)
+    keep = sv > 1e-13 * sv[0]
+    U, sv, Vt = U[:, keep], sv[keep], Vt[keep]
+
+    def solve_svd(Y: list[np.ndarray], v: np.ndarray) -> np.ndarray:
+        # B' = U s V'  ->  M = V s^2 V',  B r = V s U' r
+        return Vt.T @ ((U.T @ svec(Y)) / sv - (Vt @ v) / sv**2)
+
+    return solve_svd

@@ -1,0 +1,136 @@
+"""The steps of :mod:`delaysyn.ipm`: the direction (Mehrotra's predictor-corrector) and its lengths.
+
+The direction of an iteration is found in the Nesterov-Todd scaled space, from the Newton
+system of the iteration (``ipm._Newton``: ``direction(rc)`` for a complementarity right-hand
+side, ``steps(dS~, dZ~)`` for the distances to the boundary of the cone).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from delaysyn.ipm_linalg import _is_pd, _sym
+
+
+def _block_diag(D: list[np.ndarray]) -> np.ndarray:
+    """The block-diagonal matrix of the symmetric parts of ``D``."""
+    n = sum(d.shape[0] for d in D)
+    out = np.zeros((n, n))
+    o = 0
+    for d in D:
+        k = d.shape[0]
+        out[o : o + k, o : o + k] = d
+        o += k
+    return _sym(out)
+
+
+def _max_step(L: np.ndarray, D: np.ndarray) -> float:
+    """Largest alpha with diag(L) + alpha D >= 0 (L a positive vector, D symmetric)."""
+    s = 1 / np.sqrt(L)
+    lam = np.linalg.eigvalsh(s[:, None] * D * s[None, :])[0]
+    return np.inf if lam >= 0 else -1.0 / lam
+
+
+def _predictor_corrector(
+    newton: Any, lam: list[np.ndarray], mu: float, nu: int, opt: Any, split: bool
+) -> tuple[np.ndarray, list[np.ndarray], list[np.ndarray], tuple[float, float], float]:
+    """Mehrotra's predictor-corrector direction and its step lengths.
+
+    Parameters
+    ----------
+    newton
+        The Newton system of the iteration (``ipm._Newton``).
+    lam
+        The scaled point, per block.
+    mu
+        The complementarity ``<S, Z> / nu``.
+    nu
+        The order of the cone.
+    opt
+        The settings (``ipm.Options``: ``step``).
+    split
+        Whether the primal and the dual step have lengths of their own (x is feasible).
+
+    Returns
+    -------
+    dx, dSt, dZt, (alpha_p, alpha_d), reach_p
+        The direction (dS~ and dZ~ in the scaled space), the step lengths, at most 1, and the
+        primal one's distance to the boundary (inf when ``S + a dS`` stays in the cone for every a).
+    """
+    direction = newton.direction
+    # Predictor (sigma = 0): lam o Y = -lam o lam
+    rc_aff = [-np.diag(lb * lb) for lb in lam]
+    dx_a, dSt_a, dZt_a = direction(rc_aff)
+    ap, ad = _lengths(newton.steps(dSt_a, dZt_a), split)
+    mu_aff = (
+        sum(
+            np.sum((np.diag(lb) + ap * ds) * (np.diag(lb) + ad * dz))
+            for lb, ds, dz in zip(lam, dSt_a, dZt_a, strict=True)
+        )
+        / nu
+    )
+    sigma = min(1.0, max(0.0, mu_aff / mu)) ** 3
+    # Corrector: lam o Y = sigma mu I - lam o lam - sym(dS~_a dZ~_a)
+    rc = [
+        sigma * mu * np.eye(lb.size) - np.diag(lb * lb) - _sym(ds @ dz)
+        for lb, ds, dz in zip(lam, dSt_a, dZt_a, strict=True)
+    ]
+    dx, dSt, dZt = direction(rc)
+    reach = newton.steps(dSt, dZt)
+    fraction = _split_fraction(*reach) if split else opt.step
+    return dx, dSt, dZt, _lengths(reach, split, fraction), reach[0]
+
+
+def _lengths(reach: tuple[float, float], split: bool, fraction: float = 1.0) -> tuple[float, float]:
+    """``fraction`` of the primal and the dual distance to the boundary, at most 1 (unless split, the
+    lesser distance for both)."""
+    if split:
+        return min(1.0, fraction * reach[0]), min(1.0, fraction * reach[1])
+    joint = min(1.0, fraction * min(reach))
+    return joint, joint
+
+
+def _split_fraction(reach_p: float, reach_d: float) -> float:
+    """The fraction of the way to the boundary of split steps: 0.9, up to 0.99 as steps near 1.
+
+    SDPT3's default rule (Toh, Todd and Tutuncu, SDPT3 guide, ``gam = 0``), here from this step's
+    own distances rather than the previous step's lengths.  A long step while
+    the iterate is off-centre costs the next ones; measured on the SDPs of ``bench/solvers.py``,
+    the scaling family and 200 random LMIs (docs/solvers.md).
+    """
+    return 0.9 + 0.09 * min(reach_p, reach_d, 1.0)
+
+
+def _step_in_cone(
+    S: list[np.ndarray],
+    Z: list[np.ndarray],
+    dS: list[np.ndarray],
+    dZ: list[np.ndarray],
+    alpha: tuple[float, float],
+) -> tuple[list[np.ndarray], list[np.ndarray], tuple[float, float]] | None:
+    """``S + alpha_p dS`` and ``Z + alpha_d dZ``, both backed off while rounding leaves the cone.
+
+    Parameters
+    ----------
+    S, Z
+        The current point.
+    dS, dZ
+        The direction, unscaled.
+    alpha
+        The primal and dual step lengths to try first.
+
+    Returns
+    -------
+    tuple or None
+        ``(S_new, Z_new, (alpha_p, alpha_d))``, or None when 20 back-offs did not reach the cone.
+    """
+    ap, ad = alpha
+    for _ in range(20):
+        S_new = [_sym(s + ap * ds) for s, ds in zip(S, dS, strict=True)]
+        Z_new = [_sym(zb + ad * dz) for zb, dz in zip(Z, dZ, strict=True)]
+        if all(_is_pd(m) for m in S_new + Z_new):
+            return S_new, Z_new, (ap, ad)
+        ap, ad = 0.7 * ap, 0.7 * ad
+    return None
