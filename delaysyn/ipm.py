@@ -53,6 +53,7 @@ import scipy.linalg as sla
 from delaysyn.blas import numpy_single_thread, single_thread_blas
 from delaysyn.ipm_dual import _dual_bound, _dual_polish, _weighted_correction
 from delaysyn.ipm_linalg import _dense_solver, _gram_solve, _is_pd, _schur_solver, _sym
+from delaysyn.ipm_scaling import _nt_scaling
 from delaysyn.ipm_steps import _block_diag, _max_step, _predictor_corrector, _step_in_cone
 from delaysyn.ipm_steps import _lengths as _lengths  # (re-exported)
 from delaysyn.ipm_steps import _split_fraction as _split_fraction  # (re-exported)
@@ -508,49 +509,6 @@ def _stopping(
     if np.isfinite(best.p) and it - best.last_gain > opt.stall:
         return "solver_error", f"no progress in {opt.stall} iterations"
     return None
-
-
-def _nt_scaling(
-    S: list[np.ndarray], Z: list[np.ndarray]
-) -> tuple[list[np.ndarray], list[np.ndarray], list[np.ndarray]]:
-    """The Nesterov-Todd scaling ``R^-1 S R^-T = R' Z R = diag(lam)`` (Vandenberghe 2010, 4.3).
-
-    Parameters
-    ----------
-    S, Z
-        The primal slack and dual matrices, positive definite, per block.
-
-    Returns
-    -------
-    R, Rinv, lam
-        Per block: the scaling matrix, its inverse and the scaled point.
-
-    Raises
-    ------
-    numpy.linalg.LinAlgError
-        When S or Z is not numerically positive definite.
-    """
-    n = len(S)
-    Rs: list[Any] = [None] * n
-    Rinv: list[Any] = [None] * n
-    lam: list[Any] = [None] * n
-    for ix in _same_size(S):  # blocks of one size in one stacked LAPACK call each
-        Ls = np.linalg.cholesky(np.stack([S[i] for i in ix]))
-        Lz = np.linalg.cholesky(np.stack([Z[i] for i in ix]))
-        _, sv, Vt = np.linalg.svd(np.swapaxes(Lz, 1, 2) @ Ls)
-        R = Ls @ np.swapaxes(Vt, 1, 2) / np.sqrt(sv)[:, None, :]
-        Ri = np.sqrt(sv)[:, :, None] * (Vt @ np.linalg.inv(Ls))
-        for j, i in enumerate(ix):
-            Rs[i], Rinv[i], lam[i] = R[j], Ri[j], sv[j]
-    return Rs, Rinv, lam
-
-
-def _same_size(blocks: list[np.ndarray]) -> list[list[int]]:
-    """The indices of the blocks, grouped by size (in order of first appearance)."""
-    groups: dict[int, list[int]] = {}
-    for i, b in enumerate(blocks):
-        groups.setdefault(b.shape[0], []).append(i)
-    return list(groups.values())
 
 
 def _newton_system(
