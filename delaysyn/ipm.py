@@ -9,7 +9,8 @@ and its dual ``max -sum_b <F_b0, Z_b>`` s.t. ``sum_b <F_bk, Z_b> = c_k``, ``Z_b 
 with the Nesterov-Todd scaling and Mehrotra's predictor-corrector, from an
 infeasible start (the textbook method of SDPT3 and CVXOPT's ``conelp``;
 Todd, Toh and Tutuncu, SIAM J. Optim. 8 (1998); Vandenberghe, "The CVXOPT
-linear and quadratic cone program solvers", 2010, sections 2-4).
+linear and quadratic cone program solvers", 2010, sections 2-4), and Gondzio's
+centrality correctors (:mod:`delaysyn.ipm_steps`).
 
 Why delaysyn has its own: Theorem 1 has few scalar unknowns (188 for
 Example 4.1) and one large LMI (47 x 47).  Clarabel factors a dense
@@ -132,6 +133,7 @@ class Options:
     stall: int = 4  # stop when the best iterate has not improved for this many iterations
     step: float = 0.99  # fraction of the distance to the boundary, one length for both (x infeasible)
     split: bool = True  # once x is feasible: primal and dual lengths of their own (_split_fraction)
+    correctors: int = 2  # at most this many centrality correctors per iteration (0: Mehrotra's alone)
 
 
 @dataclass
@@ -151,18 +153,22 @@ class _Newton:
     def scaled_adjoint(self, Y: list[np.ndarray]) -> np.ndarray:
         return _scaled_adjoint(self.structure, self.Rinv, Y)
 
-    def direction(self, rc: list[np.ndarray]) -> tuple[np.ndarray, list, list]:
+    def direction(self, rc: list[np.ndarray], optional: bool = False) -> tuple[np.ndarray, list, list] | None:
         """(dx, dS~, dZ~) for the complementarity right-hand side ``lam o (dS~ + dZ~) = rc``.
 
         The dual equation ``<F~_k, dZ~> = rd_k`` is refined against the exact operators; when
         it is still off by more than 1% of ``rd`` and more than ``floor`` (an M too
         ill-conditioned for its Cholesky factor), the direction is solved again through the
-        QR factorisation of the dense B'.
+        QR factorisation of the dense B' (from then on every direction is); an ``optional``
+        direction (a centrality corrector) is then None instead: measured, its own inaccuracy
+        would otherwise switch the whole run to the dense QR early (n = 3: from none to 0.05 s).
         """
         # Y = dS~ + dZ~ from lam o Y = rc; then  M dx = <F~, Y - rp~> - rd
         Y = [r * (2 / (lb[:, None] + lb[None, :])) for r, lb in zip(rc, self.lam, strict=True)]
         out, err = self._refined(Y)
         if self.accurate is not None and err > max(1e-2 * np.linalg.norm(self.rd), self.floor):
+            if optional:
+                return None
             self.solve, self.accurate = self.accurate(), None
             out, err = self._refined(Y)
         return out

@@ -1,4 +1,5 @@
-"""The steps of :mod:`delaysyn.ipm`: the direction (Mehrotra's predictor-corrector) and its lengths.
+"""The steps of :mod:`delaysyn.ipm`: the direction (Mehrotra's predictor-corrector, Gondzio's
+centrality correctors) and its lengths.
 
 The direction of an iteration is found in the Nesterov-Todd scaled space, from the Newton
 system of the iteration (``ipm._Newton``: ``direction(rc)`` for a complementarity right-hand
@@ -36,7 +37,10 @@ def _max_step(L: np.ndarray, D: np.ndarray) -> float:
 def _predictor_corrector(
     newton: Any, lam: list[np.ndarray], mu: float, nu: int, opt: Any, split: bool
 ) -> tuple[np.ndarray, list[np.ndarray], list[np.ndarray], tuple[float, float], float]:
-    """Mehrotra's predictor-corrector direction and its step lengths.
+    """Mehrotra's predictor-corrector direction, Gondzio's centrality correctors, and the step lengths.
+
+    After Mehrotra's direction, at most ``opt.correctors`` centrality correctors
+    (:func:`_centrality_corrector`) are tried; each is kept while it lengthens the steps.
 
     Parameters
     ----------
@@ -49,7 +53,7 @@ def _predictor_corrector(
     nu
         The order of the cone.
     opt
-        The settings (``ipm.Options``: ``step``).
+        The settings (``ipm.Options``: ``step``, ``correctors``).
     split
         Whether the primal and the dual step have lengths of their own (x is feasible).
 
@@ -77,10 +81,85 @@ def _predictor_corrector(
         sigma * mu * np.eye(lb.size) - np.diag(lb * lb) - _sym(ds @ dz)
         for lb, ds, dz in zip(lam, dSt_a, dZt_a, strict=True)
     ]
-    dx, dSt, dZt = direction(rc)
-    reach = newton.steps(dSt, dZt)
-    fraction = _split_fraction(*reach) if split else opt.step
-    return dx, dSt, dZt, _lengths(reach, split, fraction), reach[0]
+    d = direction(rc)
+    reach = newton.steps(d[1], d[2])
+    lengths = _lengths(reach, split, _split_fraction(*reach) if split else opt.step)
+    for _ in range(opt.correctors):
+        better = _centrality_corrector(newton, lam, rc, d, lengths, sigma * mu, split, opt.step)
+        if better is None:
+            break
+        rc, d, reach, lengths = better
+    return d[0], d[1], d[2], lengths, reach[0]
+
+
+#: The band of the centrality correctors: the eigenvalues of the complementarity at the trial
+#: point are brought into [BAND[0], BAND[1]] times the target ``sigma mu`` (Gondzio's LP values).
+BAND = (0.1, 10.0)
+#: A corrector is kept only when it lengthens the sum of the two steps by this factor.
+GAIN = 1.01
+
+
+def _centrality_corrector(
+    newton: Any,
+    lam: list[np.ndarray],
+    rc: list[np.ndarray],
+    d: tuple[np.ndarray, list[np.ndarray], list[np.ndarray]],
+    lengths: tuple[float, float],
+    target: float,
+    split: bool,
+    step: float,
+) -> tuple[list[np.ndarray], tuple, tuple[float, float], tuple[float, float]] | None:
+    """Gondzio's centrality corrector of the direction ``d`` (in the scaled space), or None.
+
+    At the trial lengths ``min(1, 1.5 a + 0.1)`` the complementarity ``sym(S~ Z~)`` of the
+    scaled point has eigenvalues far from the target ``sigma mu``: off-centre, which is what
+    limits the steps.  Those outside ``BAND`` times the target are moved to the band (a large one
+    by at most ``BAND[1]`` times the target), and the difference is added to the right-hand side
+    ``rc``, solved with the same Newton system (Gondzio, Comput. Optim. Appl. 6 (1996); for SDP
+    as in Toh, Todd and Tutuncu's SDPT3 and MOSEK).  Measured: the eight SDPs of Tables 1-2 take
+    15-25 iterations instead of 23-35, the scaling family 11-17 instead of 13-23 (docs/solvers.md).
+
+    Parameters
+    ----------
+    newton
+        The Newton system of the iteration (``ipm._Newton``).
+    lam
+        The scaled point, per block.
+    rc
+        The complementarity right-hand side that gave ``d``.
+    d
+        The direction ``(dx, dS~, dZ~)``.
+    lengths
+        Its step lengths.
+    target
+        The centring target ``sigma mu``.
+    split, step
+        As for :func:`_lengths`: the primal and the dual lengths of their own; the fraction to
+        the boundary of joint steps.
+
+    Returns
+    -------
+    tuple or None
+        ``(rc, d, reach, lengths)`` of the corrected direction; None when it does not lengthen
+        the steps by ``GAIN`` (or cannot: both are 1 already), or is not accurate (the Newton
+        system would need its dense fallback) or not finite.
+    """
+    if GAIN * sum(lengths) > 2.0:
+        return None
+    ap, ad = (min(1.0, 1.5 * a + 0.1) for a in lengths)
+    lo, hi = BAND[0] * target, BAND[1] * target
+    rc_new = []
+    for r, lb, ds, dz in zip(rc, lam, d[1], d[2], strict=True):
+        w, U = np.linalg.eigh(_sym((np.diag(lb) + ap * ds) @ (np.diag(lb) + ad * dz)))
+        rc_new.append(r + (U * np.maximum(np.clip(w, lo, hi) - w, -hi)) @ U.T)
+    d_new = newton.direction(rc_new, optional=True)
+    if d_new is None or not np.all(np.isfinite(d_new[0])):
+        return None
+    reach = newton.steps(d_new[1], d_new[2])
+    new = _lengths(reach, split, _split_fraction(*reach) if split else step)
+    if sum(new) < GAIN * sum(lengths):
+        return None
+    return rc_new, d_new, reach, new
 
 
 def _lengths(reach: tuple[float, float], split: bool, fraction: float = 1.0) -> tuple[float, float]:
