@@ -147,11 +147,9 @@ def _centrality_corrector(
     if GAIN * sum(lengths) > 2.0:
         return None
     ap, ad = (min(1.0, 1.5 * a + 0.1) for a in lengths)
-    lo, hi = BAND[0] * target, BAND[1] * target
-    rc_new = []
-    for r, lb, ds, dz in zip(rc, lam, d[1], d[2], strict=True):
-        w, U = np.linalg.eigh(_sym((np.diag(lb) + ap * ds) @ (np.diag(lb) + ad * dz)))
-        rc_new.append(r + (U * np.maximum(np.clip(w, lo, hi) - w, -hi)) @ U.T)
+    trial = zip(lam, d[1], d[2], strict=True)
+    V = [_sym((np.diag(lb) + ap * ds) @ (np.diag(lb) + ad * dz)) for lb, ds, dz in trial]
+    rc_new = [r + t for r, t in zip(rc, _to_band(V, BAND[0] * target, BAND[1] * target), strict=True)]
     d_new = newton.direction(rc_new, optional=True)
     if d_new is None or not np.all(np.isfinite(d_new[0])):
         return None
@@ -213,3 +211,25 @@ def _step_in_cone(
             return S_new, Z_new, (ap, ad)
         ap, ad = 0.7 * ap, 0.7 * ad
     return None
+
+
+def _to_band(V: list[np.ndarray], lo: float, hi: float) -> list[np.ndarray]:
+    """``U diag(max(clip(w, lo, hi) - w, -hi)) U'`` of each symmetric ``V = U diag(w) U'``.
+
+    The blocks of at most 24 rows share one eigenvalue problem (their block-diagonal matrix,
+    whose function is block diagonal too), as in ``ipm._Newton.steps``: Example 4.1's five
+    small blocks in one call instead of five.
+    """
+
+    def move(v: np.ndarray) -> np.ndarray:
+        w, U = np.linalg.eigh(v)
+        return (U * np.maximum(np.clip(w, lo, hi) - w, -hi)) @ U.T
+
+    out = [move(v) if v.shape[0] > 24 else None for v in V]
+    small = [i for i, v in enumerate(V) if v.shape[0] <= 24]
+    if small:
+        T, o = move(_block_diag([V[i] for i in small])), 0
+        for i in small:
+            k = V[i].shape[0]
+            out[i], o = T[o : o + k, o : o + k], o + k
+    return out
