@@ -149,6 +149,7 @@ class _Newton:
     refine: int
     accurate: Any = None  # () -> the same from the dense B (QR of B'): for an ill-conditioned M
     floor: float = 0.0  # an error of the dual equation below this is accepted
+    correctors: int = 0  # at most this many centrality correctors (ipm_steps._centrality_corrector)
 
     def scaled_adjoint(self, Y: list[np.ndarray]) -> np.ndarray:
         return _scaled_adjoint(self.structure, self.Rinv, Y)
@@ -531,12 +532,16 @@ def _newton_system(
     r
         The residuals of the iterate.
     opt
-        The settings (``refine``).
+        The settings (``refine``, ``correctors``).
 
     Returns
     -------
     _Newton
-        The system, for any complementarity right-hand side.
+        The system, for any complementarity right-hand side.  It allows ``opt.correctors``
+        centrality correctors until the Schur complement needs a regularisation (or fails), and
+        none from then on: near a degenerate optimum they add the error of more solves to steps
+        that are long anyway (measured: phase 1 on Gu's example at [0.1999, 0.1999], degree 2,
+        stalls at a gap of 1.0e-6 with them, and meets 1e-6 in 20 iterations without).
     """
     rpt = [Ri @ rb @ Ri.T for Ri, rb in zip(Rinv, r.rp, strict=True)]
     floor = 0.1 * opt.tol_gap * (1 + P.nc)  # unit-norm coefficients: below the tolerances
@@ -546,20 +551,23 @@ def _newton_system(
         P.dense = True  # from now on: M only grows more ill-conditioned towards the optimum
         return P.clock.time("dense", _dense_solver, P.structure, Rinv)
 
+    def correctors() -> int:
+        return opt.correctors if P.regularised[0] == 0.0 else 0  # (the delta only grows in a run)
+
     if dense_ok and P.dense:  # the structured step was not accurate enough at an earlier iterate
-        return _Newton(lam, Rinv, rpt, P.structure, accurate(), r.rd, opt.refine, None, floor)
+        return _Newton(lam, Rinv, rpt, P.structure, accurate(), r.rd, opt.refine, None, floor, correctors())
     M = P.clock.time("schur", P.structure.schur, Rinv, True)  # its lower triangle
     schur = P.clock.time("factor", _schur_solver, M, P.regularised)
     if schur is None:  # not positive definite even regularised
         if not dense_ok:
             raise np.linalg.LinAlgError("the Schur complement is not positive definite")
-        return _Newton(lam, Rinv, rpt, P.structure, accurate(), r.rd, opt.refine, None, floor)
+        return _Newton(lam, Rinv, rpt, P.structure, accurate(), r.rd, opt.refine, None, floor, 0)
 
     def solve(Y: list[np.ndarray], v: np.ndarray) -> np.ndarray:
         return schur(_scaled_adjoint(P.structure, Rinv, Y) - v)
 
     fallback = accurate if dense_ok else None
-    return _Newton(lam, Rinv, rpt, P.structure, solve, r.rd, opt.refine, fallback, floor)
+    return _Newton(lam, Rinv, rpt, P.structure, solve, r.rd, opt.refine, fallback, floor, correctors())
 
 
 def _is_ray(P: _Scaled, dx: np.ndarray) -> bool:

@@ -39,7 +39,7 @@ def _predictor_corrector(
 ) -> tuple[np.ndarray, list[np.ndarray], list[np.ndarray], tuple[float, float], float]:
     """Mehrotra's predictor-corrector direction, Gondzio's centrality correctors, and the step lengths.
 
-    After Mehrotra's direction, at most ``opt.correctors`` centrality correctors
+    After Mehrotra's direction, at most ``newton.correctors`` centrality correctors
     (:func:`_centrality_corrector`) are tried; each is kept while it lengthens the steps.
 
     Parameters
@@ -53,7 +53,7 @@ def _predictor_corrector(
     nu
         The order of the cone.
     opt
-        The settings (``ipm.Options``: ``step``, ``correctors``).
+        The settings (``ipm.Options``: ``step``).
     split
         Whether the primal and the dual step have lengths of their own (x is feasible).
 
@@ -84,7 +84,7 @@ def _predictor_corrector(
     d = direction(rc)
     reach = newton.steps(d[1], d[2])
     lengths = _lengths(reach, split, _split_fraction(*reach) if split else opt.step)
-    for _ in range(opt.correctors):
+    for _ in range(newton.correctors):
         better = _centrality_corrector(newton, lam, rc, d, lengths, sigma * mu, split, opt.step)
         if better is None:
             break
