@@ -55,7 +55,7 @@ from delaysyn.blas import numpy_single_thread, single_thread_blas
 from delaysyn.ipm_dual import _dual_bound, _dual_polish, _weighted_correction
 from delaysyn.ipm_linalg import _dense_solver, _gram_solve, _is_pd, _schur_solver, _sym
 from delaysyn.ipm_scaling import _nt_scaling
-from delaysyn.ipm_steps import _block_diag, _max_step, _predictor_corrector, _step_in_cone
+from delaysyn.ipm_steps import _block_diag, _is_ray, _max_step, _predictor_corrector, _step_in_cone
 from delaysyn.ipm_steps import _lengths as _lengths  # (re-exported)
 from delaysyn.ipm_steps import _split_fraction as _split_fraction  # (re-exported)
 from delaysyn.sdp_structure import Structure
@@ -568,19 +568,6 @@ def _newton_system(
 
     fallback = accurate if dense_ok else None
     return _Newton(lam, Rinv, rpt, P.structure, solve, r.rd, opt.refine, fallback, floor, correctors())
-
-
-def _is_ray(P: _Scaled, dx: np.ndarray) -> bool:
-    """Whether ``c'd < 0`` and ``A(d) >= 0``: from a feasible x, c'x falls without bound along d.
-
-    A(d) is tested by its eigenvalues, to 1e-12 of its largest: a numerical judgement, which
-    ends the run without a claim that the caller's certificate would rely on.
-    """
-    if not np.all(np.isfinite(dx)) or float(P.c @ dx) >= 0:
-        return False
-    lam = [np.linalg.eigvalsh(a) for a in P.A(dx)]
-    top = max(float(np.max(np.abs(lb))) for lb in lam)
-    return top > 0 and all(float(lb[0]) >= -1e-12 * top for lb in lam)
 
 
 def _final_bounds(P: _Scaled, best: _Best, Z: list[np.ndarray], status: str, message: str, opt: Options):

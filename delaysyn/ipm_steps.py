@@ -233,3 +233,18 @@ def _to_band(V: list[np.ndarray], lo: float, hi: float) -> list[np.ndarray]:
             k = V[i].shape[0]
             out[i], o = T[o : o + k, o : o + k], o + k
     return out
+
+
+def _is_ray(P: Any, dx: np.ndarray) -> bool:
+    """Whether ``c'd < 0`` and ``A(d) >= 0``: from a feasible x, c'x falls without bound along d.
+
+    ``P`` is the scaled problem of the run (``ipm._Scaled``: ``c`` and ``A``).
+
+    A(d) is tested by its eigenvalues, to 1e-12 of its largest: a numerical judgement, which
+    ends the run without a claim that the caller's certificate would rely on.
+    """
+    if not np.all(np.isfinite(dx)) or float(P.c @ dx) >= 0:
+        return False
+    lam = [np.linalg.eigvalsh(a) for a in P.A(dx)]
+    top = max(float(np.max(np.abs(lb))) for lb in lam)
+    return top > 0 and all(float(lb[0]) >= -1e-12 * top for lb in lam)
