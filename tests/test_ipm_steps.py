@@ -10,9 +10,11 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import delaysyn
+from delaysyn import ipm_steps
 
 ROOT = Path(__file__).resolve().parents[1]
 REFERENCE = {
@@ -34,3 +36,19 @@ def test_example_4_1_takes_at_most_two_iterations_more_than_copt(ex41, r1, r2, c
     assert res.status == "certified"
     assert res.solver["iterations"] <= copt + 2
     assert res.gamma == pytest.approx(REFERENCE[f"4.1 [{r1:g}, {r2:g}]"], rel=1e-6)
+
+
+def test_the_band_moves_each_blocks_eigenvalues_into_it() -> None:
+    """``_to_band`` of the small blocks (one eigenvalue problem for all) and of a large one: an
+    eigenvalue below the band is raised to it, one above lowered by at most the band's top."""
+    rng = np.random.default_rng(3)
+    V = []
+    for k in (3, 30, 2, 5):
+        A = rng.standard_normal((k, k))
+        V.append(3 * (A + A.T))
+    lo, hi = 0.5, 5.0
+    for v, t in zip(V, ipm_steps._to_band(V, lo, hi), strict=True):
+        w = np.linalg.eigvalsh(v)
+        assert np.allclose(t, t.T, atol=1e-12)
+        moved = np.sort(np.maximum(np.clip(w, lo, hi), w - hi))
+        assert np.allclose(np.linalg.eigvalsh(v + t), moved, atol=1e-10)
