@@ -113,7 +113,7 @@ class _Clock(dict):
 @dataclass(frozen=True)
 class Options:
     max_iter: int = 80
-    tol_gap: float = 1e-6  # relative gap between the best feasible c'x and the best dual bound
+    tol_gap: float = 2e-7  # relative gap between the best feasible c'x and the best dual bound
     tol_feas: float = 1e-9
     tol_inaccurate: float = 1e-6  # below this gap the result is "optimal_inaccurate"
     tol_dual_bound: float = 1e-5  # dual iterates with a larger relative residual give no bound
@@ -125,7 +125,7 @@ class Options:
     init_z: float = 1.0
     threads_from: float = 2e7  # one BLAS thread below this many entries in the F_k (threads cost more)
     polish_from: float = 1e-6  # polish the dual once an iteration gains less than this (relative) ...
-    polish_every: int = 3  # ... and at most every this many iterations
+    polish_every: int = 1  # ... and at most every this many iterations
     time_limit: float | None = None  # seconds; then the status is "user_limit"
     dense_limit: float = 5e9  # the dense QR of B' as the fallback of an inaccurate step up to N^2 m flops
     farkas: float = 1e-9  # infeasible when trace-normalised Z has |A*Z| <= farkas * (-<F0, Z>) ...
@@ -742,6 +742,10 @@ def _solve(
     return _result(P, best, Z, status, message, it, history, t0, opt)
 
 
+#: Phase 1's relative gap on t* (at least): its answers are the sign of t* and the dual direction.
+PHASE1_GAP = 1e-6
+
+
 @dataclass
 class Phase1Result:
     """Outcome of :func:`phase1`: the largest margin ``t`` of the LMIs and its dual."""
@@ -781,13 +785,15 @@ def phase1(
     options, groups
         As for :func:`solve_lmi`.
     """
+    opt = options or Options()
+    opt = Options(**{**vars(opt), "tol_gap": max(opt.tol_gap, PHASE1_GAP)})
     N = F[0].shape[0] if F else 0
     Fp = [np.concatenate([f, -np.eye(f.shape[1])[None]]) for f in F]  # F_b(x) - t I
     cap = np.zeros((N + 1, 1, 1))
     cap[N, 0, 0] = -1.0  # 1 - t >= 0
     c = np.zeros(N + 1)
     c[N] = -1.0  # maximise t
-    res = solve_lmi(c, [*F0, np.ones((1, 1))], [*Fp, cap], options, groups)
+    res = solve_lmi(c, [*F0, np.ones((1, 1))], [*Fp, cap], opt, groups)
     t = float(res.x[N]) if res.feasible else -np.inf
     Z = res.Z[: len(F0)] if res.Z is not None else None
     last = res.Z_iterate[: len(F0)] if res.Z_iterate is not None else None
