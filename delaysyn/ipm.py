@@ -518,6 +518,10 @@ def _stopping(
     return None
 
 
+#: No centrality correctors once x is feasible and the iterate's raw relative gap is below this.
+CORRECTORS_UNTIL = 1e-4
+
+
 def _newton_system(
     P: _Scaled, Rinv: list[np.ndarray], lam: list[np.ndarray], r: _Residuals, opt: Options
 ) -> _Newton:
@@ -538,10 +542,13 @@ def _newton_system(
     -------
     _Newton
         The system, for any complementarity right-hand side.  It allows ``opt.correctors``
-        centrality correctors until the Schur complement needs a regularisation (or fails), and
-        none from then on: near a degenerate optimum they add the error of more solves to steps
-        that are long anyway (measured: phase 1 on Gu's example at [0.1999, 0.1999], degree 2,
-        stalls at a gap of 1.0e-6 with them, and meets 1e-6 in 20 iterations without).
+        centrality correctors until the Schur complement needs a regularisation (or fails), or
+        x is feasible with a raw gap below :data:`CORRECTORS_UNTIL`, and none from then on: near
+        the optimum they add the error of more solves to steps that are long anyway (measured:
+        with them phase 1 on Gu's example at [0.1999, 0.1999], degree 2, stalls at a gap of
+        1.0e-6, and meets 1e-6 in 20 iterations without; on Example 4.2 without feedthrough
+        their last iterates' mu, solved to the limit, are 1e-8 less accurate: the dual gradient
+        in ``tests/test_direct.py`` agrees with central differences to 1.4e-4 instead of 3.3e-5).
     """
     rpt = [Ri @ rb @ Ri.T for Ri, rb in zip(Rinv, r.rp, strict=True)]
     floor = 0.1 * opt.tol_gap * (1 + P.nc)  # unit-norm coefficients: below the tolerances
@@ -552,7 +559,9 @@ def _newton_system(
         return P.clock.time("dense", _dense_solver, P.structure, Rinv)
 
     def correctors() -> int:
-        return opt.correctors if P.regularised[0] == 0.0 else 0  # (the delta only grows in a run)
+        if P.regularised[0] > 0.0 or (r.pres == 0.0 and r.gap < CORRECTORS_UNTIL):
+            return 0  # (the delta only grows in a run)
+        return opt.correctors
 
     if dense_ok and P.dense:  # the structured step was not accurate enough at an earlier iterate
         return _Newton(lam, Rinv, rpt, P.structure, accurate(), r.rd, opt.refine, None, floor, correctors())
