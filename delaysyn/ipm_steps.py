@@ -117,7 +117,7 @@ def _centrality_corrector(
     by at most ``BAND[1]`` times the target), and the difference is added to the right-hand side
     ``rc``, solved with the same Newton system (Gondzio, Comput. Optim. Appl. 6 (1996); for SDP
     as in Toh, Todd and Tutuncu's SDPT3 and MOSEK).  Measured: the eight SDPs of Tables 1-2 take
-    16-26 iterations instead of 23-35, the scaling family 11-18 instead of 13-23 (docs/solvers.md).
+    17-26 iterations instead of 23-35, the scaling family 11-19 instead of 13-23 (docs/solvers.md).
 
     Parameters
     ----------
