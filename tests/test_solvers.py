@@ -105,8 +105,7 @@ def test_ipm_bounded_real_lemma_gives_the_hinf_norm() -> None:
     c, F0, F = _bounded_real_lemma()
     res = ipm.solve_lmi(c, F0, F)
     assert res.status == "optimal"
-    # the gap proves mu to tol_gap, so gamma = sqrt(mu) to tol_gap / 2
-    assert np.sqrt(res.x[1]) == pytest.approx(2 / 3, rel=ipm.Options().tol_gap / 2)
+    assert np.sqrt(res.x[1]) == pytest.approx(2 / 3, rel=1e-7)
     assert -1e-12 <= res.gap <= ipm.Options().tol_gap  # the dual bound is a lower bound
     assert res.dual <= (2 / 3) ** 2 + 1e-12 <= res.primal + 1e-12
 
