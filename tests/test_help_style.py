@@ -44,7 +44,9 @@ def test_every_default_is_shown(command: str) -> None:
 
 def test_synthesise_shows_its_margin_iterations_and_starts() -> None:
     text = " ".join(_help("synthesise").split())
-    for shown in ("Margin of the strict LMIs. [default: 1e-07]", "[default: direct 50, algorithm1 20]", "[default: 2]"):
+    shown_defaults = ("Margin of the strict LMIs. [default: 1e-07]", "[default: direct 50, algorithm1 20]",
+                      "[default: 2]")  # fmt: skip
+    for shown in shown_defaults:
         assert shown in text
 
 
