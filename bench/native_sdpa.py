@@ -15,7 +15,8 @@ Writes bench/results/native_sdpa.json, quoted in docs/benchmarks.md ("Theorem 1 
   delaysyn's IPM on its native data (its ``groups``: the Kronecker structure of P), its own time
   ``IPMResult.time``.  A solver whose first run takes over ``--once-above`` seconds runs once.
 * Every BLAS on one thread: ``OMP/OPENBLAS/MKL_NUM_THREADS=1`` before numpy is imported, and
-  threadpoolctl's limit around each solve.
+  threadpoolctl's limit around each solve; QICS's numba kernels (its sparse congruences, which
+  the SDPA reader's sparse A uses) on one too (``NUMBA_NUM_THREADS=1``).
 * Checks: each solver's objective as gamma = s sqrt(mu) against the IPM's, and the IPM's gamma
   against the one ``analyse`` certified.
 * Cases: Example 4.1 (degree 0, the paper's basis) on the eight intervals of Tables 1-2 (the
@@ -27,7 +28,7 @@ from __future__ import annotations
 
 import os
 
-for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
     os.environ[_var] = "1"
 
 import argparse  # noqa: E402
@@ -297,9 +298,13 @@ def main() -> None:
     ap.add_argument("--reps", type=int, default=3)
     ap.add_argument("--limit", type=float, default=600.0, help="time limit of each IPM and COPT solve [s]")
     ap.add_argument("--qics-limit", type=float, default=120.0, help="QICS's time limit [s]")
-    ap.add_argument("--once-above", type=float, default=30.0, help="a solver slower than this runs once [s]")
+    ap.add_argument("--once-above", type=float, default=60.0, help="a solver slower than this runs once [s]")
     ap.add_argument("--out", default=str(ROOT / "bench" / "results" / "native_sdpa.json"))
+    ap.add_argument("--table", action="store_true", help="print the Markdown tables of --out and stop")
     args = ap.parse_args()
+    if args.table:
+        print(markdown(json.loads(Path(args.out).read_text())))
+        return
     load_start = os.getloadavg()
     t0 = time.perf_counter()
     rows: list[dict[str, Any]] = []
@@ -338,6 +343,46 @@ def tables_total(rows: list[dict[str, Any]]) -> dict[str, Any]:
             continue
         out[name] = {k: sum(r[name][k] for r in table) for k in ("own_s", "wall_s", "iterations")}
     return out
+
+
+def _cell(r: dict[str, Any]) -> str:
+    """``own s, iterations (wall s)``, or the status of a solver without an answer."""
+    if r.get("mu") is None:
+        return r["status"]
+    once = "" if r["runs"] > 1 else ", one run"
+    return f"{r['own_s']:.3f} s, {r['iterations']:g} it. ({r['wall_s']:.3f} s{once})"
+
+
+def _rel(v: float | None) -> str:
+    return "" if v is None else f"{v:+.1e}"
+
+
+def markdown(doc: dict[str, Any]) -> str:
+    """The tables docs/benchmarks.md quotes: times and iterations, then the gammas."""
+    head = "| case (unknowns) | delaysyn IPM | COPT `readSdpa` | QICS `read_sdpa` | IPM / COPT | IPM / QICS |"
+    out = [head, "|---|---|---|---|---|---|"]
+    for row in doc["rows"]:
+        ipm, copt, qics = (row[s] for s in SOLVERS)
+        ratios = [
+            f"{ipm['own_s'] / o['own_s']:.2f}" if ipm.get("mu") and o.get("mu") else "" for o in (copt, qics)
+        ]
+        out.append(f"| {row['case']} ({row['n_vars']}) | {_cell(ipm)} | {_cell(copt)} | {_cell(qics)} | "
+                   f"{ratios[0]} | {ratios[1]} |")  # fmt: skip
+    tot = doc["tables_total"]
+    if all(tot.get(s) for s in SOLVERS):
+        cells = [
+            f"{tot[s]['own_s']:.2f} s, {tot[s]['iterations']:g} it. ({tot[s]['wall_s']:.2f} s)"
+            for s in SOLVERS
+        ]
+        r = [f"{tot['IPM']['own_s'] / tot[s]['own_s']:.2f}" for s in ("COPT", "QICS")]
+        out.append(f"| Tables 1-2, {tot['cases']} intervals | {' | '.join(cells)} | {r[0]} | {r[1]} |")
+    out += ["", "| case | IPM gamma (= analyse's) | COPT - IPM | QICS - IPM |", "|---|---|---|---|"]
+    for row in doc["rows"]:
+        ch, g = row["checks"], row["IPM"].get("gamma")
+        same = "" if ch["IPM_vs_analyse"] == 0.0 else f" ({_rel(ch['IPM_vs_analyse'])})"
+        gs = "" if g is None else f"{g:.8g}{same}"
+        out.append(f"| {row['case']} | {gs} | {_rel(ch['COPT_vs_IPM'])} | {_rel(ch['QICS_vs_IPM'])} |")
+    return "\n".join(out)
 
 
 if __name__ == "__main__":
