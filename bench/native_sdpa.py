@@ -52,6 +52,9 @@ from scaling import random_problem_yaml  # noqa: E402
 from sdpa import write_sdpa  # noqa: E402
 
 SOLVERS = ("IPM", "COPT", "QICS")
+#: The statuses whose objective is kept: the IPM's "optimal_inaccurate" and QICS's "near_optimal"
+#: (its tolerances not met, which the tables say) come with a point as well.
+ANSWERS = ("optimal", "optimal_inaccurate", "near_optimal")
 #: COPT's return code of a licence refusal (``COPT_RETCODE_LICENSE``).
 RETCODE_LICENSE = 4
 
@@ -152,7 +155,7 @@ def run_qics(sdp: dict[str, Any], path: Path, limit: float) -> dict[str, Any]:
     wall = time.perf_counter() - t
     status = "timeout" if info["exit_status"] == "max_time" else str(info["sol_status"])
     # read_sdpa states SDPA's dual as QICS's primal min -<F_0, Y>: its optimum is -mu
-    mu = -float(info["p_obj"]) if status == "optimal" else None
+    mu = -float(info["p_obj"]) if status in ANSWERS else None
     return {"status": status, "own_s": float(info["solve_time"]), "wall_s": wall,
             "iterations": int(info["num_iter"]), "mu": mu}  # fmt: skip
 
@@ -176,7 +179,7 @@ def timed_case(sdp: dict[str, Any], path: Path, args: Any, skip: dict[str, str])
             with single_thread_blas():
                 run = RUNNERS[name](sdp, path, args.qics_limit if name == "QICS" else args.limit)
             runs[name].append(run)
-            if run["status"] not in ("optimal", "optimal_inaccurate") or run["wall_s"] > args.once_above:
+            if run["status"] not in ANSWERS or run["wall_s"] > args.once_above:
                 done.add(name)
     return {name: summary(runs[name], skip.get(name)) for name in SOLVERS}
 
@@ -188,7 +191,7 @@ def summary(runs: list[dict[str, Any]], skipped: str | None) -> dict[str, Any]:
     ok = [r for r in runs if r.get("mu") is not None]
     if len(ok) < len(runs):
         return {**runs[-1], "runs": len(runs)}
-    out: dict[str, Any] = {"status": runs[0]["status"], "runs": len(runs)}
+    out: dict[str, Any] = {"status": "/".join(sorted({r["status"] for r in runs})), "runs": len(runs)}
     for key in ("own_s", "wall_s", "iterations", "mu"):
         out[key] = statistics.median(r[key] for r in runs)
     out["iterations_all"] = sorted({r["iterations"] for r in runs})
@@ -342,6 +345,7 @@ def tables_total(rows: list[dict[str, Any]]) -> dict[str, Any]:
             out[name] = None
             continue
         out[name] = {k: sum(r[name][k] for r in table) for k in ("own_s", "wall_s", "iterations")}
+        out[name]["status"] = "/".join(sorted({r[name]["status"] for r in table}))
     return out
 
 
@@ -350,7 +354,8 @@ def _cell(r: dict[str, Any]) -> str:
     if r.get("mu") is None:
         return r["status"]
     once = "" if r["runs"] > 1 else ", one run"
-    return f"{r['own_s']:.3f} s, {r['iterations']:g} it. ({r['wall_s']:.3f} s{once})"
+    word = "" if r["status"] == "optimal" else f", {r['status']}"
+    return f"{r['own_s']:.3f} s, {r['iterations']:g} it. ({r['wall_s']:.3f} s{once}){word}"
 
 
 def _rel(v: float | None) -> str:
@@ -370,10 +375,7 @@ def markdown(doc: dict[str, Any]) -> str:
                    f"{ratios[0]} | {ratios[1]} |")  # fmt: skip
     tot = doc["tables_total"]
     if all(tot.get(s) for s in SOLVERS):
-        cells = [
-            f"{tot[s]['own_s']:.2f} s, {tot[s]['iterations']:g} it. ({tot[s]['wall_s']:.2f} s)"
-            for s in SOLVERS
-        ]
+        cells = [_cell({**tot[s], "mu": 1.0, "runs": doc["reps"]}) for s in SOLVERS]
         r = [f"{tot['IPM']['own_s'] / tot[s]['own_s']:.2f}" for s in ("COPT", "QICS")]
         out.append(f"| Tables 1-2, {tot['cases']} intervals | {' | '.join(cells)} | {r[0]} | {r[1]} |")
     out += ["", "| case | IPM gamma (= analyse's) | COPT - IPM | QICS - IPM |", "|---|---|---|---|"]
