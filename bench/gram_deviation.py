@@ -40,7 +40,8 @@ from delaysyn.expr import Add, Cmp, Const, Func, Mul, Pow, Var  # noqa: E402
 from delaysyn.lmi.closed_loop import f_orthonormaliser, gram_factor, segment_factors  # noqa: E402
 from delaysyn.refine import with_degree  # noqa: E402
 
-mp.mp.dps = 40
+#: The working precision of the measurement (decimal digits).
+DIGITS = 40
 #: The eight intervals of Tables 1-2 (Example 4.1).
 TABLES = (
     (0.98, 1.25), (1.0, 1.23), (1.02, 1.21), (1.04, 1.19),
@@ -100,6 +101,11 @@ def deviation(W: np.ndarray, G: mp.matrix) -> float:
 
 
 def segment_row(seg) -> dict:
+    with mp.workdps(DIGITS):
+        return _segment_row(seg)
+
+
+def _segment_row(seg) -> dict:
     edges = seg.breaks if seg.breaks is not None else np.array([seg.a, seg.b])
     fhat = [*seg.phi, *seg.f]
     G, F = gram(fhat, edges), gram(list(seg.f), edges)

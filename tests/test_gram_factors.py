@@ -4,12 +4,13 @@ Lemma 5 and Bessel's inequality need ``int g g' = I`` and ``int (T f)(T f)' = I`
 the SDP uses (docs/derivation.md, "Gram factors"). Here the Gram matrices are recomputed at 40
 digits (mpmath) and the deviation is measured with S and T taken exactly as floats. Factors from
 the eigen-decomposition of the double-precision G were off by up to 6.5e-5 on Table 1's
-[1.04, 1.19] (cond G 3e18); from the SVD of the weighted quadrature samples they are off by
+[1.04, 1.19] (cond G 1.6e17); from the SVD of the weighted quadrature samples they are off by
 about eps sqrt(cond G).
 """
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import mpmath as mp
@@ -18,47 +19,13 @@ import pytest
 
 import delaysyn
 from delaysyn.decomposition import decompose
-from delaysyn.expr import Add, Cmp, Const, Mul, Pow, Var
 from delaysyn.lmi.closed_loop import gram_factor, segment_factors
 
 PROBLEMS = Path(__file__).resolve().parents[1] / "problems"
-_CMP = {
-    "<": lambda a, b: a < b,
-    "<=": lambda a, b: a <= b,
-    ">": lambda a, b: a > b,
-    ">=": lambda a, b: a >= b,
-}
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
 
-
-def _value(e, t):
-    if isinstance(e, Const):
-        return mp.mpf(e.value)
-    if isinstance(e, Var):
-        return t
-    if isinstance(e, Add):
-        return mp.fsum(_value(u, t) for u in e.terms)
-    if isinstance(e, Mul):
-        return mp.fprod(_value(u, t) for u in e.factors)
-    if isinstance(e, Pow):
-        return _value(e.base, t) ** _value(e.exponent, t)
-    if isinstance(e, Cmp):
-        return mp.mpf(1 if _CMP[e.op](_value(e.left, t), _value(e.right, t)) else 0)
-    return getattr(mp, {"abs": "fabs"}.get(e.name, e.name))(_value(e.arg, t))
-
-
-def _gram(funcs, edges) -> mp.matrix:
-    pts = [mp.mpf(float(x)) for x in edges]
-    G = mp.matrix(len(funcs), len(funcs))
-    for i, fi in enumerate(funcs):
-        for j in range(i, len(funcs)):
-            G[i, j] = G[j, i] = mp.quad(lambda t, fi=fi, j=j: _value(fi, t) * _value(funcs[j], t), pts)
-    return G
-
-
-def _deviation(W: np.ndarray, G: mp.matrix) -> float:
-    """``||W G W' - I||_1`` with the float W taken exactly (an upper bound of the 2-norm)."""
-    Wm = mp.matrix(W.tolist())
-    return float(mp.mnorm(Wm * G * Wm.T - mp.eye(W.shape[0]), 1))
+from gram_deviation import deviation as _deviation  # noqa: E402  (40-digit Gram matrices)
+from gram_deviation import gram as _gram  # noqa: E402
 
 
 @pytest.mark.parametrize(
