@@ -79,7 +79,8 @@ def value(e, t):
     if isinstance(e, Cmp):
         return mp.mpf(1) if _CMP[e.op](value(e.left, t), value(e.right, t)) else mp.mpf(0)
     if isinstance(e, Func):
-        return _FN.get(e.name, getattr(mp, e.name))(value(e.arg, t))
+        fn = _FN[e.name] if e.name in _FN else getattr(mp, e.name)
+        return fn(value(e.arg, t))
     raise TypeError(type(e))
 
 

@@ -37,15 +37,41 @@ from gram_deviation import gram as _gram  # noqa: E402
     ],
 )
 def test_the_orthonormal_functions_are_orthonormal_at_40_digits(name, r1, r2, segment) -> None:
+    """Orthonormal to about eps sigma_max / sigma_k in direction k: 1e-8 where sigma_k >= 1e-7 sigma_max.
+
+    The weakest kept direction (6e-10 of the largest on [1.04, 1.19]) is off by about 3e-7: the
+    proof's weight W = (S^+ G S^+')^-1 takes that into the LMIs exactly, and its enclosure of the
+    deviation agrees with the 40-digit measurement.
+    """
+    from flint import ctx
+
+    from delaysyn.proof.data import gram_of, pinv, to_arb
+
     dec = decompose(delaysyn.load_problem(PROBLEMS / f"{name}.yaml"), r1, r2)
     seg = dec.far if segment == "far" else dec.fixed[0]
     sf = segment_factors(seg)
+    sigma = np.linalg.norm(sf.S, axis=0)
+    strong = sigma >= 1e-7 * sigma.max()
+    Sp = np.linalg.pinv(sf.S)
     with mp.workdps(40):
         G, F = _gram([*seg.phi, *seg.f], seg.breaks), _gram(list(seg.f), seg.breaks)
-        assert _deviation(np.linalg.pinv(sf.S), G) < 1e-8
+        assert _deviation(Sp[strong], G) < 1e-8
+        assert _deviation(Sp, G) < 100 * np.finfo(float).eps * sigma.max() / sigma.min()
         assert _deviation(sf.T, F) < 1e-8
         if name == "example_4_1":  # (the factor of the double-precision G is far less accurate)
             assert _deviation(np.linalg.pinv(gram_factor(seg.G)), G) > 1e-6
+        old, ctx.prec = ctx.prec, 128
+        try:
+            L = pinv(to_arb(sf.S))
+            Gg = L * gram_of([*seg.phi, *seg.f], seg.a, seg.b) * L.transpose()
+        finally:
+            ctx.prec = old
+        Si = mp.inverse(mp.matrix(sf.S.tolist()))  # S is square here: every direction is kept
+        E = Si * G * Si.T - mp.eye(Sp.shape[0])
+        for i in range(Sp.shape[0]):
+            for j in range(Sp.shape[0]):
+                ball = Gg[i, j] - (1 if i == j else 0)
+                assert abs(float(ball.mid()) - float(E[i, j])) <= 1e-9 * abs(float(E[i, j])) + 1e-28
 
 
 def test_the_factors_from_samples_agree_with_those_from_g_where_g_is_well_conditioned() -> None:

@@ -373,7 +373,7 @@ def test_direct_path_has_no_auxiliary_unknowns(ex41) -> None:
     res = delaysyn.analysis.analyse(ex41, 0.98, 1.25, conservatism=False)
     # P (18 x 18), Q1, R1, Q2, R2 (2 x 2 symmetric), Y (2 x 2) and mu
     assert res.sdp["n_vars"] == 171 + 4 * 3 + 4 + 1
-    assert res.sdp["lmi_sizes"]["(35)"] == 47
+    assert res.sdp["lmi_sizes"]["(35)"] == 51  # every direction of G kept: 3 x 2 + (7 + 7 + 7) x 2 + 1 + 2
 
 
 def test_gamma_check_with_the_fast_path(ex41) -> None:

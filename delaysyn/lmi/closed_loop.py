@@ -25,8 +25,14 @@ from delaysyn.lmi.algebra import kron
 from delaysyn.lmi.layout import Layout, break_slot, fixed_slot
 from delaysyn.model import Decomposition, Problem, Segment
 
-#: Eigenvalues of G below this fraction of the largest are numerical null directions.
-GRAM_RTOL = 1e-14
+#: Eigenvalues of G below this fraction of the largest are numerical null directions (singular values
+#: of the samples below 1e-10 of the largest): the proof bounds the part of fhat they carry as a
+#: residual, which the functional's T amplifies, so only what is numerically dependent is dropped
+#: (docs/derivation.md, "Gram factors").
+GRAM_RTOL = 1e-20
+#: Eigenvalues of F below this fraction of the largest are dropped from T when F is ill conditioned
+#: (any T with T F T' = I gives a valid functional; dropping shrinks the SDP).
+F_RTOL = 1e-14
 
 
 def _spectrum(G: np.ndarray, root: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
@@ -65,7 +71,7 @@ def gram_factor(G: np.ndarray, rtol: float = GRAM_RTOL, root: np.ndarray | None 
 
 
 def f_orthonormaliser(
-    F: np.ndarray, rtol: float = GRAM_RTOL, cond_max: float = 1e12, root: np.ndarray | None = None
+    F: np.ndarray, rtol: float = F_RTOL, cond_max: float = 1e12, root: np.ndarray | None = None
 ) -> np.ndarray:
     """A matrix ``T`` (r x d) with ``T F T' = I_r``, used in eta (C.2) in place of ``F^{-1/2}``.
 

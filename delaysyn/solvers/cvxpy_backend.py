@@ -81,8 +81,12 @@ def solver_attempts(name: str) -> list[dict[str, Any]]:
     tolerances its point then violates (35) by more than the margin (the
     certificate says ``unverified``), so the second attempt also tightens the
     feasibility and gap tolerances to 1e-10 and refines the linear solves
-    (measured: certified, gamma 25.97451). Each attempt is a fresh cvxpy problem:
-    re-solving the same one after a failure gave a different, unverifiable point.
+    (measured: certified, gamma 25.97451). Where a segment's Gram factor keeps a weak
+    direction (a singular value near 1e-8 of the largest, as on Table 1's [0.98, 1.25] and
+    [1.04, 1.19]), both stop with a numerical error and Clarabel without its equilibration
+    solves it (0.5510970 against the IPM's 0.5510963 on [0.98, 1.25]): the third attempt.
+    Each attempt is a fresh cvxpy problem: re-solving the same one after a failure gave a
+    different, unverifiable point.
     """
     if name == "CLARABEL":
         return [
@@ -97,6 +101,7 @@ def solver_attempts(name: str) -> list[dict[str, Any]]:
                 "iterative_refinement_abstol": 1e-16,
                 "iterative_refinement_max_iter": 50,
             },
+            {"max_iter": 300, "equilibrate_enable": False},
         ]
     return [{}]
 
