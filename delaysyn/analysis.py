@@ -24,7 +24,7 @@ from delaysyn.lmi.closed_loop import closed_loop
 from delaysyn.model import KERNEL_NAMES, Decomposition, Problem, check_gain
 from delaysyn.normalise import gamma_scale, scale_output, unscale_values
 from delaysyn.programs import Theorem1Program, supply_setup
-from delaysyn.provenance import provenance
+from delaysyn.provenance import provenance, system_hash
 from delaysyn.results import AnalysisResult, SolverReport, Timing
 from delaysyn.solvers.base import NonFiniteData
 from delaysyn.solvers.chain import ChainResult
@@ -180,7 +180,44 @@ def _result(
         conservatism=report,
         farkas=run.outcome.farkas,
         provenance=provenance(problem),
+        certificate_data=_certificate_data(problem, program, dec),
     )
+
+
+#: The format of the certificate file's ``meta`` (delaysyn.proof.certificate_file reads it).
+CERTIFICATE_FORMAT = "delaysyn-certificate-2"
+
+
+def _certificate_data(problem: Problem, program: Theorem1Program, dec: Decomposition) -> dict[str, Any]:
+    """What an independent check needs beyond the decision matrices: the segments' data, original units.
+
+    ``S`` and ``T`` are the closed loop's factors (the output scale leaves them alone); ``M``,
+    ``f(a)``, ``f(b)`` and the coefficient matrices are the decomposition's, before the output is
+    divided by the scale, so that the conditions are rebuilt in the units of the saved matrices.
+    """
+    cl = program.cl
+    factors = [*cl.fixed, *([cl.far] if cl.far is not None else [])]
+    segments, arrays = [], {}
+    for i, (sf, seg) in enumerate(zip(factors, dec.segments, strict=True)):
+        segments.append({
+            "kind": "variable" if seg is dec.far else "fixed", "a": float(seg.a), "b": float(seg.b),
+            "f": [str(e) for e in seg.f], "phi": [str(e) for e in seg.phi],
+        })  # fmt: skip
+        arrays.update({f"seg{i}_S": sf.S, f"seg{i}_T": sf.T, f"seg{i}_M": seg.M,
+                       f"seg{i}_f_a": seg.f_a, f"seg{i}_f_b": seg.f_b})  # fmt: skip
+        arrays.update({f"seg{i}_{name}": seg.coeffs[name] for name in KERNEL_NAMES})
+    setup = program.supply
+    if setup.supply.kind == "l2_gain" and setup.m_eff and not setup.minimise:
+        arrays["mu"] = np.asarray(float(setup.gamma) ** 2)  # the level checked, gamma^2
+    meta = {
+        "format": CERTIFICATE_FORMAT,
+        "r1": float(dec.r1),
+        "r2": float(dec.r2),
+        "supply": problem.supply.kind,
+        "segments": segments,
+        "problem_hash": system_hash(problem),
+    }
+    return {"meta": meta, "arrays": arrays}
 
 
 #: The matrices of a problem (and its gain) that Theorem 1's coefficients are built from.

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import io
+import json
 import math
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
@@ -164,6 +165,11 @@ class AnalysisResult:
     decomposition: dict[str, Any] | None = None  # panels, gram_error, reconstruction_error (Proposition 1)
     provenance: dict[str, Any] | None = None  # the problem's name, file and system hash (delaysyn.provenance)
     diagnosis: Diagnosis | None = None  # why it is not certified and what to run next
+    # what an independent check of the certificate needs beyond ``values`` and K (``certificate_bytes``):
+    # ``meta`` (a JSON-able dict: the delay interval, the supply, the segments' bases) and ``arrays``
+    # (per segment ``seg{i}_S``, ``_T``, ``_M``, ``_f_a``, ``_f_b`` and the coefficient matrices, in the
+    # problem's own units; ``mu`` for an L2 gain checked at a given level)
+    certificate_data: dict[str, Any] | None = field(default=None, repr=False)
 
     @property
     def certified(self) -> bool:
@@ -306,9 +312,21 @@ class AnalysisResult:
         )
 
     def certificate_bytes(self) -> bytes:
-        """The decision matrices (P, Q1, R1, Q2, R2, Y, mu) and K as the bytes of an .npz file."""
+        """The decision matrices (P, Q1, R1, Q2, R2, Y, mu) and K as the bytes of an .npz file.
+
+        With :attr:`certificate_data` (an analysis's result), also ``meta`` (a 0-d string array
+        holding JSON: ``format``, ``r1``, ``r2``, ``supply``, ``segments``, ``problem_hash``) and the
+        per-segment arrays ``seg{i}_S``, ``seg{i}_T``, ``seg{i}_M``, ``seg{i}_f_a``, ``seg{i}_f_b``,
+        ``seg{i}_A2``, ``seg{i}_B2``, ``seg{i}_C2``, ``seg{i}_B5`` that the conditions were built from.
+        """
+        arrays = {k: np.asarray(v) for k, v in self.values.items()}
+        if self.certificate_data is not None:
+            data = self.certificate_data
+            extra = {k: np.asarray(v, dtype=float) for k, v in data["arrays"].items() if k not in arrays}
+            arrays.update(extra)
+            arrays["meta"] = np.array(json.dumps(data["meta"], sort_keys=True))
         buf = io.BytesIO()
-        np.savez(buf, **{k: np.asarray(v) for k, v in self.values.items()}, K=self.K)
+        np.savez(buf, **arrays, K=self.K)
         return buf.getvalue()
 
 
