@@ -77,7 +77,7 @@ def test_segments_and_point_delays(case: str) -> None:
     compare(pb, cl, 11)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def example_4_2(r1: float, r2: float):
     pb = load_problem("problems/example_4_2.yaml")
     return pb, decompose(pb, r1, r2)
