@@ -124,7 +124,7 @@ LAYERS = {
     4: ("lmi",),
     5: ("programs", "certificate", "budget"),
     6: ("ipm", "ipm_linalg", "ipm_scaling", "ipm_dual", "ipm_steps", "sdp_structure", "solvers"),
-    7: ("verification", "simulation", "tvbound"),
+    7: ("verification", "simulation", "tvbound", "proof"),
     8: ("normalise", "analysis", "conservatism", "diagnosis", "refine", "synthesis", "synthesis_stages",
         "synthesis_direct", "synthesis_checks", "synthesis_lqr", "direct", "hinf_start", "algorithm1"),
     9: ("sweeps", "loading"),
