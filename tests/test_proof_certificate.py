@@ -70,6 +70,7 @@ def test_the_basis_strings_parse_back(ex41) -> None:
     for seg, mine in zip(dec.segments, cert.segments, strict=True):
         assert tuple(parse(s, variables=("tau",)) for s in mine.f) == seg.f
         assert tuple(parse(s, variables=("tau",)) for s in mine.phi) == seg.phi
+        assert (mine.f_exprs, mine.phi_exprs) == (seg.f, seg.phi)
 
 
 def test_a_tight_change_of_P_is_refused(ex41) -> None:
@@ -155,6 +156,14 @@ def test_the_reader_refuses_what_is_not_a_certificate(tmp_path: Path) -> None:
     junk.write_bytes(b"not a zip file at all")
     with pytest.raises(DelaysynError, match=r"junk.npz: is not a certificate \(.npz\) file"):
         read_certificate(junk)
+
+
+def test_a_garbled_formula_is_named(ex41, tmp_path: Path) -> None:
+    meta = json.loads(str(np.load(ex41[2])["meta"]))
+    meta["segments"][1]["phi"][2] = "exp(tau"
+    bad = _rewrite(ex41[2], tmp_path / "bad.npz", meta=np.array(json.dumps(meta)))
+    with pytest.raises(DelaysynError, match=r"bad.npz: meta.segments\[1\].phi\[2\]: "):
+        read_certificate(bad)
 
 
 def test_the_segments_must_cover_the_interval(ex41, tmp_path: Path) -> None:

@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from delaysyn.errors import DelaysynError
+from delaysyn.expr import Expr, parse
 
 #: The format string of ``meta`` that this reader accepts.
 FORMAT = "delaysyn-certificate-2"
@@ -36,9 +37,10 @@ SUPPLY_KINDS = ("l2_gain", "passivity", "general")
 class CertSegment:
     """One segment of the certificate: [a, b], its basis as strings, and its arrays.
 
-    ``kind`` is ``"fixed"`` or ``"variable"``; ``S`` (kappa x s), ``T`` (r x d), ``M`` (d x kappa),
-    ``f_a``, ``f_b`` (d,) and ``coeffs`` {"A2", "B2", "C2", "B5"} (on the variable segment the
-    paper's A3, B3, C3, B6).
+    ``kind`` is ``"fixed"`` or ``"variable"``; ``f``, ``phi`` the formulas as saved and
+    ``f_exprs``, ``phi_exprs`` the same parsed (in tau, comparisons allowed); ``S`` (kappa x s),
+    ``T`` (r x d), ``M`` (d x kappa), ``f_a``, ``f_b`` (d,) and ``coeffs`` {"A2", "B2", "C2", "B5"}
+    (on the variable segment the paper's A3, B3, C3, B6).
     """
 
     kind: str
@@ -52,6 +54,8 @@ class CertSegment:
     f_a: np.ndarray
     f_b: np.ndarray
     coeffs: dict[str, np.ndarray]
+    f_exprs: tuple[Expr, ...] = ()
+    phi_exprs: tuple[Expr, ...] = ()
 
     @property
     def d(self) -> int:
@@ -188,7 +192,18 @@ def _segment(z: Any, file: str, i: int, seg: Any) -> CertSegment:
             what = f"has shape {got}, expected {shown} (d = {d}, kappa = {kappa})"
             raise _error(file, f"seg{i}_{name}", what)
     coeffs = {k: arr[k] for k in ("A2", "B2", "C2", "B5")}
-    return CertSegment(kind, a, b, f, phi, arr["S"], arr["T"], arr["M"], arr["f_a"], arr["f_b"], coeffs)
+    where = f"meta.segments[{i}]"
+    exprs = {key: tuple(_formula(text, file, f"{where}.{key}[{j}]") for j, text in enumerate(texts))
+             for key, texts in (("f", f), ("phi", phi))}  # fmt: skip
+    return CertSegment(kind, a, b, f, phi, arr["S"], arr["T"], arr["M"], arr["f_a"], arr["f_b"], coeffs,
+                       exprs["f"], exprs["phi"])  # fmt: skip
+
+
+def _formula(text: str, file: str, key: str) -> Expr:
+    try:
+        return parse(text, variables=("tau",), allow_comparisons=True)
+    except DelaysynError as err:
+        raise _error(file, key, err.message) from None
 
 
 def _check_segments(segs: tuple[CertSegment, ...], meta: dict[str, Any], file: str) -> None:
