@@ -230,3 +230,15 @@ def test_the_checker_imports_nothing_of_the_solver_path() -> None:
     assert "delaysyn.proof.conditions" in loaded
     bad = [m for m in loaded if m.startswith(FORBIDDEN)]
     assert not bad, bad
+
+
+def test_a_point_delay_off_the_segment_ends_is_refused() -> None:
+    from delaysyn.errors import DelaysynError
+
+    pb = load_problem_text(problem_text("three fixed segments", 3))
+    cl = closed_loop(pb, decompose(pb))
+    rng = np.random.default_rng(1)
+    cert = certificate_from(pb, cl, random_values(rng, cl), rng.normal(size=(1, 2)), 1.0)
+    points = tuple(dataclasses.replace(pd, at=0.4) if pd.at is not None else pd for pd in pb.point_delays)
+    with pytest.raises(DelaysynError, match="system.point_delays: the point delay at 0.4 is not the end"):
+        conditions(dataclasses.replace(pb, point_delays=points), cert)

@@ -209,11 +209,23 @@ def disturbance_size(problem: Problem) -> int:
 
 
 def point_slot(problem: Problem, at: float | None, breaks: tuple[float, ...]) -> str:
-    """The slot of x(t - h) for a point delay at ``h`` (None: r(t)): the breakpoint nearest h."""
+    """The slot of x(t - h) for a point delay at ``h`` (None: r(t)): the breakpoint h_j = h.
+
+    Raises
+    ------
+    DelaysynError
+        When h is not the end of a fixed segment of the certificate (a certificate of another
+        problem or interval).
+    """
     if at is None:
         return "xr"
-    j = min(range(len(breaks)), key=lambda i: abs(breaks[i] - at))
-    return x_slot(j + 1, len(breaks))
+    if at not in breaks:
+        raise DelaysynError(
+            f"the point delay at {at!r} is not the end of a fixed segment of the certificate "
+            f"(segments end at {', '.join(repr(-h) for h in breaks) or 'none'})",
+            file=problem.file, field="system.point_delays",
+        )  # fmt: skip
+    return x_slot(breaks.index(at) + 1, len(breaks))
 
 
 def _row(problem: Problem, loop: dict[str, Any], K: arb_mat, which: str) -> arb_mat:
