@@ -172,3 +172,39 @@ def test_the_segments_must_cover_the_interval(ex41, tmp_path: Path) -> None:
     bad = _rewrite(ex41[2], tmp_path / "bad.npz", meta=np.array(json.dumps(meta)))
     with pytest.raises(DelaysynError, match="meta.segments: the fixed segments end at -0.9"):
         read_certificate(bad)
+
+
+SMALL = """delay: {r1: 0.5, r2: 1}
+system:
+  A1: [[-1, 0.5], [0, -2]]
+  A2: [["0.1*exp(tau)", 0], [0, "-0.2*cos(tau)"]]
+"""
+GENERAL = "supply: {type: general, J1: [[-1]], Jt: [[1]], J2: [[0.1]], J3: [[4]]}\n"
+
+
+@pytest.mark.parametrize(
+    "source",
+    [
+        SMALL,  # no output, no disturbance
+        SMALL + "  D1: [[1], [0]]\n",  # m = 0
+        SMALL + "  C1: [[1, 0]]\n",  # q = 0
+        SMALL + "  D1: [[1], [0]]\n  C1: [[1, 0]]\n  D2: [[1]]\nsupply: {type: passivity}\n",
+        SMALL + "  D1: [[1], [0]]\n  C1: [[1, 0]]\n  D2: [[0.5]]\n" + GENERAL,
+        "problems/r1_zero.yaml",
+        "problems/constant_delay.yaml",  # r1 = r2
+        "problems/point_delay_classic_tv.yaml",  # a point delay at r(t)
+        "problems/gkc_piecewise_r1_5.yaml",  # kernels in pieces, a jump at a segment end
+        "problems/input_delay_gain.yaml",
+    ],
+    ids=["m=q=0", "m=0", "q=0", "passivity", "general", "r1=0", "r1=r2", "point at r(t)", "pieces", "input"],
+)
+def test_analyse_then_check(source: str, tmp_path: Path) -> None:
+    """Every certified analysis of these structures and supply rates is proven again by the checker."""
+    from delaysyn.problem import load_problem_text
+
+    pb = load_problem(source) if source.startswith("problems/") else load_problem_text(source, file="s.yaml")
+    res = analyse(pb, conservatism=False)
+    assert res.certified
+    bounds = _bounds(pb, read_certificate(_saved(res, tmp_path)))
+    assert list(bounds) == list(res.verified_lower)
+    assert all(c > 0 for c in bounds.values()), bounds
