@@ -151,7 +151,8 @@ class SegmentBalls:
         return out
 
 
-def _weight_at(seq: Any, i: int) -> Any:
+def weight_at(seq: Any, i: int) -> Any:
+    """Entry ``i`` of a per-segment list or dict of weights (None when not given)."""
     if seq is None:
         return None
     if isinstance(seq, dict):
@@ -164,7 +165,7 @@ def segment_balls(cert: Certificate, i: int, weights: Any = None) -> SegmentBall
     seg = cert.segments[i]
     ends = {}
     for end in ("f_a", "f_b"):
-        given = _weight_at(_field(weights, end), i)
+        given = weight_at(weight_field(weights, end), i)
         ends[end] = B.column(getattr(seg, end) if given is None else given)
         if ends[end].nrows() != seg.d:
             raise DelaysynError(f"weights {end}[{i}] has {ends[end].nrows()} entries, expected {seg.d}")
@@ -172,7 +173,8 @@ def segment_balls(cert: Certificate, i: int, weights: Any = None) -> SegmentBall
     return SegmentBalls(seg, B.mat(seg.S), B.mat(seg.T), B.mat(seg.M), ends["f_a"], ends["f_b"], coeffs)
 
 
-def _field(weights: Any, name: str) -> Any:
+def weight_field(weights: Any, name: str) -> Any:
+    """``weights.name`` or ``weights[name]`` (None when not given)."""
     if weights is None:
         return None
     if isinstance(weights, dict):

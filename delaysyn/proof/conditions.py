@@ -28,7 +28,7 @@ from delaysyn.errors import DelaysynError
 from delaysyn.model import Problem
 from delaysyn.proof import balls as B
 from delaysyn.proof.certificate_file import Certificate
-from delaysyn.proof.closed_loop import Loop, _field, _weight_at, build_loop, check_sizes, x_slot, xi_slot
+from delaysyn.proof.closed_loop import Loop, build_loop, check_sizes, weight_at, weight_field, x_slot, xi_slot
 
 
 def fixed_names(j: int, k: int) -> tuple[str, str, str]:
@@ -48,7 +48,7 @@ def _matrix(cert: Certificate, name: str, size: int) -> arb_mat:
 
 def _weight(weights: Any, key: str, i: int, size: int) -> arb_mat:
     """``weights.key[i]`` as a ball (size x size), the identity when not given."""
-    given = _weight_at(_field(weights, key), i)
+    given = weight_at(weight_field(weights, key), i)
     if given is None:
         return B.eye(size)
     W = B.mat(given)
