@@ -85,6 +85,28 @@ def test_a_tight_change_of_P_is_refused(ex41) -> None:
     assert all(c > 0 for c in _bounds(pb, same).values())
 
 
+def test_a_change_of_P_along_the_tight_direction_of_35_is_refused(ex41) -> None:
+    """P + 1e-6 ||P|| E, E = sym(h d') / ||.|| from the eigenvector v of (35) nearest 0: h = H_eta chi,
+    d = D_eta chi at chi = T v, so that v'(35)v moves by about 1e-6 ||P|| |h| |d|; (33) stays proven."""
+    from delaysyn.proof import balls as B
+    from delaysyn.proof.closed_loop import build_loop
+
+    pb, _, path = ex41
+    cert = read_certificate(path)
+    lam, vecs = np.linalg.eigh(-B.mid(conditions(pb, cert)["(35)"][0]))
+    with B.precision():
+        loop = build_loop(pb, cert)
+        T, H = B.mid(loop.chi.merge()), B.mid(loop.H_eta)
+        D = np.vstack([B.mid(loop.x_dot), B.mid(loop.F_hat)])
+    chi = T @ vecs[: T.shape[1], 0]
+    h, d = H @ chi, D @ chi
+    E = (np.outer(h, d) + np.outer(d, h)) / 2
+    P = cert.values["P"]
+    P_new = P + 1e-6 * np.linalg.norm(P, 2) * E / np.linalg.norm(E, 2)
+    bounds = _bounds(pb, dataclasses.replace(cert, values={**cert.values, "P": P_new}))
+    assert bounds["(33)"] > 0 and not bounds["(35)"] > 0
+
+
 def test_original_units_with_an_output_scale(tmp_path: Path) -> None:
     """Example 4.2 without D2 is solved for z / s (s = 1/32); the saved data rebuild the original LMIs."""
     pb = load_problem("problems/example_4_2_no_feedthrough.yaml")
