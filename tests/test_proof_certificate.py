@@ -230,3 +230,14 @@ def test_analyse_then_check(source: str, tmp_path: Path) -> None:
     bounds = _bounds(pb, read_certificate(_saved(res, tmp_path)))
     assert list(bounds) == list(res.verified_lower)
     assert all(c > 0 for c in bounds.values()), bounds
+
+
+def test_a_certificate_of_another_system_is_named(ex41) -> None:
+    from delaysyn.proof.certificate_file import check_problem
+
+    pb, _, path = ex41
+    cert = read_certificate(path)
+    check_problem(cert, pb)
+    other = dataclasses.replace(pb, A1=pb.A1 * 1.01)
+    with pytest.raises(DelaysynError, match=r"C.npz: meta.problem_hash: is '[0-9a-f]{16}', but problem"):
+        check_problem(cert, other)

@@ -258,3 +258,19 @@ def _read(z: Any, file: str) -> Certificate:
     mu = float(_array(z, file, "mu", 0)) if "mu" in z.files else None
     K = _array(z, file, "K", 2)
     return Certificate(values=values, mu=mu, K=K, meta=meta, segments=segs, file=file)
+
+
+def check_problem(cert: Certificate, problem: Any) -> None:
+    """Refuse a certificate whose ``meta.problem_hash`` is not the system hash of ``problem``.
+
+    Raises
+    ------
+    DelaysynError
+        One line naming the file, ``meta.problem_hash``, both hashes and the problem's name.
+    """
+    from delaysyn.provenance import system_hash
+
+    theirs, here = cert.meta.get("problem_hash"), system_hash(problem)
+    if theirs != here:
+        what = f"is {theirs!r}, but problem {problem.name!r} has system hash {here!r} (another system)"
+        raise _error(cert.file, "meta.problem_hash", what)
