@@ -10,6 +10,7 @@ the solver chain (:mod:`delaysyn.solvers.chain`) -> certificate ->
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from typing import Any
 
@@ -45,6 +46,7 @@ def analyse(
     conservatism: bool = True,
     ipm_options: ipm.Options | None = None,
     max_memory: float | None = None,
+    proof: bool = True,
 ) -> AnalysisResult:
     """Theorem 1 for the gain ``K`` (default: the problem's, else zero) on [r1, r2].
 
@@ -76,11 +78,17 @@ def analyse(
         Settings of delaysyn's interior-point method (None: :class:`delaysyn.ipm.Options`).
     max_memory
         GiB the SDP may take (None: 80% of the memory available; :mod:`delaysyn.budget`).
+    proof
+        Prove a certified result in ball arithmetic from its certificate and the problem
+        (:func:`delaysyn.proof.theorem.prove`, what ``delaysyn check`` runs); a result whose proof
+        fails is ``unverified``, with the step that failed in ``unproven``. Only the searches of
+        the synthesis, which report no result of their own, leave it out.
 
     Returns
     -------
     AnalysisResult
-        ``status`` is ``certified`` only when the certificate rebuilt in numpy holds.
+        ``status`` is ``certified`` only when the certificate rebuilt in numpy holds and,
+        with ``proof``, Theorem 1 is proven from it in ball arithmetic.
 
     Examples
     --------
@@ -109,11 +117,35 @@ def analyse(
     except NonFiniteData:
         raise overflow_error(problem, K) from None
     gamma_out = program.gamma(run.outcome.values) if run.status == Status.CERTIFIED else None
-    limit = _left(time_limit, t_start)
-    report = _lower_bound(problem, (r1, r2), K, gamma_out, limit, conservatism, scale.loop)
     timing = Timing(scale=t_scale, decompose=t_decompose, build=run.build_time, solve=run.solve_time,
                     verify=run.verify_time)  # fmt: skip
-    return _result(problem, program, dec, scale, run, (r1, r2), gamma_out, report, timing)
+    result = _result(problem, program, dec, scale, run, (r1, r2), gamma_out, None, timing)
+    if proof:
+        result = _proven(problem, result)
+    limit = _left(time_limit, t_start)
+    report = _lower_bound(problem, (r1, r2), K, result.gamma, limit, conservatism, scale.loop)
+    return result if report is None else dataclasses.replace(result, conservatism=report)
+
+
+def _proven(problem: Problem, result: AnalysisResult) -> AnalysisResult:
+    """``result`` with Theorem 1 proven from its certificate (:mod:`delaysyn.proof`), else ``unverified``."""
+    if not result.certified or result.certificate_data is None:
+        return result
+    from delaysyn.proof.certificate_file import certificate_from_bytes
+    from delaysyn.proof.theorem import Proof, prove
+
+    t = time.perf_counter()
+    try:
+        p = prove(problem, certificate_from_bytes(result.certificate_bytes()))
+    except DelaysynError as err:  # (a certificate the checker cannot read is a bug; it proves nothing)
+        p = Proof(False, f"the proof could not run: {err}")
+    timing = dataclasses.replace(result.timing, proof=time.perf_counter() - t)
+    if p.proven:
+        return dataclasses.replace(result, proof=p.to_dict(), timing=timing)
+    return dataclasses.replace(
+        result, status=Status.UNVERIFIED, gamma=None, unproven=f"not proven in ball arithmetic: {p.reason}",
+        proof=p.to_dict(), timing=timing,
+    )  # fmt: skip
 
 
 def _decompose(problem: Problem, r1: float, r2: float, max_memory: float | None) -> Decomposition:

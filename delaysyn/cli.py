@@ -29,6 +29,7 @@ from delaysyn import __version__  # noqa: E402
 from delaysyn.commands import _common  # noqa: E402
 from delaysyn.commands.analyse import analyse  # noqa: E402
 from delaysyn.commands.bound import bound  # noqa: E402
+from delaysyn.commands.check import check  # noqa: E402
 from delaysyn.commands.decompose import decompose  # noqa: E402
 from delaysyn.commands.schema import schema  # noqa: E402
 from delaysyn.commands.simulate import simulate  # noqa: E402
@@ -153,6 +154,7 @@ main.add_command(sweep)
 main.add_command(verify)
 main.add_command(simulate)
 main.add_command(bound)
+main.add_command(check)
 house_style(main)
 
 

@@ -130,6 +130,7 @@ class Objective:
         an = analyse(
             self.problem, self.dec.r1, self.dec.r2, K, solver=self.solver, margin=self.margin,
             decomposition=self.dec, conservatism=False, ipm_options=self.ipm_options,
+            proof=False,  # (a step of the search; the gain it returns is analysed and proven afresh)
         )  # fmt: skip
         self.evaluations += 1
         point = self.point(K, an)

@@ -78,6 +78,7 @@ class Timing(_Record):
     build: float | None = None  # the conditions, over every solve
     solve: float | None = None
     verify: float | None = None  # the certificates
+    proof: float | None = None  # the proof in ball arithmetic (delaysyn.proof)
 
     def to_dict(self) -> dict[str, float]:
         return {f.name: v for f in dataclasses.fields(self) if (v := getattr(self, f.name)) is not None}
@@ -170,6 +171,8 @@ class AnalysisResult:
     # (per segment ``seg{i}_S``, ``_T``, ``_M``, ``_f_a``, ``_f_b`` and the coefficient matrices, in the
     # problem's own units; ``mu`` for an L2 gain checked at a given level)
     certificate_data: dict[str, Any] | None = field(default=None, repr=False)
+    # Theorem 1 proven in ball arithmetic from the certificate (delaysyn.proof.theorem.Proof.to_dict)
+    proof: dict[str, Any] | None = None
 
     @property
     def certified(self) -> bool:
@@ -219,6 +222,9 @@ class AnalysisResult:
             extra["verified_lower"] = self.verified_lower
         if self.unproven:
             extra["unproven"] = self.unproven
+        if self.proof is not None:
+            keys = ("proven", "reason", "lower", "orthonormality", "seconds")
+            extra["proof"] = {k: self.proof[k] for k in keys if k in self.proof}
         if self.decomposition is not None:
             extra["decomposition"] = self.decomposition
         if self.provenance is not None:
@@ -291,6 +297,7 @@ class AnalysisResult:
                 k: -math.inf if v is None else float(v) for k, v in (data.get("verified_lower") or {}).items()
             },  # fmt: skip
             unproven=data.get("unproven", ""),
+            proof=data.get("proof"),
         )
 
     def csv_row(self) -> dict[str, Any]:

@@ -245,6 +245,18 @@ def read_certificate(path: str | Path) -> Certificate:
         return _read(z, file)
 
 
+def certificate_from_bytes(data: bytes, file: str = "<analysis>") -> Certificate:
+    """The certificate in the bytes of an .npz file (``AnalysisResult.certificate_bytes``)."""
+    import io
+
+    try:
+        z = np.load(io.BytesIO(data), allow_pickle=False)
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+        raise DelaysynError(f"is not a certificate (.npz) file ({type(exc).__name__})", file=file) from None
+    with z:
+        return _read(z, file)
+
+
 def _read(z: Any, file: str) -> Certificate:
     meta = _meta(z, file)
     segs = tuple(_segment(z, file, i, seg) for i, seg in enumerate(meta["segments"]))
