@@ -45,6 +45,12 @@ def certificate_from(pb: Problem, cl, values: dict[str, np.ndarray], K: np.ndarr
     return Certificate(values=dict(values), mu=mu, K=K, meta=meta, segments=tuple(segs))
 
 
+def solver_weights(cl) -> dict:
+    """The Lemma weights W = L L' that the solver's LMIs use (identity where L is None)."""
+    factors = [*cl.fixed, *([cl.far] if cl.far is not None else [])]
+    return {"W": [None if sf.L is None else sf.L @ sf.L.T for sf in factors]}
+
+
 def solver_supply(pb: Problem, cl, mu: float):
     q = cl.layout.dim("w")
     return supply_matrices(pb.supply, pb.m if q else 0, q, mu)
@@ -57,7 +63,9 @@ def compare(pb: Problem, cl, seed: int, weights=None) -> None:
     K = rng.normal(size=(pb.p, pb.n))
     mu = 2.3
     theirs = th1.conditions(cl, K, th1.variables_from(values), solver_supply(pb, cl, mu))
-    ours = conditions(pb, certificate_from(pb, cl, values, K, mu), weights)
+    ours = conditions(
+        pb, certificate_from(pb, cl, values, K, mu), solver_weights(cl) if weights is None else weights
+    )
     assert list(ours) == list(theirs)
     for name, (M, sign) in ours.items():
         S, s = theirs[name]

@@ -20,6 +20,7 @@ from delaysyn.decomposition import decompose
 from delaysyn.expr import parse
 from delaysyn.lmi.closed_loop import closed_loop
 from delaysyn.proof import arb_expr, data, residual
+from delaysyn.proof import balls as B
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "bench"))
@@ -103,16 +104,22 @@ def test_example_4_1_data_is_enclosed_with_tiny_residuals() -> None:
             assert abs(float(enc.f_a[i, 0].mid()) - v) <= 1e-14 * max(1, abs(v))
 
 
-def test_a_wrong_coefficient_is_a_residual_of_its_size() -> None:
+def test_a_wrong_coefficient_moves_the_rows_by_its_size() -> None:
+    """The proof's rows are the kernels' projections onto g, not the certificate's coefficients."""
     pb, segments = _example_segments(0.98, 1.25)
     seg, kernels, _ = segments[0]
     coeffs = dict(seg.coeffs)
     wrong = coeffs["A2"].copy()
     wrong[0, 0] += 1e-6  # the kernel's (0, 0) entry is off by 1e-6 * fhat_0 = 1e-6 * phi_0
-    seg = SimpleNamespace(**{**vars(seg), "coeffs": {**coeffs, "A2": wrong}})
-    enc = data.segment_enclosure(seg, kernels, np.zeros((pb.p, pb.n)))
-    size = 1e-6 * float(mp.sqrt(gram40([seg.phi[0]], [seg.a, seg.b])[0, 0]))
-    assert size <= enc.residuals.x <= size * (1 + 1e-6) + 1e-15
+    bad = SimpleNamespace(**{**vars(seg), "coeffs": {**coeffs, "A2": wrong}})
+    K = np.zeros((pb.p, pb.n))
+    good, moved = data.segment_enclosure(seg, kernels, K), data.segment_enclosure(bad, kernels, K)
+    # the same projection (the kernel's), whatever the certificate's coefficients say
+    diff = np.abs(B.mid(good.projection.kernels["A2"]) - B.mid(moved.projection.kernels["A2"])).max()
+    assert diff < 1e-20
+    model = np.asarray(wrong) @ np.kron(seg.S, np.eye(pb.n))
+    assert np.abs(B.mid(moved.projection.kernels["A2"]) - model).max() > 1e-7  # the 1e-6 error shows
+    assert moved.residuals.x < 1e-15  # and nothing is left outside span(g)
 
 
 def test_a_dropped_direction_is_a_residual_of_eta() -> None:

@@ -29,7 +29,7 @@ from delaysyn.model import Decomposition, Problem, Segment
 #: of the samples below 1e-10 of the largest): the proof bounds the part of fhat they carry as a
 #: residual, which the functional's T amplifies, so only what is numerically dependent is dropped
 #: (docs/derivation.md, "Gram factors").
-GRAM_RTOL = 1e-20
+GRAM_RTOL = 1e-28
 #: Eigenvalues of F below this fraction of the largest are dropped from T when F is ill conditioned
 #: (any T with T F T' = I gives a valid functional; dropping shrinks the SDP).
 F_RTOL = 1e-14
@@ -101,6 +101,8 @@ class SegmentFactors:
     S: np.ndarray
     T: np.ndarray
     E: np.ndarray
+    #: ``L L' = W``, the Lemma weight ``W = (S^+ G S^+')^-1`` of the functions g = S^+ fhat (None: I)
+    L: np.ndarray | None = None
 
     @property
     def s(self) -> int:
@@ -116,9 +118,41 @@ class SegmentFactors:
 def segment_factors(seg: Segment) -> SegmentFactors:
     E = np.hstack([np.zeros((seg.d, seg.delta)), np.eye(seg.d)])
     root_f = None if seg.root is None else seg.root[seg.delta :]
+    S = gram_factor(seg.G, root=seg.root)
     return SegmentFactors(
-        seg=seg, S=gram_factor(seg.G, root=seg.root), T=f_orthonormaliser(seg.F, root=root_f), E=E
+        seg=seg, S=S, T=f_orthonormaliser(seg.F, root=root_f), E=E, L=lemma_weight_factor(seg, S)
     )
+
+
+def lemma_weight_factor(seg: Segment, S: np.ndarray) -> np.ndarray | None:
+    """The Cholesky factor ``L`` of ``W = (S^+ G S^+')^-1``, with G enclosed at 128 bits.
+
+    Lemmas 5 and 6 hold with ``W`` for the functions ``g = S^+ fhat`` whatever their Gram matrix
+    (``int x' R x >= xi' (W kron R) xi``), so the LMIs use W, not the I of orthonormal functions:
+    in the weak directions of G that the factor keeps, g is orthonormal only to about
+    ``eps sigma_max / sigma_k`` (docs/derivation.md, "Gram factors"). None for a segment built by
+    hand (no expressions) and when W is I to rounding.
+    """
+    if seg.root is None or S.size == 0 or not (seg.phi or seg.f):
+        return None
+    from delaysyn.proof.balls import mid, precision
+    from delaysyn.proof.data import gram_of, pinv, to_arb
+
+    with precision():
+        Sp = pinv(to_arb(S))
+        Gg = mid(Sp * gram_of([*seg.phi, *seg.f], seg.a, seg.b) * Sp.transpose())
+    Gg = (Gg + Gg.T) / 2
+    if np.max(np.abs(Gg - np.eye(S.shape[1]))) <= 1e-13:
+        return None
+    W = np.linalg.inv(Gg)
+    try:
+        return np.linalg.cholesky((W + W.T) / 2)
+    except np.linalg.LinAlgError:
+        raise NumericalError(
+            "the basis functions are numerically dependent on a segment: their Gram matrix is not "
+            "positive definite to working precision",
+            field="basis",
+        ) from None
 
 
 @dataclass(frozen=True)

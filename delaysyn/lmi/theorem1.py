@@ -127,7 +127,7 @@ def psi(cl: ClosedLoop, K: Any, v: Variables, J: SupplyMatrices, K0: Any = None)
         Q, R = (v.get(name) for name in fixed_names(j, k))
         E_in, E_out = lay.E(break_slot(j - 1, k)), lay.E(break_slot(j, k))
         terms += [congruence(E_in, Q + (h[j] - h[j - 1]) * R), -congruence(E_out, Q)]
-        terms.append(-congruence(lay.E(slot), kron(np.eye(sf.s), R)))
+        terms.append(-congruence(_weighted(sf, lay.E(slot), n), kron(np.eye(sf.s), R)))
     if lay.has_far:
         terms += [congruence(lay.E("x1"), v.Q2 + (r2 - r1) * v.R2), -congruence(lay.E("x2"), v.Q2)]
         s2 = cl.far.s
@@ -136,7 +136,7 @@ def psi(cl: ClosedLoop, K: Any, v: Variables, J: SupplyMatrices, K0: Any = None)
         # R_hat = (Kc + Kc) ([R2 Y; Y' R2] kron I_s2) (Kc + Kc)'.
         Kc = np.kron(np.eye(2), commutation(n, s2))
         E23 = np.vstack([lay.E("xi2"), lay.E("xi3")])
-        terms.append(-congruence(Kc.T @ E23, kron_right(R2_block(v), s2)))
+        terms.append(-congruence(_weighted_zeta(cl.far, Kc.T @ E23, 2 * n), kron_right(R2_block(v), s2)))
     if cl.derivative_terms:
         terms += derivative_terms(cl, K, v, x_dot, K0)
     if lay.dim("w"):
@@ -151,6 +151,16 @@ def psi(cl: ClosedLoop, K: Any, v: Variables, J: SupplyMatrices, K0: Any = None)
     for t in terms[1:]:
         rest = rest + t
     return out + rest
+
+
+def _weighted(sf: Any, E: np.ndarray, n: int) -> np.ndarray:
+    """``(L' kron I_n) E``: with it ``E' (I kron R) E`` becomes ``E' (W kron R) E``, W = L L' (Lemma 5)."""
+    return E if sf.L is None else np.kron(sf.L.T, np.eye(n)) @ E
+
+
+def _weighted_zeta(sf: Any, E: np.ndarray, m: int) -> np.ndarray:
+    """``(I_m kron L') E`` in the zeta = int (I_n kron g) x ordering: ``R_hat kron W`` (Lemma 6)."""
+    return E if sf.L is None else np.kron(np.eye(m), sf.L.T) @ E
 
 
 def derivative_terms(cl: ClosedLoop, K: Any, v: Variables, x_dot: Any, K0: Any = None) -> list[Any]:

@@ -132,10 +132,27 @@ class SegmentBalls:
     f_a: arb_mat
     f_b: arb_mat
     coeffs: dict[str, arb_mat]
+    #: the enclosed L2 projections onto g = S^+ fhat that replace E S, M S and coeff (S kron I)
+    #: (``delaysyn.proof.data.Projection``; None: the certificate's products)
+    projection: Any = None
 
     @property
     def s(self) -> int:
         return self.S.ncols()
+
+    def ES(self) -> arb_mat:
+        """The coefficients of f on g: ``E S``, or the enclosed projection of f onto g."""
+        return self.S_f() if self.projection is None else self.projection.f
+
+    def MS(self) -> arb_mat:
+        """The coefficients of f' on g: ``M S``, or the enclosed projection of f' onto g."""
+        return self.M * self.S if self.projection is None else self.projection.df
+
+    def kernel(self, name: str, width: int) -> arb_mat:
+        """The kernel's block on xi: ``coeff (S kron I_width)``, or the enclosed projection onto g."""
+        if self.projection is not None:
+            return self.projection.kernels[name]
+        return self.coeffs[name] * B.kron_eye(self.S, width)
 
     @property
     def r(self) -> int:
@@ -170,7 +187,10 @@ def segment_balls(cert: Certificate, i: int, weights: Any = None) -> SegmentBall
         if ends[end].nrows() != seg.d:
             raise DelaysynError(f"weights {end}[{i}] has {ends[end].nrows()} entries, expected {seg.d}")
     coeffs = {name: B.mat(v) for name, v in seg.coeffs.items()}
-    return SegmentBalls(seg, B.mat(seg.S), B.mat(seg.T), B.mat(seg.M), ends["f_a"], ends["f_b"], coeffs)
+    projection = weight_at(weight_field(weights, "projection"), i)
+    return SegmentBalls(
+        seg, B.mat(seg.S), B.mat(seg.T), B.mat(seg.M), ends["f_a"], ends["f_b"], coeffs, projection
+    )
 
 
 def weight_field(weights: Any, name: str) -> Any:
@@ -251,7 +271,8 @@ def _row(problem: Problem, loop: dict[str, Any], K: arb_mat, which: str) -> arb_
         segs.append(("xi2", loop["far"]))
     for slot, sb in segs:
         # the kernel (coeff (fhat kron I)) on x and on u = K x: coeff_x (S kron I_n) + coeff_u (S kron K)
-        add(slot, sb.coeffs[kx] * B.kron_eye(sb.S, n) + sb.coeffs[ku] * B.kron(sb.S, K))
+        # (S kron K) = (S kron I_p)(I_s kron K)
+        add(slot, sb.kernel(kx, n) + sb.kernel(ku, problem.p) * B.kron(B.eye(sb.s), K))
     for pd in problem.point_delays:
         add(point_slot(problem, pd.at, loop["breaks"]), B.mat(getattr(pd, px)) + B.mat(getattr(pd, pu)) * K)
     if chi.dim("w"):
@@ -270,7 +291,7 @@ def build_loop(problem: Problem, cert: Certificate, weights: Any = None) -> Loop
     rows_I, rows_F = [], []
     for j, sb in enumerate(fixed, start=1):
         E_xi = chi.E(xi_slot(j, k))
-        TES, TMS = sb.T * sb.S_f(), sb.T * sb.M * sb.S
+        TES, TMS = sb.T * sb.ES(), sb.T * sb.MS()
         rows_I.append(B.kron_eye(TES, n) * E_xi)  # int (T f kron I) x = (T E S kron I) xi (C.7)
         # (C.4): T f(-h_(j-1)) x(t - h_(j-1)) - T f(-h_j) x(t - h_j) - (T M S kron I) xi_j
         rows_F.append(B.kron_eye(sb.T * sb.f_b, n) * chi.E(x_slot(j - 1, k))
@@ -278,11 +299,11 @@ def build_loop(problem: Problem, cert: Certificate, weights: Any = None) -> Loop
                       - B.kron_eye(TMS, n) * E_xi)  # fmt: skip
     if far is not None:
         both = chi.E("xi2") + chi.E("xi3")
-        rows_I.append(B.kron_eye(far.T * far.S_f(), n) * both)
+        rows_I.append(B.kron_eye(far.T * far.ES(), n) * both)
         # (C.5): T f(-r1) x(t - r1) - T f(-r2) x(t - r2) - (T M S kron I)(xi2 + xi3)
         rows_F.append(B.kron_eye(far.T * far.f_b, n) * chi.E("x1")
                       - B.kron_eye(far.T * far.f_a, n) * chi.E("x2")
-                      - B.kron_eye(far.T * far.M * far.S, n) * both)  # fmt: skip
+                      - B.kron_eye(far.T * far.MS(), n) * both)  # fmt: skip
     H_eta = B.vstack([chi.E("x0"), *rows_I])
     F_hat = B.vstack(rows_F) if rows_F else arb_mat(0, chi.size)
     breaks = tuple(-sb.cert.a for sb in fixed)

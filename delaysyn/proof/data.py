@@ -29,7 +29,10 @@ from delaysyn.expr import Cmp, Expr
 from delaysyn.proof import arb_expr, quadrature
 
 #: Remainder allowed in each Gram integral, relative to ``(b - a) max |v|^2``.
-GRAM_TOL = 1e-32
+GRAM_TOL = 1e-60
+#: The precision (bits) of the data's enclosures: G of a weak direction is needed to 1e-30 after
+#: the factor's inverse (up to 1e14) has amplified its radius twice.
+DATA_PREC = 256
 
 
 def to_arb(A: np.ndarray) -> arb_mat:
@@ -69,6 +72,20 @@ class Residuals:
 
 
 @dataclass(frozen=True)
+class Projection:
+    """The L2 projections onto ``g = S^+ fhat`` that the rows of the conditions use, enclosed.
+
+    ``f`` and ``df`` (d x s): ``f = f g + ...`` and ``f' = df g + ...``; ``kernels[X]`` (rows x s w):
+    the block of kernel X on ``xi = int (g kron I_w) x``, entry ``(i, k w + j)`` the coefficient of
+    g_k in entry (i, j). What is left of each function is orthogonal to g (:class:`Residuals`).
+    """
+
+    f: arb_mat
+    df: arb_mat
+    kernels: dict[str, arb_mat]
+
+
+@dataclass(frozen=True)
 class SegmentEnclosure:
     """The enclosed data of one segment (see the module docstring)."""
 
@@ -77,6 +94,7 @@ class SegmentEnclosure:
     Wt: arb_mat
     f_a: arb_mat
     f_b: arb_mat
+    projection: Projection
     residuals: Residuals
     orthonormality: float  # an upper bound of ||S^+ G S^+' - I||_F (for the record)
 
@@ -121,57 +139,89 @@ def values_at(exprs: Sequence[Expr], at: float) -> arb_mat:
     return arb_mat([[v] for v in out])
 
 
-def _residual_values(kernel: Sequence[Sequence[Expr]], coef: np.ndarray, fhat: Sequence[Expr], width: int):
-    """The entries of ``kernel(tau) - coef (fhat(tau) kron I_width)`` as one vector of values."""
-    rows, kappa = len(kernel), len(fhat)
-    C = [[float(x) for x in row] for row in np.asarray(coef, dtype=float).reshape(rows, kappa * width)]
-    exprs = [kernel[i][j] for i in range(rows) for j in range(width)] + list(fhat)
-    base = _values(exprs)
+def _model_residuals(
+    fhat: Sequence[Expr], f: Sequence[Expr], M: np.ndarray, ker: dict, coeffs: dict[str, np.ndarray]
+):
+    """The values of ``[fhat; f' - M fhat; kernel entries - coeff (fhat kron I)]`` at a ball.
+
+    The residuals are formed at each point, so their enclosures are as narrow as the values: no
+    cancellation of large integrals.
+    """
+    entries = [e for name in ker for e in ker[name][2]]
+    base, deriv = _values([*fhat, *entries]), _values(f, length=2)
+    kappa = len(fhat)
+    Mf = np.asarray(M, dtype=float).reshape(len(f), kappa)
+    models = []
+    for name, (rows, width, _) in ker.items():
+        C = np.asarray(coeffs.get(name, np.zeros((rows, kappa * width))), dtype=float)
+        C = C.reshape(rows, kappa * width) if C.size else np.zeros((rows, kappa * width))
+        models += [
+            [float(C[i, m * width + j]) for m in range(kappa)] for i in range(rows) for j in range(width)
+        ]
+    Mrows = [[float(x) for x in row] for row in Mf]
+
+    def combine(row: list[float], v: list[acb]) -> acb:
+        return sum((c * v[m] for m, c in enumerate(row) if c != 0.0), acb(0))
 
     def values(z: acb, analytic: bool, over: dict[Cmp, int]) -> list[acb] | None:
-        v = base(z, analytic, over)
-        if v is None:
+        v, d = base(z, analytic, over), deriv(z, analytic, over)
+        if v is None or d is None:
             return None
-        k, f = v[: rows * width], v[rows * width :]
-        out = []
-        for i in range(rows):
-            for j in range(width):
-                model = sum((C[i][m * width + j] * f[m] for m in range(kappa)), acb(0))
-                out.append(k[i * width + j] - model)
+        fh = v[:kappa]
+        out = list(fh)
+        out += [d[i] - combine(Mrows[i], fh) for i in range(len(d))]
+        out += [v[kappa + e] - combine(models[e], fh) for e in range(len(models))]
         return out
 
-    return values, exprs
+    return values, [*fhat, *entries, *f]
 
 
-def _m_residual_values(f: Sequence[Expr], M: np.ndarray, fhat: Sequence[Expr]):
-    """The entries of ``f'(tau) - M fhat(tau)``."""
-    df, vals = _values(f, length=2), _values(fhat)
-    Mf = [[float(x) for x in row] for row in np.asarray(M, dtype=float)]
-
-    def values(z: acb, analytic: bool, over: dict[Cmp, int]) -> list[acb] | None:
-        d, v = df(z, analytic, over), vals(z, analytic, over)
-        if d is None or v is None:
-            return None
-        return [d[i] - sum((Mf[i][k] * v[k] for k in range(len(v))), acb(0)) for i in range(len(d))]
-
-    return values
+def _kernel_entries(
+    kernels: dict[str, Sequence[Sequence[Expr]]], n: int, p: int
+) -> dict[str, tuple[int, int, list[Expr]]]:
+    """Kernel name -> (rows, width, entries row by row); the width is n (A2, C2) or p (B2, B5)."""
+    out = {}
+    for name in ("A2", "B2", "C2", "B5"):
+        k = kernels.get(name) or ()
+        rows, width = len(k), (n if name in ("A2", "C2") else p)
+        out[name] = (rows, width, [k[i][j] for i in range(rows) for j in range(width)])
+    return out
 
 
-def l2(values, exprs: Sequence[Expr], a: float, b: float, size: int, scale: float) -> arb:
-    """An upper bound (as a ball) of the L2 norm of the vector ``values`` on [a, b]."""
-    if size == 0:
-        return arb(0)
-    tol = GRAM_TOL * (b - a) * max(scale, 1.0) ** 2
-    G = quadrature.gram(values, quadrature.comparisons(exprs), a, b, size, tol)
-    tr = sum((G[i, i] for i in range(size)), arb(0))
-    return arb(max(upper(tr), 0.0)).sqrt()
+def _block(P: arb_mat, rows: int, width: int, s: int) -> arb_mat:
+    """The (rows x s width) block on xi of a kernel whose entry (i, j) has the coefficients P[i w + j, :]."""
+    out = arb_mat(rows, s * width)
+    for i in range(rows):
+        for j in range(width):
+            for k in range(s):
+                out[i, k * width + j] = P[i * width + j, k]
+    return out
 
 
-def _part_norm(coef: np.ndarray, Gn: arb_mat, width: int) -> arb:
-    """``sqrt(trace(coef (Gn kron I) coef'))``: the L2 norm of the part of a kernel on ``fhat - S g``."""
-    if coef.size == 0 or width == 0:
-        return arb(0)
-    C = to_arb(coef)
+def _sub(A: arb_mat, r0: int, r1: int, c0: int, c1: int) -> arb_mat:
+    if r1 <= r0 or c1 <= c0:
+        return arb_mat(max(r1 - r0, 0), max(c1 - c0, 0))
+    return arb_mat([[A[i, j] for j in range(c0, c1)] for i in range(r0, r1)])
+
+
+def _left_over(Gvv: arb_mat, Y: arb_mat, W: arb_mat, T: arb_mat | None = None) -> float:
+    """The L2 norm of what is left of functions v after their projection onto g: trace(Gvv - Y W Y')^(1/2).
+
+    ``Y = int v g'``; with ``T``, of ``T v``.
+    """
+    if Gvv.nrows() == 0:
+        return 0.0
+    R = Gvv - Y * W * Y.transpose()
+    if T is not None:
+        R = T * R * T.transpose()
+    tr = sum((R[i, i] for i in range(R.nrows())), arb(0))
+    return upper(arb(max(upper(tr), 0.0)).sqrt())
+
+
+def _dropped_norm(C: arb_mat, Gn: arb_mat, width: int) -> float:
+    """``sqrt(trace(C (Gn kron I_width) C'))``: the L2 norm of ``C ((fhat - S g) kron I)``."""
+    if C.nrows() == 0 or width == 0 or Gn.nrows() == 0:
+        return 0.0
     GI = arb_mat(Gn.nrows() * width, Gn.ncols() * width)
     for i in range(Gn.nrows()):
         for j in range(Gn.ncols()):
@@ -179,75 +229,93 @@ def _part_norm(coef: np.ndarray, Gn: arb_mat, width: int) -> arb:
                 GI[i * width + k, j * width + k] = Gn[i, j]
     X = C * GI * C.transpose()
     tr = sum((X[i, i] for i in range(X.nrows())), arb(0))
-    return arb(max(upper(tr), 0.0)).sqrt()
+    return upper(arb(max(upper(tr), 0.0)).sqrt())
 
 
 def segment_enclosure(seg, kernels: dict[str, Sequence[Sequence[Expr]]], K: np.ndarray) -> SegmentEnclosure:
     """The enclosed data of one segment of a certificate.
 
-    ``seg`` has ``a, b, phi, f`` (expressions), ``S, T, M`` and ``coeffs`` (the float arrays the
-    LMIs were built with); ``kernels`` maps A2, B2, C2, B5 to their formula matrices on the
-    segment; ``K`` is the gain.
+    ``seg`` has ``a, b, phi, f`` (expressions) and the float arrays the LMIs were built with: ``S``,
+    ``T``, ``M`` and ``coeffs``; ``kernels`` maps A2, B2, C2, B5 to their formula matrices on the
+    segment; ``K`` is the gain. One quadrature at :data:`DATA_PREC` bits encloses the Gram matrix of
+    ``[fhat; f' - M fhat; kernel - coeff (fhat kron I)]``: ``G``, ``W``, and the model residuals'
+    projections onto g (added to the rows as balls) and what is left of them (orthogonal to g).
     """
+    from delaysyn.proof.balls import precision
+
+    with precision(DATA_PREC):
+        return _segment_enclosure(seg, kernels, K)
+
+
+def _segment_enclosure(seg, kernels, K: np.ndarray) -> SegmentEnclosure:
     fhat = [*seg.phi, *seg.f]
-    kappa, delta = len(fhat), len(seg.phi)
-    G = gram_of(fhat, seg.a, seg.b)
-    S = to_arb(seg.S)
+    kappa, delta, d = len(fhat), len(seg.phi), len(seg.f)
+    ker = _kernel_entries(kernels, K.shape[1], K.shape[0])
+    values, exprs = _model_residuals(fhat, seg.f, seg.M, ker, seg.coeffs)
+    mid = acb(arb((seg.a + seg.b) / 2))
+    scale = max([abs(v).upper() for v in (values(mid, False, {}) or [])[:kappa]] + [arb(1)])
+    nres = d + sum(len(v[2]) for v in ker.values())
+    tol = GRAM_TOL * (seg.b - seg.a) * float(scale.upper()) ** 2
+    full = quadrature.gram(values, quadrature.comparisons(exprs), seg.a, seg.b, kappa + nres, tol)
+    G = _sub(full, 0, kappa, 0, kappa)
+    S, T = to_arb(seg.S), to_arb(seg.T)
     L = pinv(S)
     Gg = L * G * L.transpose()
-    N = arb_mat(kappa, kappa, [1 if i == j else 0 for i in range(kappa) for j in range(kappa)]) - S * L
-    Gn = N * G * N.transpose()
-    F = arb_mat([[G[delta + i, delta + j] for j in range(len(seg.f))] for i in range(len(seg.f))])
-    T = to_arb(seg.T)
+    W = Gg.inv()
+    s = Gg.nrows()
+    Y = _sub(full, kappa, kappa + nres, 0, kappa) * L.transpose()  # int rho g' for every residual rho
+    I_k = arb_mat(kappa, kappa, [1 if i == j else 0 for i in range(kappa) for j in range(kappa)])
+    N = I_k - S * L
+    Gn = N * G * N.transpose()  # the dropped part fhat - S g (zero when S is square)
+    Ym, row = _sub(Y, 0, d, 0, s), d
+    blocks, left = {}, {}
+    for name, (rows, width, es) in ker.items():
+        Yk = _sub(Y, row, row + len(es), 0, s)
+        C = (
+            to_arb(np.asarray(seg.coeffs.get(name, np.zeros((rows, 0))), dtype=float).reshape(rows, -1))
+            if rows
+            else arb_mat(0, 0)
+        )
+        model = C * _kron_eye(S, width) if rows and C.ncols() else arb_mat(rows, s * width)
+        blocks[name] = model + _block(Yk * W, rows, width, s)
+        gram = _sub(full, kappa + row, kappa + row + len(es), kappa + row, kappa + row + len(es))
+        left[name] = _left_over(gram, Yk, W) + _dropped_norm(C, Gn, width)
+        row += len(es)
+    knorm = float(np.linalg.norm(K)) * (1 + 1e-12) if K.size else 0.0
+    E = _sub(I_k, delta, kappa, 0, kappa)
+    Mb = to_arb(seg.M)
+    residuals = Residuals(
+        x=left["A2"] + left["B2"] * knorm,
+        z=left["C2"] + left["B5"] * knorm,
+        eta=_trace_sqrt(T * E * Gn * E.transpose() * T.transpose()),
+        deta=_left_over(_sub(full, kappa, kappa + d, kappa, kappa + d), Ym, W, T)
+        + _trace_sqrt(T * Mb * Gn * Mb.transpose() * T.transpose()),
+    )
+    F = E * G * E.transpose()
     Ft = T * F * T.transpose()
-    I_s = arb_mat(
-        Gg.nrows(), Gg.ncols(), [1 if i == j else 0 for i in range(Gg.nrows()) for j in range(Gg.ncols())]
-    )
-    E = arb_mat(
-        len(seg.f), kappa, [1 if j == delta + i else 0 for i in range(len(seg.f)) for j in range(kappa)]
-    )
+    I_s = arb_mat(s, s, [1 if i == j else 0 for i in range(s) for j in range(s)])
     return SegmentEnclosure(
         G=G,
-        W=Gg.inv(),
+        W=W,
         Wt=Ft.inv(),
         f_a=values_at(seg.f, seg.a),
         f_b=values_at(seg.f, seg.b),
-        residuals=_residuals(seg, kernels, K, fhat, Gn, T, E),
+        projection=Projection(f=E * S, df=Mb * S + Ym * W, kernels=blocks),
+        residuals=residuals,
         orthonormality=upper(frobenius2(Gg - I_s).sqrt()),
     )
 
 
-def _residuals(seg, kernels, K: np.ndarray, fhat, Gn: arb_mat, T: arb_mat, E: arb_mat) -> Residuals:
-    a, b = seg.a, seg.b
-    n = len(kernels["A2"][0]) if kernels["A2"] else 0
-    p = K.shape[0]
-    knorm = float(np.linalg.norm(K)) * (1 + 1e-12) if K.size else 0.0
-
-    def kernel_norm(name: str, width: int) -> float:
-        coef = np.asarray(seg.coeffs[name], dtype=float)
-        kernel = kernels[name]
-        if coef.size == 0 or not kernel or width == 0:
-            return 0.0
-        values, exprs = _residual_values(kernel, coef, fhat, width)
-        scale = float(np.abs(coef).max()) + 1.0
-        total = l2(values, exprs, a, b, len(kernel) * width, scale) + _part_norm(coef, Gn, width)
-        return upper(total)
-
-    x = kernel_norm("A2", n) + kernel_norm("B2", p) * knorm
-    z = kernel_norm("C2", n) + kernel_norm("B5", p) * knorm
-    TE = T * E
-    eta = _trace_sqrt(TE * Gn * TE.transpose())
-    TM = T * to_arb(seg.M)
-    m_res = l2(_m_residual_values(seg.f, seg.M, fhat), [*seg.f, *fhat], a, b, len(seg.f), 1.0)
-    deta = upper(m_res) * _norm2_upper(T) + _trace_sqrt(TM * Gn * TM.transpose())
-    return Residuals(x=x, z=z, eta=eta, deta=deta)
+def _kron_eye(S: arb_mat, width: int) -> arb_mat:
+    """``S kron I_width``."""
+    out = arb_mat(S.nrows() * width, S.ncols() * width)
+    for i in range(S.nrows()):
+        for j in range(S.ncols()):
+            for k in range(width):
+                out[i * width + k, j * width + k] = S[i, j]
+    return out
 
 
 def _trace_sqrt(X: arb_mat) -> float:
     tr = sum((X[i, i] for i in range(X.nrows())), arb(0))
     return upper(arb(max(upper(tr), 0.0)).sqrt())
-
-
-def _norm2_upper(A: arb_mat) -> float:
-    """An upper bound of the spectral norm: the Frobenius norm."""
-    return upper(frobenius2(A).sqrt())

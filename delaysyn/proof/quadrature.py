@@ -38,7 +38,7 @@ from delaysyn.proof import arb_expr
 #: Bernstein ellipse parameters tried on each panel, widest first.
 RHOS = (32.0, 12.0, 5.0, 2.5, 1.6)
 #: Numbers of Gauss-Legendre nodes tried, fewest first.
-NODES = (8, 16, 24, 32, 48, 64)
+NODES = (8, 16, 24, 32, 48, 64, 96, 128)
 #: Deepest bisection: panels below 2^-MAX_DEPTH of the segment are enclosed crudely.
 MAX_DEPTH = 120
 

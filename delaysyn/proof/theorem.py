@@ -93,7 +93,11 @@ def prove(problem: Problem, cert: Certificate) -> Proof:
     with B.precision():
         enc = enclosures(problem, cert)
         weights = SimpleNamespace(
-            W=[e.W for e in enc], Wt=[e.Wt for e in enc], f_a=[e.f_a for e in enc], f_b=[e.f_b for e in enc]
+            W=[e.W for e in enc],
+            Wt=[e.Wt for e in enc],
+            f_a=[e.f_a for e in enc],
+            f_b=[e.f_b for e in enc],
+            projection=[e.projection for e in enc],
         )
         conds = conditions(problem, cert, weights)
         lower = {name: lower_bound(M, sign) for name, (M, sign) in conds.items()}
