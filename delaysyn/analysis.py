@@ -121,16 +121,25 @@ def analyse(
                     verify=run.verify_time)  # fmt: skip
     result = _result(problem, program, dec, scale, run, (r1, r2), gamma_out, None, timing)
     if proof:
-        result = _proven(problem, result)
+        result = _proven(problem, result, dec)
     limit = _left(time_limit, t_start)
     report = _lower_bound(problem, (r1, r2), K, result.gamma, limit, conservatism, scale.loop)
     return result if report is None else dataclasses.replace(result, conservatism=report)
 
 
-def _proven(problem: Problem, result: AnalysisResult) -> AnalysisResult:
-    """``result`` with Theorem 1 proven from its certificate (:mod:`delaysyn.proof`), else ``unverified``."""
+def _proven(problem: Problem, result: AnalysisResult, dec: Decomposition) -> AnalysisResult:
+    """``result`` with Theorem 1 proven from its certificate (:mod:`delaysyn.proof`), else ``unverified``.
+
+    A decomposition built by hand (numbers without formulas, ``Segment.root`` None) has nothing the
+    proof could enclose: its data are the caller's, the result is what the floating-point
+    certificate says, and ``proof`` says why it did not run.
+    """
     if not result.certified or result.certificate_data is None:
         return result
+    if any(seg.root is None for seg in dec.segments):
+        why = "not run: a decomposition built by hand (its data are the caller's)"
+        note = {"proven": False, "reason": why, "lower": {}}
+        return dataclasses.replace(result, proof=note)
     from delaysyn.proof.certificate_file import certificate_from_bytes
     from delaysyn.proof.theorem import Proof, prove
 
@@ -294,7 +303,9 @@ def _arguments(
 def _closed_loop(problem: Problem, dec: Decomposition, s: float) -> Any:
     """The closed loop of ``problem`` with its output divided by ``s``."""
     try:
-        return closed_loop(*scale_output(problem, dec, s))
+        from delaysyn import lemma_weight
+
+        return closed_loop(*scale_output(problem, dec, s), lemma_weight=lemma_weight.factor)
     except DelaysynError as err:
         raise err.with_context(file=problem.file) from None
 

@@ -33,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from delaysyn import lemma_weight
 from delaysyn.lmi import affine
 from delaysyn.lmi import theorem1 as th1
 from delaysyn.lmi.closed_loop import ClosedLoop, closed_loop
@@ -147,7 +148,10 @@ class Objective:
         grad = None
         if an.certified and an.gamma is not None and "(35)" in an.duals and "mu" in an.values:
             s = float(an.sdp.get("gamma_scale", 1.0))
-            cl = self.cl if s == 1.0 else closed_loop(*scale_output(self.problem, self.dec, s))
+            if s == 1.0:
+                cl = self.cl
+            else:
+                cl = closed_loop(*scale_output(self.problem, self.dec, s), lemma_weight=lemma_weight.factor)
             values = scale_values(an.values, s)
             J = self.J_of(float(values["mu"]))
             grad = s**2 * dual_gradient(cl, values, an.duals["(35)"], J, K)

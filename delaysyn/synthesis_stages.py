@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from delaysyn import ipm, solvers
+from delaysyn import ipm, lemma_weight, solvers
 from delaysyn.analysis import analyse
 from delaysyn.decomposition import decompose
 from delaysyn.errors import DelaysynError
@@ -399,7 +399,7 @@ class Context:
         if degree not in self.degrees:
             pb = with_degree(self.problem, degree)
             dec = decompose(pb, self.r1, self.r2)
-            cl = closed_loop(pb, dec)
+            cl = closed_loop(pb, dec, lemma_weight=lemma_weight.factor)
             supply = supply_setup(pb, cl.layout, pb.supply.gamma if pb.supply.kind == "l2_gain" else None)
             self.degrees[degree] = dataclasses.replace(self, problem=pb, dec=dec, cl=cl, supply=supply)
         return self.degrees[degree]
@@ -447,7 +447,7 @@ def make_context(
     dec = decomposition if decomposition is not None else decompose(problem, r1, r2)
     timing = {"decompose": time.perf_counter() - t}
     try:
-        cl = closed_loop(problem, dec)
+        cl = closed_loop(problem, dec, lemma_weight=lemma_weight.factor)
     except DelaysynError as err:
         raise err.with_context(file=problem.file) from None
     gamma = problem.supply.gamma if problem.supply.kind == "l2_gain" else None

@@ -15,6 +15,7 @@ Notation (see docs/derivation.md):
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -30,6 +31,9 @@ from delaysyn.model import Decomposition, Problem, Segment
 #: residual, which the functional's T amplifies, so only what is numerically dependent is dropped
 #: (docs/derivation.md, "Gram factors").
 GRAM_RTOL = 1e-28
+#: ``(segment, S) -> L`` with ``L L' = W = (S^+ G S^+')^-1``, or None for W = I (delaysyn.lemma_weight)
+LemmaWeight = Callable[[Segment, np.ndarray], "np.ndarray | None"]
+
 #: Eigenvalues of F below this fraction of the largest are dropped from T when F is ill conditioned
 #: (any T with T F T' = I gives a valid functional; dropping shrinks the SDP).
 F_RTOL = 1e-14
@@ -115,44 +119,13 @@ class SegmentFactors:
         return self.T.shape[0]
 
 
-def segment_factors(seg: Segment) -> SegmentFactors:
+def segment_factors(seg: Segment, lemma_weight: LemmaWeight | None = None) -> SegmentFactors:
+    """S, T and E of one segment; with ``lemma_weight``, the factor L of its Lemma weight W (else W = I)."""
     E = np.hstack([np.zeros((seg.d, seg.delta)), np.eye(seg.d)])
     root_f = None if seg.root is None else seg.root[seg.delta :]
     S = gram_factor(seg.G, root=seg.root)
-    return SegmentFactors(
-        seg=seg, S=S, T=f_orthonormaliser(seg.F, root=root_f), E=E, L=lemma_weight_factor(seg, S)
-    )
-
-
-def lemma_weight_factor(seg: Segment, S: np.ndarray) -> np.ndarray | None:
-    """The Cholesky factor ``L`` of ``W = (S^+ G S^+')^-1``, with G enclosed at 128 bits.
-
-    Lemmas 5 and 6 hold with ``W`` for the functions ``g = S^+ fhat`` whatever their Gram matrix
-    (``int x' R x >= xi' (W kron R) xi``), so the LMIs use W, not the I of orthonormal functions:
-    in the weak directions of G that the factor keeps, g is orthonormal only to about
-    ``eps sigma_max / sigma_k`` (docs/derivation.md, "Gram factors"). None for a segment built by
-    hand (no expressions) and when W is I to rounding.
-    """
-    if seg.root is None or S.size == 0 or not (seg.phi or seg.f):
-        return None
-    from delaysyn.proof.balls import mid, precision
-    from delaysyn.proof.data import gram_of, pinv, to_arb
-
-    with precision():
-        Sp = pinv(to_arb(S))
-        Gg = mid(Sp * gram_of([*seg.phi, *seg.f], seg.a, seg.b) * Sp.transpose())
-    Gg = (Gg + Gg.T) / 2
-    if np.max(np.abs(Gg - np.eye(S.shape[1]))) <= 1e-13:
-        return None
-    W = np.linalg.inv(Gg)
-    try:
-        return np.linalg.cholesky((W + W.T) / 2)
-    except np.linalg.LinAlgError:
-        raise NumericalError(
-            "the basis functions are numerically dependent on a segment: their Gram matrix is not "
-            "positive definite to working precision",
-            field="basis",
-        ) from None
+    L = None if lemma_weight is None else lemma_weight(seg, S)
+    return SegmentFactors(seg=seg, S=S, T=f_orthonormaliser(seg.F, root=root_f), E=E, L=L)
 
 
 @dataclass(frozen=True)
@@ -269,10 +242,14 @@ def lay_slots(lay: Layout) -> list[str]:
     return [s for s in lay.slots if lay.dim(s) > 0]
 
 
-def closed_loop(problem: Problem, dec: Decomposition) -> ClosedLoop:
-    """Build the K-independent parts of (19)-(27), (37) and (39) for ``dec``."""
-    fixed = tuple(segment_factors(seg) for seg in dec.fixed)
-    far = segment_factors(dec.far) if dec.far is not None else None
+def closed_loop(problem: Problem, dec: Decomposition, lemma_weight: LemmaWeight | None = None) -> ClosedLoop:
+    """Build the K-independent parts of (19)-(27), (37) and (39) for ``dec``.
+
+    ``lemma_weight`` gives each segment's Lemma weight (:func:`delaysyn.lemma_weight.factor`, which
+    the analyses use); without it the LMIs take the functions g as orthonormal (W = I).
+    """
+    fixed = tuple(segment_factors(seg, lemma_weight) for seg in dec.fixed)
+    far = segment_factors(dec.far, lemma_weight) if dec.far is not None else None
     q = problem.q if (problem.q and problem.m) or problem.supply.kind != "l2_gain" else 0
     lay = Layout(
         n=problem.n,
