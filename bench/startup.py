@@ -21,12 +21,21 @@ Then each command :data:`RUNS` more times under ``python -X importtime``: per mo
 cumulative import time, the modules imported and the self time by top-level package.  The load
 average is recorded before and after: on a loaded machine every number is larger.
 
+For the two ``analyse`` commands, :data:`RUNS` more runs (after a warm-up) of
+``python bench/startup.py --probe ARGS`` give the phases of the run in-process, median per
+phase (``phase_breakdown_s``): the imports (every import, at its outermost level, the lazy ones
+inside functions too), the load, per basis degree the output scale, the decomposition, the
+build (closed loop, program, affine blocks), the IPM's solve, the certificate, the lower bound
+and the rest of Theorem 1, then the table printed, the JSON written and what is left.
+
 Run: ``python bench/startup.py``. Writes bench/results/startup.json, quoted in
 docs/benchmarks.md ("The start of the command line").
 """
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import os
 import platform
@@ -38,6 +47,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 RUNS = 5
@@ -140,6 +150,142 @@ def wall_times(args: list[str], result: Path | None = None) -> tuple[list[float]
     return walls, cpus, phases
 
 
+# --- The phases of one run, in-process (``python bench/startup.py --probe ARGS``) -----------------
+
+#: The phases of one Theorem 1 solve (``delaysyn.analysis.analyse``), reported per basis degree.
+DEGREE_PHASES = ("scale", "decompose", "build", "solve", "certificate", "lower_bound")
+
+
+class _Probe:
+    """Seconds per phase of one ``delaysyn ARGS`` run in this interpreter, imports kept apart.
+
+    Every import (the first ``from delaysyn.cli import main`` and each one made inside a
+    function during the run) is timed at its outermost level through the import system's
+    ``_find_and_load``; a phase's own time excludes the imports made within it.
+    """
+
+    def __init__(self) -> None:
+        self.imports = 0.0
+        self.depth = 0
+        self.seconds: dict[str, float] = {}
+        self.degree: int | None = None
+
+    def watch_imports(self) -> None:
+        import importlib._bootstrap as bootstrap  # (the module the interpreter's import calls)
+
+        find_and_load = bootstrap._find_and_load
+
+        def timed(*args: Any, **kwargs: Any) -> Any:
+            if self.depth:
+                return find_and_load(*args, **kwargs)
+            self.depth, t = 1, time.perf_counter()
+            try:
+                return find_and_load(*args, **kwargs)
+            finally:
+                self.depth, self.imports = 0, self.imports + time.perf_counter() - t
+
+        bootstrap._find_and_load = timed
+
+    def wrap(self, owner: Any, name: str, phase: str) -> None:
+        """Time ``owner.name`` as ``phase`` (per degree when it is one of :data:`DEGREE_PHASES`)."""
+        fn = getattr(owner, name)
+
+        def timed(*args: Any, **kwargs: Any) -> Any:
+            t, imports = time.perf_counter(), self.imports
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                key = f"{phase}@{self.degree}" if phase in DEGREE_PHASES or phase == "theorem1" else phase
+                spent = time.perf_counter() - t - (self.imports - imports)
+                self.seconds[key] = self.seconds.get(key, 0.0) + spent
+
+        setattr(owner, name, timed)
+
+    def wrap_theorem1(self, analysis: Any) -> None:
+        """Time each call of Theorem 1 under the degree of its problem's basis."""
+        fn = analysis.analyse
+
+        def degree_of(problem: Any, *args: Any, **kwargs: Any) -> Any:
+            self.degree = problem.basis.degree
+            return fn(problem, *args, **kwargs)
+
+        analysis.analyse = degree_of
+        self.wrap(analysis, "analyse", "theorem1")
+
+    def install(self) -> None:
+        import delaysyn.analysis as analysis
+        import delaysyn.commands.analyse as command
+        import delaysyn.ipm as ipm
+        import delaysyn.programs as programs
+        import delaysyn.solvers.ipm_backend as backend
+
+        self.wrap(command, "_load", "load")
+        for name, phase in (("gamma_scale", "scale"), ("_decompose", "decompose"), ("_closed_loop", "build"),
+                            ("_program", "build"), ("_lower_bound", "lower_bound")):  # fmt: skip
+            self.wrap(analysis, name, phase)
+        self.wrap(programs.Theorem1Program, "affine", "build")
+        self.wrap(backend, "affine_blocks", "build")
+        self.wrap(ipm, "solve_lmi", "solve")
+        self.wrap(programs.Theorem1Program, "certify", "certificate")
+        self.wrap_theorem1(analysis)
+        self.wrap(command, "_print_analysis", "print")
+        self.wrap(command.Batch, "update", "write")
+
+    def report(self, total: float) -> dict[str, Any]:
+        """The phases: imports, load, per degree, print, write, and the rest of ``total``."""
+        s = self.seconds
+        degrees: dict[str, dict[str, float]] = {}
+        for key in sorted(k for k in s if k.startswith("theorem1@")):
+            d = key.split("@")[1]
+            row = {p: s.get(f"{p}@{d}", 0.0) for p in DEGREE_PHASES}
+            row["other"] = s[key] - sum(row.values())
+            degrees[d] = row
+        run = {"imports": self.imports, "load": s.get("load", 0.0)}
+        outside = {"print": s.get("print", 0.0), "write": s.get("write", 0.0)}
+        theorem1 = sum(s[k] for k in s if k.startswith("theorem1@"))
+        counted = sum(run.values()) + theorem1 + sum(outside.values())
+        return {**run, "degrees": degrees, **outside, "rest": total - counted, "total": total}
+
+
+def probe(argv: list[str]) -> None:
+    """Run ``delaysyn ARGV`` in this interpreter and print its phases (JSON) on stdout's last line."""
+    t0 = time.perf_counter()
+    p = _Probe()
+    p.watch_imports()
+    from delaysyn.cli import main as cli
+
+    p.install()
+    with contextlib.redirect_stdout(io.StringIO()):
+        try:
+            cli(argv, standalone_mode=False)
+        except SystemExit as exc:
+            if exc.code not in (0, None):
+                raise
+    print(json.dumps(p.report(time.perf_counter() - t0)))
+
+
+def phase_breakdown(argv: list[str]) -> dict[str, Any]:
+    """The median over :data:`RUNS` fresh interpreters of each phase of :func:`probe` (seconds)."""
+    runs = []
+    for _ in range(RUNS + 1):  # (the first a warm-up)
+        cmd = [sys.executable, str(Path(__file__).resolve()), "--probe", *argv]
+        run = subprocess.run(cmd, cwd=ROOT, env=_env(), capture_output=True, text=True)
+        if run.returncode != 0:
+            raise SystemExit(f"probe {' '.join(argv)}: exit {run.returncode}\n{run.stderr[-2000:]}")
+        runs.append(json.loads(run.stdout.strip().splitlines()[-1]))
+    runs = runs[1:]
+
+    def med(values: list[float]) -> float:
+        return round(statistics.median(values), 4)
+
+    out: dict[str, Any] = {k: med([r[k] for r in runs]) for k in runs[0] if k != "degrees"}
+    out["degrees"] = {
+        d: {p: med([r["degrees"][d][p] for r in runs]) for p in runs[0]["degrees"][d]}
+        for d in runs[0]["degrees"]
+    }
+    return out
+
+
 def main() -> None:
     load_before = os.getloadavg()
     out_json = Path(tempfile.mkdtemp()) / "startup_analyse.json"
@@ -176,6 +322,8 @@ def main() -> None:
             rest = [w - sum(p.values()) for w, p in zip(walls, phases, strict=True)]
             entry["outside_phases_median_s"] = round(statistics.median(rest), 4)
         entry["imports"] = import_breakdown(args)
+        if key.startswith("analyse"):  # in-process: imports, load, each degree's phases, output
+            entry["phase_breakdown_s"] = phase_breakdown(args[1:])
         report[key] = entry
         modules = entry["imports"]["modules"]
         target = f"target {TARGETS[key]} s" if key in TARGETS else "no target"
@@ -189,4 +337,7 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    if sys.argv[1:2] == ["--probe"]:
+        probe(sys.argv[2:])
+    else:
+        main()
