@@ -23,7 +23,7 @@ from delaysyn.decomposition import decompose
 from delaysyn.errors import DelaysynError
 from delaysyn.lmi.closed_loop import closed_loop
 from delaysyn.model import KERNEL_NAMES, Decomposition, Problem, check_gain
-from delaysyn.normalise import gamma_scale, scale_output, unscale_values
+from delaysyn.normalise import GammaScale, gamma_scale, scale_output, unscale_values
 from delaysyn.programs import Theorem1Program, supply_setup
 from delaysyn.provenance import provenance, system_hash
 from delaysyn.results import AnalysisResult, SolverReport, Timing
@@ -47,6 +47,7 @@ def analyse(
     ipm_options: ipm.Options | None = None,
     max_memory: float | None = None,
     proof: bool = True,
+    scale: GammaScale | None = None,
 ) -> AnalysisResult:
     """Theorem 1 for the gain ``K`` (default: the problem's, else zero) on [r1, r2].
 
@@ -83,6 +84,10 @@ def analyse(
         (:func:`delaysyn.proof.theorem.prove`, what ``delaysyn check`` runs); a result whose proof
         fails is ``unverified``, with the step that failed in ``unproven``. Only the searches of
         the synthesis, which report no result of their own, leave it out.
+    scale
+        The output scale of this problem, gain, interval and ``gamma``
+        (:func:`delaysyn.normalise.gamma_scale`) when already computed (None: computed here).
+        It does not depend on the basis: the refinement's raised degrees take the first one's.
 
     Returns
     -------
@@ -104,7 +109,7 @@ def analyse(
     margin = solvers.DEFAULT_MARGIN if margin is None else float(margin)
     chain = solvers.backends(solver, ipm_options)  # (an unknown solver: refused before any work)
     t = time.perf_counter()
-    scale = gamma_scale(problem, K, r1, r2, gamma)
+    scale = gamma_scale(problem, K, r1, r2, gamma) if scale is None else scale
     t, t_scale = time.perf_counter(), time.perf_counter() - t
     dec = decomposition if decomposition is not None else _decompose(problem, r1, r2, max_memory)
     t_decompose = time.perf_counter() - t

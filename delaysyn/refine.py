@@ -255,6 +255,14 @@ def _with_lower(res: AnalysisResult, report: dict[str, Any]) -> AnalysisResult:
     return dataclasses.replace(res, conservatism={**report, "ratio": res.gamma / lower, "verdict": verdict})
 
 
+def _scale_of(res: AnalysisResult) -> Any:
+    """The output scale ``res`` was solved with (:class:`delaysyn.normalise.GammaScale`, without the
+    loop that only the lower bound reads)."""
+    from delaysyn.normalise import GammaScale
+
+    return GammaScale(res.sdp["gamma_scale"], res.sdp["gamma_scale_source"])
+
+
 @dataclasses.dataclass
 class _Climb:
     """The state of :func:`auto_refine`'s loop over degrees."""
@@ -379,6 +387,7 @@ def auto_refine(
         opts = _limited(options, left)
         if climb.best is not None:
             opts["conservatism"] = False  # the best step's lower bound serves every degree
+            opts["scale"] = _scale_of(climb.best)  # and its output scale (neither depends on f)
         t = clock()
         try:
             step = theorem1(with_degree(problem, degree), r1, r2, K, **opts)

@@ -138,3 +138,27 @@ def test_a_degree_that_cannot_be_analysed_ends_auto_with_its_diagnosis(
     assert res.status == "infeasible" and res.basis["degree"] == 0
     assert res.refinement_stop.startswith("degree 1 could not be analysed")
     assert res.diagnosis is not None and res.diagnosis.kind == "basis"
+
+
+def test_a_certified_climb_estimates_the_output_scale_once(monkeypatch: pytest.MonkeyPatch) -> None:
+    # the output scale does not depend on f: the raised degrees solve with the first one's, and
+    # their results are those of their own analyses
+    from delaysyn import analysis
+    from delaysyn.refine import auto_refine
+
+    pb = load("example_4_1")
+    calls = []
+    real = analysis.gamma_scale
+
+    def counted(*args, **kwargs):  # type: ignore[no-untyped-def]
+        calls.append(args)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(analysis, "gamma_scale", counted)
+    res = auto_refine(pb, max_degree=1)
+    assert [s["degree"] for s in res.refinement] == [0, 1]
+    assert len(calls) == 1
+    alone = analysis.analyse(with_degree(pb, 1), conservatism=False)
+    assert len(calls) == 2
+    assert res.gamma == alone.gamma and res.margins == alone.margins
+    assert (res.sdp["gamma_scale"], res.sdp["gamma_scale_source"]) == (alone.sdp["gamma_scale"], "estimate")
