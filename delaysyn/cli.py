@@ -23,19 +23,50 @@ def _interrupted_at_start(signum: int, frame: Any) -> None:  # pragma: no cover 
 if signal.getsignal(signal.SIGINT) is signal.default_int_handler:  # (not when a test harness owns it)
     signal.signal(signal.SIGINT, _interrupted_at_start)
 
+import importlib  # noqa: E402
+from collections.abc import Iterator, MutableMapping  # noqa: E402
+
 import click  # noqa: E402
 
 from delaysyn import __version__  # noqa: E402
 from delaysyn.commands import _common  # noqa: E402
-from delaysyn.commands.analyse import analyse  # noqa: E402
-from delaysyn.commands.bound import bound  # noqa: E402
-from delaysyn.commands.check import check  # noqa: E402
-from delaysyn.commands.decompose import decompose  # noqa: E402
-from delaysyn.commands.schema import schema  # noqa: E402
-from delaysyn.commands.simulate import simulate  # noqa: E402
-from delaysyn.commands.sweep import sweep  # noqa: E402
-from delaysyn.commands.synthesise import synthesise  # noqa: E402
-from delaysyn.commands.verify import verify  # noqa: E402
+
+_NAMES = ("decompose", "analyse", "schema", "synthesise", "sweep", "verify", "simulate", "bound", "check")
+#: The subcommands: name -> the module of :mod:`delaysyn.commands` that defines it (under that name).
+COMMANDS = {name: f"delaysyn.commands.{name}" for name in _NAMES}
+
+
+class _Commands(MutableMapping[str, click.Command]):
+    """The group's commands by name, each module imported when its command is first looked up.
+
+    A run imports its own command's module only; ``--help`` (which lists every command) imports
+    them all.  Each command gets the house style (:func:`style`) as it is imported.
+    """
+
+    def __init__(self, modules: dict[str, str]) -> None:
+        self._modules = dict(modules)
+        self._loaded: dict[str, click.Command] = {}
+
+    def __getitem__(self, name: str) -> click.Command:
+        if name not in self._loaded:
+            command = getattr(importlib.import_module(self._modules[name]), name)  # (KeyError: unknown)
+            style(name, command)
+            self._loaded[name] = command
+        return self._loaded[name]
+
+    def __setitem__(self, name: str, command: click.Command) -> None:
+        self._modules.setdefault(name, "")
+        self._loaded[name] = command
+
+    def __delitem__(self, name: str) -> None:
+        del self._modules[name]
+        self._loaded.pop(name, None)
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._modules)
+
+    def __len__(self) -> int:
+        return len(self._modules)
 
 
 class _Group(click.Group):
@@ -59,7 +90,9 @@ class _Group(click.Group):
             sys.exit(_common.EXIT_BAD_INPUT)
 
 
-@click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})
+@click.group(
+    cls=_Group, commands=_Commands(COMMANDS), context_settings={"help_option_names": ["-h", "--help"]}
+)
 @click.version_option(__version__, prog_name="delaysyn")
 def main() -> None:
     """delaysyn: dissipative analysis and synthesis for linear systems with
@@ -128,34 +161,21 @@ def _metavar(opt: click.Option) -> str | None:
     return METAVARS.get(name, "TEXT")
 
 
-def house_style(group: click.Group) -> None:
+def style(name: str, command: click.Command) -> None:
     """One style in every command's ``--help``: metavars (:func:`_metavar`), every default shown as
     ``[default: X]``, and the examples of :data:`EXAMPLES` as the epilog."""
-    for name, command in group.commands.items():
-        for opt in command.params:
-            if not isinstance(opt, click.Option) or opt.is_flag:
-                continue
-            if opt.metavar is None:
-                opt.metavar = _metavar(opt)
-            if isinstance(opt.show_default, str):  # a default in words: as click writes a value
-                opt.help = f"{opt.help or ''}  [default: {opt.show_default}]".strip()
-                opt.show_default = False
-            elif opt.default is not None and not opt.show_default:
-                opt.show_default = True
-        if name in EXAMPLES and not command.epilog:
-            command.epilog = "\b\nExamples:\n" + "\n".join(f"  {line}" for line in EXAMPLES[name])
-
-
-main.add_command(decompose)
-main.add_command(analyse)
-main.add_command(schema)
-main.add_command(synthesise)
-main.add_command(sweep)
-main.add_command(verify)
-main.add_command(simulate)
-main.add_command(bound)
-main.add_command(check)
-house_style(main)
+    for opt in command.params:
+        if not isinstance(opt, click.Option) or opt.is_flag:
+            continue
+        if opt.metavar is None:
+            opt.metavar = _metavar(opt)
+        if isinstance(opt.show_default, str):  # a default in words: as click writes a value
+            opt.help = f"{opt.help or ''}  [default: {opt.show_default}]".strip()
+            opt.show_default = False
+        elif opt.default is not None and not opt.show_default:
+            opt.show_default = True
+    if name in EXAMPLES and not command.epilog:
+        command.epilog = "\b\nExamples:\n" + "\n".join(f"  {line}" for line in EXAMPLES[name])
 
 
 if __name__ == "__main__":  # python -m delaysyn.cli

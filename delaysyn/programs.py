@@ -23,9 +23,7 @@ import numpy as np
 
 from delaysyn import certificate
 from delaysyn.lmi import affine
-from delaysyn.lmi import algorithm1 as alg
 from delaysyn.lmi import theorem1 as th1
-from delaysyn.lmi import theorem2 as th2
 from delaysyn.lmi.algebra import bmat, is_affine
 from delaysyn.lmi.ball import Ball
 from delaysyn.lmi.closed_loop import ClosedLoop, SegmentFactors
@@ -213,6 +211,7 @@ class _Shaped:
 
 def theorem2_program(cl: ClosedLoop, supply: SupplySetup, alpha: np.ndarray) -> _Shaped:
     """(47)-(49) of Theorem 2 at ``alpha`` (minimising mu for an L2 gain)."""
+    from delaysyn.lmi import theorem2 as th2
 
     def make(V: dict[str, Any]) -> tuple[Conditions, Any, list[Any]]:
         mu = V.get("mu")
@@ -276,6 +275,9 @@ def step71_program(
 
     Its certificate is Theorem 1's (33)-(35) at the step's own K.
     """
+    from delaysyn.lmi import algorithm1 as alg
+    from delaysyn.lmi import theorem2 as th2
+
     p, n = cl.problem.p, cl.n
     shapes: Shapes = {k: ((r, c), sym_) for k, (r, c, sym_) in th1.variable_shapes(cl).items()}
     shapes.update(K=((p, n), False), Z=((n, n), True), tH=((), False), tK=((), False))

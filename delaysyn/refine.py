@@ -363,7 +363,6 @@ def auto_refine(
         why it stopped.
     """
     from delaysyn.analysis import analyse as theorem1
-    from delaysyn.diagnosis import BASIS, refined
 
     clock = clock or time.perf_counter
     t0 = clock()
@@ -374,6 +373,8 @@ def auto_refine(
     run = run if run is not None else Rerun.of(problem, file, r1=r1, r2=r2, gain=K, **options)
     diag = None
     if not res.certified:
+        from delaysyn.diagnosis import BASIS
+
         diag = _diagnose(problem, res, run)
         if diag.kind != BASIS:  # no basis can help: unstable for some r(t), or the solver failed
             return dataclasses.replace(res, diagnosis=_hopeless(problem, res, run, diag) or diag)
@@ -408,6 +409,8 @@ def auto_refine(
         if climb.spent or not climb.stop:
             stop += f"; kept degree {kept}"
         return dataclasses.replace(climb.best, refinement=climb.steps, refinement_stop=stop)
+    from delaysyn.diagnosis import refined
+
     stop = climb.stop or f"reached max degree {max(start, max_degree)} without a certificate"
     last = climb.last
     assert diag is not None
@@ -458,7 +461,6 @@ def analyse_refined(
         With ``diagnosis`` when it is not certified.
     """
     from delaysyn.analysis import analyse as theorem1
-    from delaysyn.diagnosis import refined
 
     if policy not in POLICIES:
         raise ValueError(f"policy must be one of {', '.join(POLICIES)}")
@@ -476,6 +478,8 @@ def analyse_refined(
         res = theorem1(problem, r1, r2, K, **options)
     if res.certified:
         return res
+    from delaysyn.diagnosis import refined
+
     diag = res.diagnosis
     if diag is None:
         diag = _diagnose(problem, res, run)

@@ -1,8 +1,8 @@
 """A fast start: each command imports only what it needs (counted in ``sys.modules``, never timed).
 
-``delaysyn analyse`` on the default path (delaysyn's IPM) imports no cvxpy, no plotting, no Dask
-and none of the sweep machinery; ``delaysyn --help`` imports neither numpy nor scipy, rich, yaml
-or the IPM.  The times are measured by ``bench/startup.py``.
+``delaysyn analyse`` on the default path (delaysyn's IPM) imports no cvxpy, no plotting, no Dask,
+none of the sweep machinery and none of the other commands' modules; ``delaysyn --help`` imports
+neither numpy nor scipy, rich, yaml or the IPM.  The times are measured by ``bench/startup.py``.
 """
 
 from __future__ import annotations
@@ -18,12 +18,17 @@ ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "problems" / "example_4_1.yaml"
 
 #: Never on the default analyse path: other solvers' libraries, plotting, Dask, the sweep and
-#: synthesis machinery, the scipy submodules the path does not use.
+#: synthesis machinery, the scipy submodules the path does not use, the other commands' modules,
+#: Theorem 2 and Algorithm 1's LMIs, and the diagnosis of a result that is not certified.
 NOT_FOR_ANALYSE = (
     "cvxpy", "clarabel", "scs", "qics", "coptpy", "mosek", "numba", "jsonschema",
     "matplotlib", "dask", "distributed",
     "scipy.optimize", "scipy.integrate", "scipy.interpolate", "scipy.special",
     "delaysyn.sweeps", "delaysyn.synthesis", "delaysyn.plots", "delaysyn.simulation", "delaysyn.tvbound",
+    "delaysyn.commands.bound", "delaysyn.commands.decompose", "delaysyn.commands.schema",
+    "delaysyn.commands.simulate", "delaysyn.commands.sweep", "delaysyn.commands.synthesise",
+    "delaysyn.commands.verify", "delaysyn.options", "delaysyn.lmi.theorem2", "delaysyn.lmi.algorithm1",
+    "delaysyn.diagnosis",
 )  # fmt: skip
 #: Never for ``--help``: the numerical stack, the output rendering, the problem loader, the IPM,
 #: the writers of the output files and the rerun commands (a run needs them, a help text not).

@@ -46,8 +46,6 @@ from delaysyn.commands._common import (
     solver_option,
     write,
 )
-from delaysyn.commands.bound import tv_lower, tv_lower_ok
-from delaysyn.commands.verify import verify_json, verify_ok, verify_result
 from delaysyn.errors import DelaysynError
 from delaysyn.lmi.names import LMI_35
 
@@ -262,6 +260,9 @@ def run_file(path: str, s: Settings, batch: Batch) -> Item:
 
 def _checks(item: Item, pb: Any, s: Settings) -> None:
     """``--verify`` and ``--tv-bound`` on the item's result (their tables and JSON entries)."""
+    from delaysyn.commands.bound import tv_lower, tv_lower_ok
+    from delaysyn.commands.verify import verify_json, verify_ok, verify_result
+
     if s.run_verify:
         report = verify_result(pb, item.result, item.path)
         item.extra.update(verify_json(report))
