@@ -87,3 +87,23 @@ def test_help_imports_no_numpy_scipy_rich_or_ipm(args: list[str]) -> None:
     imported, stdout = _imported(_cli(args), NOT_FOR_HELP)
     assert imported == []
     assert "delaysyn" in stdout
+
+
+#: The commands' modules (``delaysyn.cli.COMMANDS``).
+COMMAND_MODULES = tuple(
+    f"delaysyn.commands.{c}"
+    for c in ("analyse", "bound", "decompose", "schema", "simulate", "sweep", "synthesise", "verify")
+)
+
+
+@pytest.mark.parametrize("command", ["analyse", "sweep", "bound"])
+def test_a_command_imports_its_own_module_only(command: str) -> None:
+    imported, stdout = _imported(_cli([command, "--help"]), COMMAND_MODULES)
+    assert imported == [f"delaysyn.commands.{command}"]
+    assert f"delaysyn {command}" in stdout  # (its examples)
+
+
+def test_the_command_list_imports_every_command() -> None:
+    imported, stdout = _imported(_cli(["--help"]), COMMAND_MODULES)
+    assert imported == list(COMMAND_MODULES)
+    assert all(c.rsplit(".", 1)[1] in stdout for c in COMMAND_MODULES)
