@@ -25,10 +25,10 @@ NOT_FOR_ANALYSE = (
     "matplotlib", "dask", "distributed",
     "scipy.optimize", "scipy.integrate", "scipy.interpolate", "scipy.special",
     "delaysyn.sweeps", "delaysyn.synthesis", "delaysyn.plots", "delaysyn.simulation", "delaysyn.tvbound",
-    "delaysyn.commands.bound", "delaysyn.commands.decompose", "delaysyn.commands.schema",
-    "delaysyn.commands.simulate", "delaysyn.commands.sweep", "delaysyn.commands.synthesise",
-    "delaysyn.commands.verify", "delaysyn.options", "delaysyn.lmi.theorem2", "delaysyn.lmi.algorithm1",
-    "delaysyn.diagnosis",
+    "delaysyn.commands.bound", "delaysyn.commands.check", "delaysyn.commands.decompose",
+    "delaysyn.commands.schema", "delaysyn.commands.simulate", "delaysyn.commands.sweep",
+    "delaysyn.commands.synthesise", "delaysyn.commands.verify", "delaysyn.options",
+    "delaysyn.lmi.theorem2", "delaysyn.lmi.algorithm1", "delaysyn.diagnosis",
 )  # fmt: skip
 #: Never for ``--help``: the numerical stack, the output rendering, the problem loader, the IPM,
 #: the writers of the output files and the rerun commands (a run needs them, a help text not).
@@ -92,7 +92,7 @@ def test_help_imports_no_numpy_scipy_rich_or_ipm(args: list[str]) -> None:
 #: The commands' modules (``delaysyn.cli.COMMANDS``).
 COMMAND_MODULES = tuple(
     f"delaysyn.commands.{c}"
-    for c in ("analyse", "bound", "decompose", "schema", "simulate", "sweep", "synthesise", "verify")
+    for c in ("analyse", "bound", "check", "decompose", "schema", "simulate", "sweep", "synthesise", "verify")
 )
 
 
