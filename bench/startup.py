@@ -13,20 +13,22 @@ system) of the process, which a loaded machine inflates less.  The commands:
   verify) are kept; the rest of the wall time is the interpreter's start, the imports outside
   the load phase, the refinement's work outside those phases and the output;
 * the same with ``--refine off``: Theorem 1 once, so that the rest is mostly the start;
-* ``libraries``: ``python -c "import numpy, scipy.linalg, scipy.sparse, yaml, rich.table, click"``,
-  the third-party modules an analysis imports, without any of delaysyn's own code, and
+* ``libraries``: ``python -c "import numpy, scipy.linalg, scipy.sparse, flint, yaml, rich.table,
+  click"``, the third-party modules an analysis imports, without any of delaysyn's own code, and
   ``libraries_without_scipy``: the same without the two scipy modules.
 
-Then each command :data:`RUNS` more times under ``python -X importtime``: per module the median
+Then each command but the default ``analyse`` (whose refinement imports what one solve does,
+``--refine off``) :data:`RUNS` more times under ``python -X importtime``: per module the median
 cumulative import time, the modules imported and the self time by top-level package.  The load
 average is recorded before and after: on a loaded machine every number is larger.
 
-For the two ``analyse`` commands, :data:`RUNS` more runs (after a warm-up) of
+For the two ``analyse`` commands, :data:`PROBE_RUNS` more runs of
 ``python bench/startup.py --probe ARGS`` give the phases of the run in-process, median per
 phase (``phase_breakdown_s``): the imports (every import, at its outermost level, the lazy ones
 inside functions too), the load, per basis degree the output scale, the decomposition, the
-build (closed loop, program, affine blocks), the IPM's solve, the certificate, the lower bound
-and the rest of Theorem 1, then the table printed, the JSON written and what is left.
+build (closed loop, program, affine blocks), the IPM's solve, the certificate, its proof in
+ball arithmetic, the lower bound and the rest of Theorem 1, then the table printed, the JSON
+written and what is left.
 
 Run: ``python bench/startup.py``. Writes bench/results/startup.json, quoted in
 docs/benchmarks.md ("The start of the command line").
@@ -51,18 +53,20 @@ from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 RUNS = 5
+#: Runs of the in-process phase breakdown (``--probe``) per analyse command, after the timed runs.
+PROBE_RUNS = 3
 #: What the installed ``delaysyn`` script does (``[project.scripts]`` of pyproject.toml).
 SCRIPT = "import sys; from delaysyn.cli import main; sys.exit(main())"
 #: The acceptance figures (seconds, median wall time from a warm disk cache), by command.
 TARGETS = {"help": 0.15, "analyse": 0.5}
 #: The third-party modules that ``delaysyn analyse`` imports, alone (see the module docstring).
-LIBRARIES = "import numpy, scipy.linalg, scipy.sparse, yaml, rich.table, click"
-LIBRARIES_WITHOUT_SCIPY = "import numpy, yaml, rich.table, click"
+LIBRARIES = "import numpy, scipy.linalg, scipy.sparse, flint, yaml, rich.table, click"
+LIBRARIES_WITHOUT_SCIPY = "import numpy, flint, yaml, rich.table, click"
 #: Modules whose cumulative import time is always reported (when imported).
 WATCHED = (
-    "numpy", "scipy", "scipy.linalg", "scipy.sparse", "click", "rich.console", "rich.table", "yaml",
+    "numpy", "scipy", "scipy.linalg", "scipy.sparse", "flint", "click", "rich.console", "rich.table", "yaml",
     "cvxpy", "matplotlib", "dask", "distributed", "delaysyn.cli", "delaysyn.analysis", "delaysyn.ipm",
-    "delaysyn.problem", "delaysyn.sweeps",
+    "delaysyn.problem", "delaysyn.proof", "delaysyn.sweeps",
 )  # fmt: skip
 _LINE = re.compile(r"import time:\s+(\d+) \|\s+(\d+) \|( *)(\S+)")
 
@@ -153,7 +157,7 @@ def wall_times(args: list[str], result: Path | None = None) -> tuple[list[float]
 # --- The phases of one run, in-process (``python bench/startup.py --probe ARGS``) -----------------
 
 #: The phases of one Theorem 1 solve (``delaysyn.analysis.analyse``), reported per basis degree.
-DEGREE_PHASES = ("scale", "decompose", "build", "solve", "certificate", "lower_bound")
+DEGREE_PHASES = ("scale", "decompose", "build", "solve", "certificate", "proof", "lower_bound")
 
 
 class _Probe:
@@ -220,8 +224,9 @@ class _Probe:
         import delaysyn.solvers.ipm_backend as backend
 
         self.wrap(command, "_load", "load")
-        for name, phase in (("gamma_scale", "scale"), ("_decompose", "decompose"), ("_closed_loop", "build"),
-                            ("_program", "build"), ("_lower_bound", "lower_bound")):  # fmt: skip
+        phases = {"gamma_scale": "scale", "_decompose": "decompose", "_closed_loop": "build",
+                  "_program": "build", "_proven": "proof", "_lower_bound": "lower_bound"}  # fmt: skip
+        for name, phase in phases.items():
             self.wrap(analysis, name, phase)
         self.wrap(programs.Theorem1Program, "affine", "build")
         self.wrap(backend, "affine_blocks", "build")
@@ -244,7 +249,8 @@ class _Probe:
         outside = {"print": s.get("print", 0.0), "write": s.get("write", 0.0)}
         theorem1 = sum(s[k] for k in s if k.startswith("theorem1@"))
         counted = sum(run.values()) + theorem1 + sum(outside.values())
-        return {**run, "degrees": degrees, **outside, "rest": total - counted, "total": total}
+        return {**run, "degrees": degrees, **outside, "rest": total - counted, "total": total,
+                "modules": len(sys.modules)}  # fmt: skip
 
 
 def probe(argv: list[str]) -> None:
@@ -265,15 +271,14 @@ def probe(argv: list[str]) -> None:
 
 
 def phase_breakdown(argv: list[str]) -> dict[str, Any]:
-    """The median over :data:`RUNS` fresh interpreters of each phase of :func:`probe` (seconds)."""
+    """The median over :data:`PROBE_RUNS` fresh interpreters of each phase of :func:`probe` (seconds)."""
     runs = []
-    for _ in range(RUNS + 1):  # (the first a warm-up)
+    for _ in range(PROBE_RUNS):  # (after the timed runs: the disk cache and the bytecode are warm)
         cmd = [sys.executable, str(Path(__file__).resolve()), "--probe", *argv]
         run = subprocess.run(cmd, cwd=ROOT, env=_env(), capture_output=True, text=True)
         if run.returncode != 0:
             raise SystemExit(f"probe {' '.join(argv)}: exit {run.returncode}\n{run.stderr[-2000:]}")
         runs.append(json.loads(run.stdout.strip().splitlines()[-1]))
-    runs = runs[1:]
 
     def med(values: list[float]) -> float:
         return round(statistics.median(values), 4)
@@ -321,11 +326,12 @@ def main() -> None:
             entry["phases_median_s"] = {k: round(v, 4) for k, v in median.items()}
             rest = [w - sum(p.values()) for w, p in zip(walls, phases, strict=True)]
             entry["outside_phases_median_s"] = round(statistics.median(rest), 4)
-        entry["imports"] = import_breakdown(args)
+        if key != "analyse":  # (the refinement imports what one solve does: see --refine off)
+            entry["imports"] = import_breakdown(args)
         if key.startswith("analyse"):  # in-process: imports, load, each degree's phases, output
             entry["phase_breakdown_s"] = phase_breakdown(args[1:])
         report[key] = entry
-        modules = entry["imports"]["modules"]
+        modules = entry["imports"]["modules"] if "imports" in entry else entry["phase_breakdown_s"]["modules"]
         target = f"target {TARGETS[key]} s" if key in TARGETS else "no target"
         print(f"{entry['command']}: median {entry['median_s']:.3f} s (CPU {entry['cpu_median_s']:.3f} s) "
               f"of {RUNS}, {target}; {modules:.0f} modules imported")  # fmt: skip
