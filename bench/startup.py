@@ -249,8 +249,9 @@ class _Probe:
         outside = {"print": s.get("print", 0.0), "write": s.get("write", 0.0)}
         theorem1 = sum(s[k] for k in s if k.startswith("theorem1@"))
         counted = sum(run.values()) + theorem1 + sum(outside.values())
+        modules = len(sys.modules)  # (the probe's own modules among them)
         return {**run, "degrees": degrees, **outside, "rest": total - counted, "total": total,
-                "modules": len(sys.modules)}  # fmt: skip
+                "modules_with_probe": modules}  # fmt: skip
 
 
 def probe(argv: list[str]) -> None:
@@ -284,6 +285,7 @@ def phase_breakdown(argv: list[str]) -> dict[str, Any]:
         return round(statistics.median(values), 4)
 
     out: dict[str, Any] = {k: med([r[k] for r in runs]) for k in runs[0] if k != "degrees"}
+    out["modules_with_probe"] = int(out["modules_with_probe"])
     out["degrees"] = {
         d: {p: med([r["degrees"][d][p] for r in runs]) for p in runs[0]["degrees"][d]}
         for d in runs[0]["degrees"]
@@ -331,10 +333,11 @@ def main() -> None:
         if key.startswith("analyse"):  # in-process: imports, load, each degree's phases, output
             entry["phase_breakdown_s"] = phase_breakdown(args[1:])
         report[key] = entry
-        modules = entry["imports"]["modules"] if "imports" in entry else entry["phase_breakdown_s"]["modules"]
+        imports = entry.get("imports")
+        modules = f"{imports['modules']:.0f} modules imported" if imports else "imports as --refine off"
         target = f"target {TARGETS[key]} s" if key in TARGETS else "no target"
         print(f"{entry['command']}: median {entry['median_s']:.3f} s (CPU {entry['cpu_median_s']:.3f} s) "
-              f"of {RUNS}, {target}; {modules:.0f} modules imported")  # fmt: skip
+              f"of {RUNS}, {target}; {modules}")  # fmt: skip
     report["load_average_after"] = [round(x, 2) for x in os.getloadavg()]
     print(f"load average before {report['load_average_before']}, after {report['load_average_after']}")
     path = ROOT / "bench" / "results" / "startup.json"
