@@ -28,6 +28,7 @@ re-checked from the data by :mod:`delaysyn.certificate`.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -43,6 +44,8 @@ REBUILD_SAMPLES = 4
 WHOLE_TENSOR_SIDE = 24
 #: Blocks up to this size are congruenced densely (no per-coefficient loop).
 SMALL_BLOCK = 32
+#: Blocks with at most this many unknowns outside the group form their products one at a time.
+FEW_UNKNOWNS = 32
 #: Entries of the coefficients symmetrised at a time when they are stored (8 MB of doubles).
 SYMMETRIC_CHUNK = 1 << 20
 
@@ -120,9 +123,12 @@ class Block:
     dense: np.ndarray  # the other unknowns with a nonzero coefficient in this block
     Fd: np.ndarray  # (len(dense), k, k): their coefficients
     touched: list[np.ndarray]  # the rows each of them touches
-    sparse_dense: sp.csr_matrix | None = None  # the rows of ``dense``
+    sparse_dense: sp.csr_matrix | None = None  # the rows of ``dense``, at their nonzero columns ``used``
+    used: np.ndarray | None = None  # the entries (columns of ``sparse``) where any of ``dense`` is nonzero
     _stack: np.ndarray | None = field(default=None, repr=False)  # sparse as a dense stack, once made
     _pieces: list | None = field(default=None, repr=False)  # (T, F_j[T, T]) per unknown of ``dense``
+    _batches: list | None = field(default=None, repr=False)  # the pieces stacked by the size of T
+    _work: np.ndarray | None = field(default=None, repr=False)  # (Block.work)
     dense_ix: tuple = ()  # ``np.ix_(dense, dense)``
 
     def __post_init__(self) -> None:
@@ -130,16 +136,38 @@ class Block:
 
     def refresh(self) -> None:
         """The derived matrices of :attr:`sparse` and :attr:`Fd` (made once: per-call set-up is not free)."""
-        self.sparse_dense = self.sparse[self.dense].tocsr()
+        rows = self.sparse[self.dense].tocsr()
+        self.used = np.unique(rows.indices)
+        self.sparse_dense = rows[:, self.used].tocsr()
         self.dense_ix = np.ix_(self.dense, self.dense)
         self._stack = None
         self._pieces = None
+        self._batches = None
 
     def pieces(self) -> list[tuple[np.ndarray, np.ndarray]]:
         """``(T, F_j[T, T])`` for each unknown j of :attr:`dense`, T the rows it touches (made once)."""
         if self._pieces is None:
             self._pieces = [(T, fj[np.ix_(T, T)]) for T, fj in zip(self.touched, self.Fd, strict=True)]
         return self._pieces
+
+    def batches(self) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """The pieces of the unknowns that touch t rows, for each t: ``(j, T, F_j[T, T])`` stacked (once)."""
+        if self._batches is None:
+            sizes = np.array([len(T) for T in self.touched], dtype=int)
+            self._batches = []
+            for t in np.unique(sizes):
+                j = np.flatnonzero(sizes == t)
+                pieces = [self.pieces()[i] for i in j]
+                T = np.stack([T for T, _ in pieces]).reshape(j.size, t)
+                self._batches.append((j, T, np.stack([f for _, f in pieces])))
+        return self._batches
+
+    def work(self, shape: tuple[int, ...]) -> np.ndarray:
+        """A work array of ``shape`` (C order), kept between calls (a fresh one's pages cost to touch)."""
+        size = math.prod(shape)
+        if self._work is None or self._work.size < size:
+            self._work = np.empty(size)
+        return self._work[:size].reshape(shape)
 
     def stack(self) -> np.ndarray:
         """Every coefficient as a dense ``(N, k, k)`` stack (made once, for the IPM's dense fallback)."""
@@ -207,19 +235,27 @@ def _without_cancellation(psi: np.ndarray, G: np.ndarray) -> tuple[np.ndarray, n
     return np.diag(psi), G
 
 
-def _rebuilds(Fg: np.ndarray, G: np.ndarray, psi: np.ndarray, ia: np.ndarray, ib: np.ndarray) -> bool:
+def _rebuilds(
+    Fg: np.ndarray | sp.csr_matrix, G: np.ndarray, psi: np.ndarray, ia: np.ndarray, ib: np.ndarray
+) -> bool:
     """Whether ``G' (Psi kron X) G = sum_j x_j Fg[j]`` (``X = sum_j x_j c_j (E_ab + E_ba)``).
 
     Checked on random combinations x (Gaussian, seeded): a coefficient that does not fit moves
     every combination, so the check costs one pass over the data instead of one per coefficient.
+    ``Fg`` is the coefficients ``(count, k, k)``, or their rows ``vec(Fg[j])`` as a sparse matrix.
     """
     p, q = ia.max() + 1, psi.shape[0]
     Gq = G.reshape(p, q, -1)
     k = Gq.shape[2]
-    flat = Fg.reshape(Fg.shape[0], -1)
     x = np.random.default_rng(0).standard_normal((REBUILD_SAMPLES, Fg.shape[0]))
-    combined = x @ flat  # (samples, k*k)
-    tol = REBUILD_TOL * max(float(flat.max()), -float(flat.min())) * np.abs(x).sum(1)
+    if sp.issparse(Fg):
+        combined = (Fg.T @ x.T).T  # (samples, k*k)
+        top = float(np.abs(Fg.data).max()) if Fg.nnz else 0.0
+    else:
+        flat = Fg.reshape(Fg.shape[0], -1)
+        combined = x @ flat
+        top = max(float(flat.max()), -float(flat.min()))
+    tol = REBUILD_TOL * top * np.abs(x).sum(1)
     Gp = np.einsum("st,btj->bsj", psi, Gq).reshape(p, q * k)
     for i in range(REBUILD_SAMPLES):
         X = np.zeros((p, p))
@@ -231,7 +267,7 @@ def _rebuilds(Fg: np.ndarray, G: np.ndarray, psi: np.ndarray, ia: np.ndarray, ib
     return True
 
 
-def kron_group(F: np.ndarray, lo: int, p: int) -> KronGroup | None:
+def kron_group(F: np.ndarray, lo: int, p: int, rows: sp.csr_matrix | None = None) -> KronGroup | None:
     """The Kronecker form of the symmetric p x p variable at unknowns ``lo ..`` in one block, if it has one.
 
     Parameters
@@ -240,6 +276,10 @@ def kron_group(F: np.ndarray, lo: int, p: int) -> KronGroup | None:
         The block's coefficients, ``(N, k, k)``, symmetric slices.
     lo, p
         The variable's first unknown and side.
+    rows
+        ``vec`` of the symmetric parts of ``F``'s slices, ``(N, k*k)`` sparse (:func:`_symmetric_rows`),
+        if made: then the presence of the variable and the rebuild are checked on them (no pass
+        over the dense ``F``).
 
     Returns
     -------
@@ -249,7 +289,8 @@ def kron_group(F: np.ndarray, lo: int, p: int) -> KronGroup | None:
     """
     ia, ib = np.triu_indices(p)
     Fg = F[lo : lo + ia.size]
-    if not np.any(Fg):
+    rows_g = None if rows is None else rows[lo : lo + ia.size]
+    if not (np.any(Fg) if rows_g is None else rows_g.nnz):
         return None
     pos = np.full((p, p), -1)
     pos[ia, ib] = np.arange(ia.size)
@@ -262,7 +303,7 @@ def kron_group(F: np.ndarray, lo: int, p: int) -> KronGroup | None:
         return None
     psi, G = _without_cancellation(psi, G)
     G = G.reshape(p * psi.shape[0], -1)
-    if not _rebuilds(Fg, G, psi, ia, ib):
+    if not _rebuilds(Fg if rows_g is None else rows_g, G, psi, ia, ib):
         return None
     return KronGroup(lo=lo, p=p, psi=psi, G=G, weight=np.where(ia == ib, 0.5, 1.0))
 
@@ -307,9 +348,8 @@ class Structure:
         k = f.shape[1]
         scaled = _symmetric_rows(f)
         touched = np.diff(scaled.indptr) > 0
-        group = next(
-            (g for lo, p in groups if p >= MIN_GROUP_SIDE and (g := kron_group(f, lo, p)) is not None), None
-        )  # one group per block: the first variable that has the form
+        tried = (kron_group(f, lo, p, scaled) for lo, p in groups if p >= MIN_GROUP_SIDE)
+        group = next((g for g in tried if g is not None), None)  # one group per block: the first that fits
         if group is not None:
             touched[group.lo : group.lo + group.count] = False
         dense = np.nonzero(touched)[0]
@@ -389,13 +429,13 @@ class Structure:
             W = ri.T @ ri
             g = b.group
             GW = None if g is None else g.G @ W
-            Y, Z = _touched_products(b, W, GW)
+            Y, cross = _touched_products(b, W, GW)
             if b.dense.size:
-                M[b.dense_ix] += b.sparse_dense @ Y
+                M[b.dense_ix] += b.sparse_dense @ Y.T
             if g is not None:
                 factors.setdefault(g.lo, [g]).append(_gram_factors(g, GW @ g.G.T))
                 if b.dense.size:
-                    _add_cross(M, g, b.dense, Z)
+                    _add_cross(M, g, b.dense, cross)
         for g, *pairs in factors.values():
             _gather(M, g, pairs)
         if lower:
@@ -406,28 +446,48 @@ class Structure:
 
 
 def _symmetric_rows(f: np.ndarray) -> sp.csr_matrix:
-    """Row j: ``vec((f_j + f_j') / 2)``, in CSR order (a few slices at a time: no copy of ``f``)."""
+    """Row j: ``vec((f_j + f_j') / 2)``, in CSR order (a few slices at a time: no copy of ``f``).
+
+    A chunk of exactly symmetric slices is its own symmetric part: its nonzeros are found in one
+    pass (and their mirror entries compared), without forming ``f_j + f_j'``.
+    """
     N, k, _ = f.shape
     step = max(1, SYMMETRIC_CHUNK // (k * k))
     data, cols, counts = [np.zeros(0)], [np.zeros(0, int)], [np.zeros(0, int)]
     for lo in range(0, N, step):
         part = f[lo : lo + step]
-        flat = (part + np.swapaxes(part, 1, 2)).reshape(part.shape[0], -1)  # twice the symmetric part
-        nz = np.flatnonzero(flat)  # row by row: the CSR order
+        flat = part.reshape(part.shape[0], -1)
+        nz = np.flatnonzero(flat != 0)  # row by row: the CSR order (nonzero of a bool array is faster)
         rows, c = np.divmod(nz, k * k)
-        data.append(flat.ravel()[nz] * 0.5)
+        values = flat.ravel()[nz]
+        mirror = rows * (k * k) + (c % k) * k + c // k
+        if not np.array_equal(flat.ravel()[mirror], values):  # not symmetric: its symmetric part
+            flat = (part + np.swapaxes(part, 1, 2)).reshape(part.shape[0], -1)  # twice that
+            nz = np.flatnonzero(flat != 0)
+            rows, c = np.divmod(nz, k * k)
+            values = flat.ravel()[nz] * 0.5
+        data.append(values)
         cols.append(c)
         counts.append(np.bincount(rows, minlength=part.shape[0]))
     indptr = np.concatenate([[0], np.cumsum(np.concatenate(counts))])
     return sp.csr_matrix((np.concatenate(data), np.concatenate(cols), indptr), shape=(N, k * k))
 
 
-def _add_cross(M: np.ndarray, g: KronGroup, dense: np.ndarray, Z: np.ndarray) -> None:
-    """Add the products of the group's unknowns with the block's others ``dense`` (both triangles)."""
+def _cross(g: KronGroup, Z: np.ndarray) -> np.ndarray:
+    """``sum_st Z[j, a s, b t] psi_st`` at the unknowns (a, b) of the group, from ``Z`` ``(n, pq, pq)``."""
     ia, ib = g.triu()
-    q = g.q
-    Zr = Z.reshape(-1, g.p, q, g.p, q).transpose(0, 1, 3, 2, 4).reshape(-1, q * q)
-    cross = (Zr @ g.psi.ravel()).reshape(-1, g.p, g.p)[:, ia, ib]  # sum_st Z[j, a s, b t] psi_st
+    Z5 = Z.reshape(-1, g.p, g.q, g.p, g.q)
+    out = 0.0
+    for s, t in zip(*np.nonzero(g.psi), strict=True):
+        out = out + g.psi[s, t] * Z5[:, ia, s, ib, t]
+    return out
+
+
+def _add_cross(M: np.ndarray, g: KronGroup, dense: np.ndarray, cross: np.ndarray) -> None:
+    """Add the products of the group's unknowns with the block's others ``dense`` (both triangles).
+
+    ``cross`` is :func:`_cross` of ``(G W) F_j (G W)'`` for the unknowns j of ``dense``.
+    """
     C = 2 * g.weight[None, :] * cross  # (len(dense), count)
     sl = slice(g.lo, g.lo + g.count)
     M[dense, sl] += C
@@ -441,26 +501,40 @@ def _congruence(Ri: np.ndarray, F: np.ndarray) -> np.ndarray:
     return (T.reshape(N * k, k) @ Ri.T).reshape(N, k, k)
 
 
-def _touched_products(b: Block, W: np.ndarray, GW: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
-    """``vec(W F_j W)`` as columns ``(k*k, n)``, and ``(G W) F_j (G W)'`` as ``(n, pq, pq)``.
+def _touched_products(b: Block, W: np.ndarray, GW: np.ndarray | None) -> tuple[np.ndarray, np.ndarray | None]:
+    """``vec(W F_j W)`` at the entries :attr:`Block.used`, ``(n, used)``, and :func:`_cross` of
+    ``(G W) F_j (G W)'``, ``(n, count)`` (None without a group).
 
     The ``F_j`` are the block's unknowns outside its group (:attr:`Block.dense`).  Each touches
-    few rows T: ``W F_j W = W[:, T] F_j[T, T] W[T, :]``.
+    few rows T: ``W F_j W = W[:, T] F_j[T, T] W[T, :]``, formed for all the unknowns that touch
+    as many rows at once (:meth:`Block.batches`: one stacked product instead of one per unknown),
+    in a work array kept by the block, of which only the entries that are used are kept.
     """
-    Fd = b.Fd
+    Fd, g = b.Fd, b.group
     n, k, _ = Fd.shape
     if k <= SMALL_BLOCK or n == 0:
-        Y = (W @ Fd @ W).reshape(n, k * k).T
-        return Y, (GW @ Fd @ GW.T if GW is not None else None)
-    Y = np.empty((k * k, n))
-    Z = np.empty((n, *((GW.shape[0],) * 2))) if GW is not None else None
-    for j, (T, f) in enumerate(b.pieces()):
-        WT = W[:, T]
-        Y[:, j] = (WT @ f @ WT.T).ravel()
+        Y = (W @ Fd @ W).reshape(n, k * k)[:, b.used]
+        return Y, (_cross(g, GW @ Fd @ GW.T) if GW is not None else None)
+    Y = np.empty((n, b.used.size))
+    cross = np.empty((n, g.count)) if GW is not None else None
+    if n <= FEW_UNKNOWNS:  # (one product each costs less than the batches' indexing)
+        Z = np.empty((n, *((GW.shape[0],) * 2))) if GW is not None else None
+        for j, (T, f) in enumerate(b.pieces()):
+            WT = W[:, T]
+            Y[j] = (WT @ f @ WT.T).ravel()[b.used]
+            if GW is not None:
+                GT = GW[:, T]
+                Z[j] = GT @ f @ GT.T
+        return Y, (_cross(g, Z) if GW is not None else None)
+    for j, T, f in b.batches():
+        WT = np.ascontiguousarray(np.swapaxes(W[:, T], 0, 1))  # (count, k, t): W[:, T_j]
+        WFW = np.matmul(WT @ f, np.swapaxes(WT, 1, 2), out=b.work((j.size, k, k)))
+        Y[j] = WFW.reshape(j.size, -1)[:, b.used]
         if GW is not None:
-            GT = GW[:, T]
-            Z[j] = GT @ f @ GT.T
-    return Y, Z
+            GT = np.ascontiguousarray(np.swapaxes(GW[:, T], 0, 1))
+            m = GW.shape[0]
+            cross[j] = _cross(g, np.matmul(GT @ f, np.swapaxes(GT, 1, 2), out=b.work((j.size, m, m))))
+    return Y, cross
 
 
 def _gram_factors(g: KronGroup, K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
