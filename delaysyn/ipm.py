@@ -119,10 +119,8 @@ class Options:
     tol_dual_bound: float = 1e-5  # dual iterates with a larger relative residual give no bound
     refine: int = 4  # at most this many iterative-refinement steps of each Newton direction
     exact_slack: bool = True  # S = F(x) as soon as F(x) is positive definite
-    init_s: float = (
-        10.0  # initial slack: least-squares S + (init_s + shift) I  (measured in bench/solvers.py)
-    )
-    init_z: float = 1.0
+    init_s: float = 3.0  # initial slack: least-squares S + (init_s + shift) I  (docs/solvers.md)
+    init_z: float = 3.0  # initial dual: least-squares Z + (init_z + shift) I
     threads_from: float = 2e7  # one BLAS thread below this many entries in the F_k (threads cost more)
     polish_from: float = 1e-6  # polish the dual once an iteration gains less than this (relative) ...
     polish_every: int = 1  # ... and at most every this many iterations
@@ -150,6 +148,7 @@ class _Newton:
     accurate: Any = None  # () -> the same from the dense B (QR of B'): for an ill-conditioned M
     floor: float = 0.0  # an error of the dual equation below this is accepted
     correctors: int = 0  # at most this many centrality correctors (ipm_steps._centrality_corrector)
+    parts: tuple | None = None  # the blocks of more than 24 rows, the others and their lam (steps)
 
     def scaled_adjoint(self, Y: list[np.ndarray]) -> np.ndarray:
         return _scaled_adjoint(self.structure, self.Rinv, Y)
@@ -200,9 +199,11 @@ class _Newton:
         one per block); a block of more than 24 rows has its own (measured: blocks of 47 and 28
         rows take 130 us, one of 75 rows 222 us).
         """
-        big = [i for i, lb in enumerate(self.lam) if lb.size > 24]
-        small = [i for i in range(len(self.lam)) if i not in big]
-        lam = np.concatenate([self.lam[i] for i in small]) if small else None
+        if self.parts is None:  # (the same for every step of the iteration)
+            big = [i for i, lb in enumerate(self.lam) if lb.size > 24]
+            small = [i for i in range(len(self.lam)) if i not in big]
+            self.parts = (big, small, np.concatenate([self.lam[i] for i in small]) if small else None)
+        big, small, lam = self.parts
         out = []
         for D in (dSt, dZt):
             steps = [_max_step(self.lam[i], _sym(D[i])) for i in big]

@@ -17,7 +17,7 @@ from delaysyn.sdp_structure import Structure
 
 
 def _sym(X: np.ndarray) -> np.ndarray:
-    return (X + np.swapaxes(X, -1, -2)) / 2
+    return (X + X.swapaxes(-1, -2)) * 0.5  # (the same bits as / 2)
 
 
 def _gram_solve(R0: np.ndarray, r: np.ndarray) -> np.ndarray:

@@ -364,13 +364,13 @@ class Structure:
     # -- the linear maps ---------------------------------------------------------------------
     def A(self, x: np.ndarray) -> list[np.ndarray]:
         """``sum_k x_k F_bk`` for every block b."""
-        v = self.joined_t @ x
+        v = _matvec(self.joined_t, x)
         o = self.offsets
         return [v[o[i] : o[i + 1]].reshape(b.k, b.k) for i, b in enumerate(self.blocks)]
 
     def At(self, Z: list[np.ndarray]) -> np.ndarray:
         """The adjoint: ``(sum_b <F_bk, Z_b>)_k``."""
-        return self.joined @ np.concatenate([np.ravel(z) for z in Z])
+        return _matvec(self.joined, np.concatenate([z.ravel() for z in Z]))
 
     def quadratic(self, U: list[np.ndarray]) -> list[np.ndarray]:
         """``U_b' F_bk U_b`` for every unknown k and block b, as ``(N, r_b, r_b)`` stacks."""
@@ -443,6 +443,16 @@ class Structure:
         L = np.tril(M)
         L += np.tril(L, -1).T  # symmetric to the last bit
         return L
+
+
+def _matvec(A: sp.csr_matrix, x: np.ndarray) -> np.ndarray:
+    """``A @ x`` by scipy's own CSR kernel, without the dispatch of ``@`` (two of them a solve)."""
+    x = np.ascontiguousarray(x, dtype=float)
+    if x.shape != (A.shape[1],):
+        return A @ x
+    out = np.zeros(A.shape[0])
+    sp._sparsetools.csr_matvec(A.shape[0], A.shape[1], A.indptr, A.indices, A.data, x, out)
+    return out
 
 
 def _symmetric_rows(f: np.ndarray) -> sp.csr_matrix:

@@ -93,6 +93,32 @@ def test_structured_schur_equals_the_dense_one(ex41, spread, whole, monkeypatch)
     assert np.array_equal(np.tril(L), np.tril(M))
 
 
+@pytest.mark.parametrize("spread", [0.0, 3.0])
+def test_the_stacked_products_of_the_other_unknowns_give_the_same_schur(ex41, spread, monkeypatch) -> None:
+    # Example 4.1's 47-row block has 17 unknowns outside P, formed one product each; with
+    # FEW_UNKNOWNS = 0 they are stacked by the number of rows they touch (the path of n >= 4)
+    c, F0, F, groups = ex41
+    Rinv = _random_scalings(F, 6, spread)
+    one = Structure(F, c.size, groups).schur(Rinv)
+    monkeypatch.setattr(sdp_structure, "FEW_UNKNOWNS", 0)
+    S = Structure(F, c.size, groups)
+    assert len(S.blocks[5].batches()) > 1 and S.blocks[5].k > sdp_structure.SMALL_BLOCK
+    stacked = S.schur(Rinv)
+    assert np.array_equal(stacked, one)
+    Md = _dense_schur(F, Rinv)
+    assert np.abs(stacked - Md).max() <= 1e-11 * np.abs(Md).max()
+    assert np.array_equal(S.schur(Rinv), stacked)  # (the block's work array, used again)
+
+
+def test_the_sparse_products_are_scipys(ex41) -> None:
+    c, F0, F, groups = ex41
+    S = Structure(F, c.size, groups)
+    x = np.random.default_rng(7).standard_normal(c.size)
+    assert np.array_equal(sdp_structure._matvec(S.joined_t, x), S.joined_t @ x)
+    X = np.stack([x, 2 * x], axis=1)  # (a matrix: scipy's own product)
+    assert np.array_equal(sdp_structure._matvec(S.joined_t, X), S.joined_t @ X)
+
+
 @pytest.mark.parametrize("spread", [0.0, 2.0])
 def test_the_congruences_from_the_factors_are_the_dense_ones(ex41, spread) -> None:
     c, F0, F, groups = ex41
