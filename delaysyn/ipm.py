@@ -55,7 +55,7 @@ from delaysyn.blas import numpy_single_thread, single_thread_blas
 from delaysyn.ipm_dual import _dual_bound, _dual_polish, _weighted_correction
 from delaysyn.ipm_linalg import _dense_solver, _gram_solve, _is_pd, _schur_solver, _sym
 from delaysyn.ipm_scaling import _nt_scaling
-from delaysyn.ipm_steps import _block_diag, _is_ray, _max_step, _predictor_corrector, _step_in_cone
+from delaysyn.ipm_steps import _is_ray, _Newton, _predictor_corrector, _scaled_adjoint, _step_in_cone
 from delaysyn.ipm_steps import _lengths as _lengths  # (re-exported)
 from delaysyn.ipm_steps import _split_fraction as _split_fraction  # (re-exported)
 from delaysyn.sdp_structure import Structure
@@ -132,90 +132,6 @@ class Options:
     step: float = 0.99  # fraction of the distance to the boundary, one length for both (x infeasible)
     split: bool = True  # once x is feasible: primal and dual lengths of their own (_split_fraction)
     correctors: int = 2  # at most this many centrality correctors per iteration (0: Mehrotra's alone)
-
-
-@dataclass
-class _Newton:
-    """The Newton system of one iteration in the scaled space (R^-1 . R^-T), for any right-hand side."""
-
-    lam: list[np.ndarray]  # the scaled point diag(lam) = R^-1 S R^-T = R' Z R, per block
-    Rinv: list[np.ndarray]  # R^-1, per block
-    rpt: list[np.ndarray]  # R^-1 rp R^-T, per block
-    structure: Structure  # the coefficients: A(x) = sum_k x_k F_k and its adjoint
-    solve: Any  # (Y, v) -> M^-1 (<R^-1 F_k R^-T, Y>_k - v), from the structured M
-    rd: np.ndarray  # the dual residual c - A*(Z)
-    refine: int
-    accurate: Any = None  # () -> the same from the dense B (QR of B'): for an ill-conditioned M
-    floor: float = 0.0  # an error of the dual equation below this is accepted
-    correctors: int = 0  # at most this many centrality correctors (ipm_steps._centrality_corrector)
-    parts: tuple | None = None  # the blocks of more than 24 rows, the others and their lam (steps)
-
-    def scaled_adjoint(self, Y: list[np.ndarray]) -> np.ndarray:
-        return _scaled_adjoint(self.structure, self.Rinv, Y)
-
-    def direction(self, rc: list[np.ndarray], optional: bool = False) -> tuple[np.ndarray, list, list] | None:
-        """(dx, dS~, dZ~) for the complementarity right-hand side ``lam o (dS~ + dZ~) = rc``.
-
-        The dual equation ``<F~_k, dZ~> = rd_k`` is refined against the exact operators; when
-        it is still off by more than 1% of ``rd`` and more than ``floor`` (an M too
-        ill-conditioned for its Cholesky factor), the direction is solved again through the
-        QR factorisation of the dense B' (from then on every direction is); an ``optional``
-        direction (a centrality corrector) is then None instead: measured, its own inaccuracy
-        would otherwise switch the whole run to the dense QR early (n = 3: from none to 0.05 s).
-        """
-        # Y = dS~ + dZ~ from lam o Y = rc; then  M dx = <F~, Y - rp~> - rd
-        Y = [r * (2 / (lb[:, None] + lb[None, :])) for r, lb in zip(rc, self.lam, strict=True)]
-        out, err = self._refined(Y)
-        if self.accurate is not None and err > max(1e-2 * np.linalg.norm(self.rd), self.floor):
-            if optional:
-                return None
-            self.solve, self.accurate = self.accurate(), None
-            out, err = self._refined(Y)
-        return out
-
-    def _refined(self, Y: list[np.ndarray]) -> tuple[tuple[np.ndarray, list, list], float]:
-        """The direction for ``Y = dS~ + dZ~``, with iterative refinement while it gains; its error."""
-        dx = self.solve([y - r for y, r in zip(Y, self.rpt, strict=True)], self.rd)
-        best = None
-        for _ in range(self.refine + 1):
-            dS = self.structure.A(dx)
-            dSt = [ri @ ds @ ri.T + r for ri, ds, r in zip(self.Rinv, dS, self.rpt, strict=True)]
-            dZt = [y - s for y, s in zip(Y, dSt, strict=True)]
-            size = float(np.linalg.norm(self.rd - self.scaled_adjoint(dZt)))
-            if best is not None and size > 0.5 * best[0]:
-                if size > best[0]:
-                    return best[1], best[0]
-                break
-            best = (size, (dx, dSt, dZt))
-            if size <= 1e-3 * self.floor:
-                break
-            dx = dx + self.solve([-z for z in dZt], -self.rd)
-        return (dx, dSt, dZt), size
-
-    def steps(self, dSt: list, dZt: list) -> tuple[float, float]:
-        """The largest a with diag(lam) + a dS~ in the cone, and the same for dZ~ (inf: none).
-
-        The small blocks share one eigenvalue problem (block diagonal: one call costs less than
-        one per block); a block of more than 24 rows has its own (measured: blocks of 47 and 28
-        rows take 130 us, one of 75 rows 222 us).
-        """
-        if self.parts is None:  # (the same for every step of the iteration)
-            big = [i for i, lb in enumerate(self.lam) if lb.size > 24]
-            small = [i for i in range(len(self.lam)) if i not in big]
-            self.parts = (big, small, np.concatenate([self.lam[i] for i in small]) if small else None)
-        big, small, lam = self.parts
-        out = []
-        for D in (dSt, dZt):
-            steps = [_max_step(self.lam[i], _sym(D[i])) for i in big]
-            if small:
-                steps.append(_max_step(lam, _block_diag([D[i] for i in small])))
-            out.append(min(steps))
-        return out[0], out[1]
-
-
-def _scaled_adjoint(structure: Structure, Rinv: list[np.ndarray], Y: list[np.ndarray]) -> np.ndarray:
-    """``(<R^-1 F_k R^-T, Y>)_k = A*(R^-T Y R^-1)``."""
-    return structure.At([ri.T @ y @ ri for ri, y in zip(Rinv, Y, strict=True)])
 
 
 def _scale(v: float) -> float:
