@@ -53,7 +53,15 @@ import scipy.linalg as sla
 
 from delaysyn.blas import numpy_single_thread, single_thread_blas
 from delaysyn.ipm_dual import _dual_bound, _dual_polish, _weighted_correction
-from delaysyn.ipm_linalg import _dense_solver, _gram_solve, _is_pd, _schur_solver, _sym
+from delaysyn.ipm_linalg import (
+    _dense_solver,
+    _gram_solve,
+    _is_pd,
+    _jacobi,
+    _schur_solver,
+    _single_solver,
+    _sym,
+)
 from delaysyn.ipm_scaling import _nt_scaling
 from delaysyn.ipm_steps import _is_ray, _Newton, _predictor_corrector, _scaled_adjoint, _step_in_cone
 from delaysyn.ipm_steps import _lengths as _lengths  # (re-exported)
@@ -132,6 +140,7 @@ class Options:
     step: float = 0.99  # fraction of the distance to the boundary, one length for both (x infeasible)
     split: bool = True  # once x is feasible: primal and dual lengths of their own (_split_fraction)
     correctors: int = 2  # at most this many centrality correctors per iteration (0: Mehrotra's alone)
+    single_from: int = 1500  # M of this many unknowns or more is factored in single precision first
 
 
 def _scale(v: float) -> float:
@@ -187,6 +196,7 @@ class _Scaled:
     clock: _Clock = field(default_factory=_Clock)  # the time of each phase
     regularised: list[float] = field(default_factory=lambda: [0.0])  # the Cholesky's last delta
     dense: bool = False  # the dense fallback was needed: every later direction is solved by it
+    double: bool = False  # a single-precision factor of M was not accurate enough: double from then on
 
     def A(self, x: np.ndarray) -> list[np.ndarray]:
         """``sum_k x_k F_k``, per block."""
@@ -483,17 +493,58 @@ def _newton_system(
     if dense_ok and P.dense:  # the structured step was not accurate enough at an earlier iterate
         return _Newton(lam, Rinv, rpt, P.structure, accurate(), r.rd, opt.refine, None, floor, correctors())
     M = P.clock.time("schur", P.structure.schur, Rinv, True)  # its lower triangle
-    schur = P.clock.time("factor", _schur_solver, M, P.regularised)
+    if P.structure.N >= opt.single_from and not (P.double or P.regularised[0] > 0.0):
+        single = _single_newton(P, M, Rinv, lam, rpt, r, opt, floor, correctors())
+        if isinstance(single, _Newton):
+            return single
+        schur = P.clock.time("factor", _schur_solver, M, P.regularised, single)  # (M scaled by it)
+    else:
+        schur = P.clock.time("factor", _schur_solver, M, P.regularised)
     if schur is None:  # not positive definite even regularised
         if not dense_ok:
             raise np.linalg.LinAlgError("the Schur complement is not positive definite")
         return _Newton(lam, Rinv, rpt, P.structure, accurate(), r.rd, opt.refine, None, floor, 0)
+    fallback = accurate if dense_ok else None
+    solve = _structured(P, Rinv, schur)
+    return _Newton(lam, Rinv, rpt, P.structure, solve, r.rd, opt.refine, fallback, floor, correctors())
+
+
+def _structured(P: _Scaled, Rinv: list[np.ndarray], schur: Any) -> Any:
+    """``(Y, v) -> M^-1 (<R^-1 F_k R^-T, Y>_k - v)`` from the solver ``r -> M^-1 r``."""
 
     def solve(Y: list[np.ndarray], v: np.ndarray) -> np.ndarray:
         return schur(_scaled_adjoint(P.structure, Rinv, Y) - v)
 
-    fallback = accurate if dense_ok else None
-    return _Newton(lam, Rinv, rpt, P.structure, solve, r.rd, opt.refine, fallback, floor, correctors())
+    return solve
+
+
+def _single_newton(
+    P: _Scaled, M: np.ndarray, Rinv: list, lam: list, rpt: list, r: _Residuals, opt: Options, floor: float,
+    correctors: int,
+) -> _Newton | np.ndarray:
+    """The Newton system from a single-precision factor of M, its double-precision one to fall back on.
+
+    M is Jacobi-scaled in place (:func:`_jacobi`).  A direction whose refined error is above the
+    threshold of :meth:`_Newton.direction` is solved again with the double-precision factor of
+    the same M, and from then on the run factors M in double precision (``P.double``: M only
+    grows more ill-conditioned towards the optimum); so it does once the single-precision factor
+    breaks down, and then the scaling M got is returned instead, for the caller's factor.
+    Measured: the first 7 of 18 iterations at n = 6 and 6 of 11 at n = 8 (2837 unknowns), with
+    the iterations of the double-precision runs and their gammas to 1e-9; 6 of 12 at n = 10.
+    """
+    s = _jacobi(M)
+    single = P.clock.time("factor", _single_solver, M, s)
+    if single is None:
+        P.double = True
+        return s
+
+    def double() -> Any:
+        P.double = True
+        schur = P.clock.time("factor", _schur_solver, M, P.regularised, s)
+        return _structured(P, Rinv, schur if schur is not None else single)
+
+    solve = _structured(P, Rinv, single)
+    return _Newton(lam, Rinv, rpt, P.structure, solve, r.rd, opt.refine, double, floor, correctors)
 
 
 def _final_bounds(P: _Scaled, best: _Best, Z: list[np.ndarray], status: str, message: str, opt: Options):

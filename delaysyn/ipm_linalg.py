@@ -42,19 +42,28 @@ def _eigen_solver(M: np.ndarray) -> Any:
 DELTAS = (0.0, 1e-14, 1e-12, 1e-10, 1e-8, 1e-6)
 
 
-def _schur_solver(M: np.ndarray, regularised: list[float] | None = None) -> Any:
+def _jacobi(M: np.ndarray) -> np.ndarray:
+    """Scale M in place to a unit diagonal, ``M <- S M S``; the scaling ``s = diag(S)``."""
+    diag = np.diag(M).copy()
+    s = 1 / np.sqrt(np.where(diag > 0, diag, max(float(diag.max()), 1e-300)))
+    M *= s[:, None]
+    M *= s[None, :]
+    return s
+
+
+def _schur_solver(
+    M: np.ndarray, regularised: list[float] | None = None, scaled: np.ndarray | None = None
+) -> Any:
     """``r -> M^-1 r`` by a Cholesky factorisation of the Schur complement M (Jacobi-scaled).
 
     Where M is numerically singular (a degenerate optimum), of ``M + delta I`` with the least
     ``delta`` of :data:`DELTAS` that works; the caller's refinement against the exact operators
     corrects the step, and checks it.  ``regularised`` holds the delta that worked last: the
     search starts there (M only grows more singular towards the optimum) and it is updated.
-    None when even the largest fails.  M is scaled in place and only its lower triangle is read.
+    None when even the largest fails.  M is scaled in place (unless ``scaled``, the scaling
+    :func:`_jacobi` gave it already) and only its lower triangle is read.
     """
-    diag = np.diag(M).copy()
-    s = 1 / np.sqrt(np.where(diag > 0, diag, max(float(diag.max()), 1e-300)))
-    M *= s[:, None]
-    M *= s[None, :]  # unit diagonal: Jacobi scaling
+    s = _jacobi(M) if scaled is None else scaled
     start = regularised[0] if regularised else 0.0
     base = M.diagonal().copy()
     work = np.empty_like(M)
@@ -74,6 +83,27 @@ def _schur_solver(M: np.ndarray, regularised: list[float] | None = None) -> Any:
     def solve(r: np.ndarray) -> np.ndarray:
         y, _ = sla.lapack.dpotrs(U, s * r, lower=0)
         return s * y
+
+    return solve
+
+
+def _single_solver(M: np.ndarray, s: np.ndarray) -> Any:
+    """``r -> M^-1 r`` from a single-precision Cholesky factor of ``M = S^-1 M~ S^-1``, or None.
+
+    ``M~`` (the argument ``M``) is the Jacobi-scaled Schur complement (:func:`_jacobi` gave
+    ``s``), of which only the lower triangle is read.  Its factor costs about two thirds of the
+    double-precision one (LAPACK ``spotrf``, measured at N = 2837); each solve is accurate to
+    about ``cond(M~) 6e-8``, which the caller's refinement against the exact operators in
+    double precision corrects while ``cond(M~)`` is moderate, and checks.  None when the
+    factorisation breaks down (M~ too ill-conditioned for single precision).
+    """
+    U, info = sla.lapack.spotrf(M.astype(np.float32).T, lower=0, clean=0, overwrite_a=1)
+    if info != 0:
+        return None
+
+    def solve(r: np.ndarray) -> np.ndarray:
+        y, _ = sla.lapack.spotrs(U, (s * r).astype(np.float32), lower=0)
+        return s * y.astype(float)
 
     return solve
 
