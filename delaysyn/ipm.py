@@ -53,9 +53,17 @@ import scipy.linalg as sla
 
 from delaysyn.blas import numpy_single_thread, single_thread_blas
 from delaysyn.ipm_dual import _dual_bound, _dual_polish, _weighted_correction
-from delaysyn.ipm_linalg import _dense_solver, _gram_solve, _is_pd, _schur_solver, _sym
+from delaysyn.ipm_linalg import (
+    _dense_solver,
+    _gram_solve,
+    _is_pd,
+    _jacobi,
+    _schur_solver,
+    _single_solver,
+    _sym,
+)
 from delaysyn.ipm_scaling import _nt_scaling
-from delaysyn.ipm_steps import _block_diag, _is_ray, _max_step, _predictor_corrector, _step_in_cone
+from delaysyn.ipm_steps import _is_ray, _Newton, _predictor_corrector, _scaled_adjoint, _step_in_cone
 from delaysyn.ipm_steps import _lengths as _lengths  # (re-exported)
 from delaysyn.ipm_steps import _split_fraction as _split_fraction  # (re-exported)
 from delaysyn.sdp_structure import Structure
@@ -119,10 +127,8 @@ class Options:
     tol_dual_bound: float = 1e-5  # dual iterates with a larger relative residual give no bound
     refine: int = 4  # at most this many iterative-refinement steps of each Newton direction
     exact_slack: bool = True  # S = F(x) as soon as F(x) is positive definite
-    init_s: float = (
-        10.0  # initial slack: least-squares S + (init_s + shift) I  (measured in bench/solvers.py)
-    )
-    init_z: float = 1.0
+    init_s: float = 3.0  # initial slack: least-squares S + (init_s + shift) I  (docs/solvers.md)
+    init_z: float = 3.0  # initial dual: least-squares Z + (init_z + shift) I
     threads_from: float = 2e7  # one BLAS thread below this many entries in the F_k (threads cost more)
     polish_from: float = 1e-6  # polish the dual once an iteration gains less than this (relative) ...
     polish_every: int = 1  # ... and at most every this many iterations
@@ -134,87 +140,7 @@ class Options:
     step: float = 0.99  # fraction of the distance to the boundary, one length for both (x infeasible)
     split: bool = True  # once x is feasible: primal and dual lengths of their own (_split_fraction)
     correctors: int = 2  # at most this many centrality correctors per iteration (0: Mehrotra's alone)
-
-
-@dataclass
-class _Newton:
-    """The Newton system of one iteration in the scaled space (R^-1 . R^-T), for any right-hand side."""
-
-    lam: list[np.ndarray]  # the scaled point diag(lam) = R^-1 S R^-T = R' Z R, per block
-    Rinv: list[np.ndarray]  # R^-1, per block
-    rpt: list[np.ndarray]  # R^-1 rp R^-T, per block
-    structure: Structure  # the coefficients: A(x) = sum_k x_k F_k and its adjoint
-    solve: Any  # (Y, v) -> M^-1 (<R^-1 F_k R^-T, Y>_k - v), from the structured M
-    rd: np.ndarray  # the dual residual c - A*(Z)
-    refine: int
-    accurate: Any = None  # () -> the same from the dense B (QR of B'): for an ill-conditioned M
-    floor: float = 0.0  # an error of the dual equation below this is accepted
-    correctors: int = 0  # at most this many centrality correctors (ipm_steps._centrality_corrector)
-
-    def scaled_adjoint(self, Y: list[np.ndarray]) -> np.ndarray:
-        return _scaled_adjoint(self.structure, self.Rinv, Y)
-
-    def direction(self, rc: list[np.ndarray], optional: bool = False) -> tuple[np.ndarray, list, list] | None:
-        """(dx, dS~, dZ~) for the complementarity right-hand side ``lam o (dS~ + dZ~) = rc``.
-
-        The dual equation ``<F~_k, dZ~> = rd_k`` is refined against the exact operators; when
-        it is still off by more than 1% of ``rd`` and more than ``floor`` (an M too
-        ill-conditioned for its Cholesky factor), the direction is solved again through the
-        QR factorisation of the dense B' (from then on every direction is); an ``optional``
-        direction (a centrality corrector) is then None instead: measured, its own inaccuracy
-        would otherwise switch the whole run to the dense QR early (n = 3: from none to 0.05 s).
-        """
-        # Y = dS~ + dZ~ from lam o Y = rc; then  M dx = <F~, Y - rp~> - rd
-        Y = [r * (2 / (lb[:, None] + lb[None, :])) for r, lb in zip(rc, self.lam, strict=True)]
-        out, err = self._refined(Y)
-        if self.accurate is not None and err > max(1e-2 * np.linalg.norm(self.rd), self.floor):
-            if optional:
-                return None
-            self.solve, self.accurate = self.accurate(), None
-            out, err = self._refined(Y)
-        return out
-
-    def _refined(self, Y: list[np.ndarray]) -> tuple[tuple[np.ndarray, list, list], float]:
-        """The direction for ``Y = dS~ + dZ~``, with iterative refinement while it gains; its error."""
-        dx = self.solve([y - r for y, r in zip(Y, self.rpt, strict=True)], self.rd)
-        best = None
-        for _ in range(self.refine + 1):
-            dS = self.structure.A(dx)
-            dSt = [ri @ ds @ ri.T + r for ri, ds, r in zip(self.Rinv, dS, self.rpt, strict=True)]
-            dZt = [y - s for y, s in zip(Y, dSt, strict=True)]
-            size = float(np.linalg.norm(self.rd - self.scaled_adjoint(dZt)))
-            if best is not None and size > 0.5 * best[0]:
-                if size > best[0]:
-                    return best[1], best[0]
-                break
-            best = (size, (dx, dSt, dZt))
-            if size <= 1e-3 * self.floor:
-                break
-            dx = dx + self.solve([-z for z in dZt], -self.rd)
-        return (dx, dSt, dZt), size
-
-    def steps(self, dSt: list, dZt: list) -> tuple[float, float]:
-        """The largest a with diag(lam) + a dS~ in the cone, and the same for dZ~ (inf: none).
-
-        The small blocks share one eigenvalue problem (block diagonal: one call costs less than
-        one per block); a block of more than 24 rows has its own (measured: blocks of 47 and 28
-        rows take 130 us, one of 75 rows 222 us).
-        """
-        big = [i for i, lb in enumerate(self.lam) if lb.size > 24]
-        small = [i for i in range(len(self.lam)) if i not in big]
-        lam = np.concatenate([self.lam[i] for i in small]) if small else None
-        out = []
-        for D in (dSt, dZt):
-            steps = [_max_step(self.lam[i], _sym(D[i])) for i in big]
-            if small:
-                steps.append(_max_step(lam, _block_diag([D[i] for i in small])))
-            out.append(min(steps))
-        return out[0], out[1]
-
-
-def _scaled_adjoint(structure: Structure, Rinv: list[np.ndarray], Y: list[np.ndarray]) -> np.ndarray:
-    """``(<R^-1 F_k R^-T, Y>)_k = A*(R^-T Y R^-1)``."""
-    return structure.At([ri.T @ y @ ri for ri, y in zip(Rinv, Y, strict=True)])
+    single_from: int = 1500  # M of this many unknowns or more is factored in single precision first
 
 
 def _scale(v: float) -> float:
@@ -270,6 +196,7 @@ class _Scaled:
     clock: _Clock = field(default_factory=_Clock)  # the time of each phase
     regularised: list[float] = field(default_factory=lambda: [0.0])  # the Cholesky's last delta
     dense: bool = False  # the dense fallback was needed: every later direction is solved by it
+    double: bool = False  # a single-precision factor of M was not accurate enough: double from then on
 
     def A(self, x: np.ndarray) -> list[np.ndarray]:
         """``sum_k x_k F_k``, per block."""
@@ -566,17 +493,58 @@ def _newton_system(
     if dense_ok and P.dense:  # the structured step was not accurate enough at an earlier iterate
         return _Newton(lam, Rinv, rpt, P.structure, accurate(), r.rd, opt.refine, None, floor, correctors())
     M = P.clock.time("schur", P.structure.schur, Rinv, True)  # its lower triangle
-    schur = P.clock.time("factor", _schur_solver, M, P.regularised)
+    if P.structure.N >= opt.single_from and not (P.double or P.regularised[0] > 0.0):
+        single = _single_newton(P, M, Rinv, lam, rpt, r, opt, floor, correctors())
+        if isinstance(single, _Newton):
+            return single
+        schur = P.clock.time("factor", _schur_solver, M, P.regularised, single)  # (M scaled by it)
+    else:
+        schur = P.clock.time("factor", _schur_solver, M, P.regularised)
     if schur is None:  # not positive definite even regularised
         if not dense_ok:
             raise np.linalg.LinAlgError("the Schur complement is not positive definite")
         return _Newton(lam, Rinv, rpt, P.structure, accurate(), r.rd, opt.refine, None, floor, 0)
+    fallback = accurate if dense_ok else None
+    solve = _structured(P, Rinv, schur)
+    return _Newton(lam, Rinv, rpt, P.structure, solve, r.rd, opt.refine, fallback, floor, correctors())
+
+
+def _structured(P: _Scaled, Rinv: list[np.ndarray], schur: Any) -> Any:
+    """``(Y, v) -> M^-1 (<R^-1 F_k R^-T, Y>_k - v)`` from the solver ``r -> M^-1 r``."""
 
     def solve(Y: list[np.ndarray], v: np.ndarray) -> np.ndarray:
         return schur(_scaled_adjoint(P.structure, Rinv, Y) - v)
 
-    fallback = accurate if dense_ok else None
-    return _Newton(lam, Rinv, rpt, P.structure, solve, r.rd, opt.refine, fallback, floor, correctors())
+    return solve
+
+
+def _single_newton(
+    P: _Scaled, M: np.ndarray, Rinv: list, lam: list, rpt: list, r: _Residuals, opt: Options, floor: float,
+    correctors: int,
+) -> _Newton | np.ndarray:
+    """The Newton system from a single-precision factor of M, its double-precision one to fall back on.
+
+    M is Jacobi-scaled in place (:func:`_jacobi`).  A direction whose refined error is above the
+    threshold of :meth:`_Newton.direction` is solved again with the double-precision factor of
+    the same M, and from then on the run factors M in double precision (``P.double``: M only
+    grows more ill-conditioned towards the optimum); so it does once the single-precision factor
+    breaks down, and then the scaling M got is returned instead, for the caller's factor.
+    Measured: the first 7 of 18 iterations at n = 6 and 6 of 11 at n = 8 (2837 unknowns), with
+    the iterations of the double-precision runs and their gammas to 1e-9; 6 of 12 at n = 10.
+    """
+    s = _jacobi(M)
+    single = P.clock.time("factor", _single_solver, M, s)
+    if single is None:
+        P.double = True
+        return s
+
+    def double() -> Any:
+        P.double = True
+        schur = P.clock.time("factor", _schur_solver, M, P.regularised, s)
+        return _structured(P, Rinv, schur if schur is not None else single)
+
+    solve = _structured(P, Rinv, single)
+    return _Newton(lam, Rinv, rpt, P.structure, solve, r.rd, opt.refine, double, floor, correctors)
 
 
 def _final_bounds(P: _Scaled, best: _Best, Z: list[np.ndarray], status: str, message: str, opt: Options):
