@@ -151,7 +151,7 @@ def _proven(problem: Problem, result: AnalysisResult, dec: Decomposition) -> Ana
     t = time.perf_counter()
     try:
         p = prove(problem, certificate_from_bytes(result.certificate_bytes()))
-    except DelaysynError as err:  # (a certificate the checker cannot read is a bug; it proves nothing)
+    except DelaysynError as err:  # (a certificate the checker cannot read: it proves nothing)
         p = Proof(False, f"the proof could not run: {err}")
     timing = dataclasses.replace(result.timing, proof=time.perf_counter() - t)
     if p.proven:

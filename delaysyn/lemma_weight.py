@@ -48,10 +48,17 @@ def factor(seg: Segment, S: np.ndarray) -> np.ndarray | None:
 def _factor(seg: Segment, S: np.ndarray) -> np.ndarray | None:
     from delaysyn.proof.balls import mid, precision
     from delaysyn.proof.data import DATA_PREC, gram_of, pinv, to_arb
+    from delaysyn.proof.quadrature import QuadratureBudget
 
     with precision(DATA_PREC):
         Sp = pinv(to_arb(S))
-        Gg = mid(Sp * gram_of([*seg.phi, *seg.f], seg.a, seg.b) * Sp.transpose())
+        try:
+            G = gram_of([*seg.phi, *seg.f], seg.a, seg.b)
+        except QuadratureBudget:
+            return None  # (W = I: the proof, which needs the same enclosure, will say why it fails)
+        Gg = mid(Sp * G * Sp.transpose())
+    if not np.all(np.isfinite(Gg)):
+        return None
     Gg = (Gg + Gg.T) / 2
     if np.max(np.abs(Gg - np.eye(S.shape[1]))) <= IDENTITY_TOL:
         return None

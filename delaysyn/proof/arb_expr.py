@@ -115,7 +115,7 @@ class _Evaluator:
         if base is None:
             return None
         y = e.exponent
-        if isinstance(y, Const) and float(y.value).is_integer() and abs(y.value) <= 1 << 16:
+        if isinstance(y, Const) and float(y.value).is_integer() and abs(y.value) <= 2.0**62:
             k = int(y.value)
             if k >= 0:
                 return base**k

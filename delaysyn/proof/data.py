@@ -113,11 +113,22 @@ def _values(exprs: Sequence[Expr], length: int = 1):
     return values
 
 
+def _scale(values, a: float, b: float, count: int) -> arb:
+    """The largest of the first ``count`` values at nine points of [a, b] (at least 1e-300): the size
+    the remainder tolerance is relative to."""
+    best = arb(1e-300)
+    for k in range(9):
+        v = values(acb(arb(a + (b - a) * k / 8)), False, {}) or []
+        for z in v[:count]:
+            if z.is_finite():
+                best = max(best, abs(z).upper())
+    return best
+
+
 def gram_of(exprs: Sequence[Expr], a: float, b: float) -> arb_mat:
     """An enclosure of ``int_a^b v v'`` for the functions ``exprs``."""
     values = _values(exprs)
-    mid = acb(arb((a + b) / 2))
-    scale = max([abs(v).upper() for v in values(mid, False, {}) or []] + [arb(1)])
+    scale = _scale(values, a, b, len(exprs))
     tol = GRAM_TOL * (b - a) * float(scale.upper()) ** 2
     return quadrature.gram(values, quadrature.comparisons(exprs), a, b, len(exprs), tol)
 
@@ -252,8 +263,7 @@ def _segment_enclosure(seg, kernels, K: np.ndarray) -> SegmentEnclosure:
     kappa, delta, d = len(fhat), len(seg.phi), len(seg.f)
     ker = _kernel_entries(kernels, K.shape[1], K.shape[0])
     values, exprs = _model_residuals(fhat, seg.f, seg.M, ker, seg.coeffs)
-    mid = acb(arb((seg.a + seg.b) / 2))
-    scale = max([abs(v).upper() for v in (values(mid, False, {}) or [])[:kappa]] + [arb(1)])
+    scale = _scale(values, seg.a, seg.b, kappa)
     nres = d + sum(len(v[2]) for v in ker.values())
     tol = GRAM_TOL * (seg.b - seg.a) * float(scale.upper()) ** 2
     full = quadrature.gram(values, quadrature.comparisons(exprs), seg.a, seg.b, kappa + nres, tol)

@@ -32,6 +32,7 @@ from fractions import Fraction
 
 from flint import acb, arb, arb_mat, fmpq
 
+from delaysyn.errors import DelaysynError
 from delaysyn.expr import Cmp, Expr, children
 from delaysyn.proof import arb_expr
 
@@ -40,7 +41,13 @@ RHOS = (32.0, 12.0, 5.0, 2.5, 1.6)
 #: Numbers of Gauss-Legendre nodes tried, fewest first.
 NODES = (8, 16, 24, 32, 48, 64, 96, 128)
 #: Deepest bisection: panels below 2^-MAX_DEPTH of the segment are enclosed crudely.
-MAX_DEPTH = 120
+MAX_DEPTH = 100
+#: Most panels tried on one segment before the enclosure gives up (:class:`QuadratureBudget`).
+MAX_PANELS = 1000
+
+
+class QuadratureBudget(DelaysynError):
+    """The Gram quadrature would need more than :data:`MAX_PANELS` panels: nothing is enclosed."""
 
 Values = Callable[[acb, bool, dict[Cmp, int]], list[acb] | None]
 
@@ -146,8 +153,15 @@ def gram(values: Values, cmps: Sequence[Cmp], a: float, b: float, size: int, tol
     total = arb_mat(size, size)
     stack = [(ends[0], ends[1], 0)]
     width = ends[1] - ends[0]
+    tried = 0
     while stack:
         lo, hi, depth = stack.pop()
+        tried += 1
+        if tried > MAX_PANELS:
+            raise QuadratureBudget(
+                f"the Gram quadrature on [{a:g}, {b:g}] needs more than {MAX_PANELS} panels "
+                "(a kernel or basis function too narrow or too oscillatory to enclose)"
+            )
         over = decided(cmps, lo, hi, ends)
         share = tol * float((hi - lo) / width)
         part = _panel(values, over, lo, hi, size, share)

@@ -33,6 +33,7 @@ from delaysyn.proof.closed_loop import build_loop
 from delaysyn.proof.conditions import conditions
 from delaysyn.proof.data import Residuals, SegmentEnclosure, segment_enclosure
 from delaysyn.proof.definite import lower_bound
+from delaysyn.proof.quadrature import QuadratureBudget
 from delaysyn.proof.residual import Norms, ResidualCheck, check
 
 #: The merge of chi (a 0/1 matrix whose columns hold at most three ones) has norm at most sqrt(3).
@@ -91,7 +92,10 @@ def prove(problem: Problem, cert: Certificate) -> Proof:
     start = time.perf_counter()
     check_problem(cert, problem)
     with B.precision():
-        enc = enclosures(problem, cert)
+        try:
+            enc = enclosures(problem, cert)
+        except QuadratureBudget as err:
+            return Proof(False, str(err), seconds=time.perf_counter() - start)
         weights = SimpleNamespace(
             W=[e.W for e in enc],
             Wt=[e.Wt for e in enc],
