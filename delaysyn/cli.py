@@ -132,7 +132,7 @@ EXAMPLES: dict[str, list[str]] = {
         "delaysyn bound problems/example_4_2.yaml --from k.json -o bound.json",
     ],
     "check": [
-        "delaysyn analyse problems/example_4_1.yaml --refine off --certificate c.npz",
+        "delaysyn check problems/example_4_1.yaml c.npz",
         "delaysyn check problems/example_4_1.yaml c.npz -o proof.json",
     ],
     "decompose": ["delaysyn decompose problems/example_4_1.yaml -o decomposition.json"],

@@ -92,11 +92,12 @@ def test_a_dropped_direction_passes_the_float_certificate_and_is_refused_by_the_
     The floating-point certificate proves the LMIs for the data as stored and passes; the proof
     bounds the left-out part of eta (T amplifies it to 5e-5) and refuses, naming it.
     """
+    from delaysyn import lemma_weight
     from delaysyn.lmi import closed_loop as clm
 
     original = clm.gram_factor
     monkeypatch.setattr(clm, "gram_factor", lambda G, rtol=None, root=None: original(G, 1e-14, root))
-    monkeypatch.setattr(clm, "lemma_weight_factor", lambda seg, S: None)
+    monkeypatch.setattr(lemma_weight, "factor", lambda seg, S: None)
     pb = delaysyn.load_problem(ROOT / "problems" / "example_4_1.yaml")
     res = analyse(pb, 0.98, 1.25, conservatism=False, proof=False)
     assert res.certified and all(v > 0 for v in res.verified_lower.values())

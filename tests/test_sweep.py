@@ -563,7 +563,8 @@ def test_tables_1_and_2_entries_through_the_sweep(tmp_path: Path) -> None:
         assert (float(row["r1"]), float(row["r2"]), row["status"]) == (r1, r2, "certified")
         assert float(row["gamma"]) == direct[k].gamma  # the same number as delaysyn.analyse
         assert float(row["gamma"]) == pytest.approx(paper, rel=2e-4)  # and as the paper
-        assert (int(row["n_vars"]), int(row["lmi_size"])) == (direct[k].sdp["n_vars"], 47)
+        # (35): x(t - r1), x(t - r2), x(t), xi1, xi2, xi3 with every direction of G (7 + 7 + 7), w, z
+        assert (int(row["n_vars"]), int(row["lmi_size"])) == (direct[k].sdp["n_vars"], 51)
 
 
 def test_max_r2_on_a_cheap_problem_and_its_resume(tmp_path: Path) -> None:

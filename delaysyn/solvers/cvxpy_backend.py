@@ -84,12 +84,14 @@ def solver_attempts(name: str) -> list[dict[str, Any]]:
     (measured: certified, gamma 25.97451). Where a segment's Gram factor keeps a weak
     direction (a singular value near 1e-8 of the largest, as on Table 1's [0.98, 1.25] and
     [1.04, 1.19]), both stop with a numerical error and Clarabel without its equilibration
-    solves it (0.5510970 against the IPM's 0.5510963 on [0.98, 1.25]): the third attempt.
+    solves it (0.5510970 against the IPM's 0.5510963 on [0.98, 1.25]): that is the first attempt,
+    the two above follow where it fails.
     Each attempt is a fresh cvxpy problem: re-solving the same one after a failure gave a
     different, unverifiable point.
     """
     if name == "CLARABEL":
         return [
+            {"max_iter": 300, "equilibrate_enable": False},
             {"max_iter": 300},
             {
                 "max_iter": 300,
@@ -101,7 +103,6 @@ def solver_attempts(name: str) -> list[dict[str, Any]]:
                 "iterative_refinement_abstol": 1e-16,
                 "iterative_refinement_max_iter": 50,
             },
-            {"max_iter": 300, "equilibrate_enable": False},
         ]
     return [{}]
 
