@@ -24,16 +24,8 @@ from delaysyn.proof.theorem import prove
 
 ROOT = Path(__file__).resolve().parents[1]
 PROBLEMS = sorted((ROOT / "problems").glob("*.yaml"))
-TABLES = [
-    (0.98, 1.25),
-    (1.00, 1.23),
-    (1.02, 1.21),
-    (1.04, 1.19),
-    (0.80, 1.07),
-    (1.00, 1.27),
-    (1.20, 1.47),
-    (1.32, 1.59),
-]
+sys.path.insert(0, str(ROOT / "bench"))
+from cases import TABLE_INTERVALS as TABLES  # noqa: E402  (the eight intervals of Tables 1-2)
 
 
 def _cli(*args: str) -> subprocess.CompletedProcess:
