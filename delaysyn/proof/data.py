@@ -27,6 +27,7 @@ from flint import acb, arb, arb_mat
 
 from delaysyn.expr import Cmp, Expr
 from delaysyn.proof import arb_expr, quadrature
+from delaysyn.proof import balls as B
 
 #: Remainder allowed in each Gram integral, relative to ``(b - a) max |v|^2``.
 GRAM_TOL = 1e-60
@@ -35,16 +36,10 @@ GRAM_TOL = 1e-60
 DATA_PREC = 256
 
 
-def to_arb(A: np.ndarray) -> arb_mat:
-    """The float matrix ``A`` as an exact ``arb_mat`` (a vector becomes a column)."""
-    A = np.asarray(A, dtype=float)
-    A = A.reshape(-1, 1) if A.ndim == 1 else A
-    return arb_mat(A.shape[0], A.shape[1], [float(x) for x in A.ravel()])
-
-
-def upper(x: arb) -> float:
-    """A float upper bound of the ball ``x`` (inf when it is not finite)."""
-    return float(x.upper()) if x.is_finite() else float("inf")
+#: The float matrix as an exact ``arb_mat`` (a vector becomes a column): :func:`delaysyn.proof.balls.mat`.
+to_arb = B.mat
+#: A float at or above every point of a ball: :func:`delaysyn.proof.balls.up`.
+upper = B.up
 
 
 def frobenius2(A: arb_mat) -> arb:
@@ -215,6 +210,14 @@ def _sub(A: arb_mat, r0: int, r1: int, c0: int, c1: int) -> arb_mat:
     return arb_mat([[A[i, j] for j in range(c0, c1)] for i in range(r0, r1)])
 
 
+def _trace_sqrt(X: arb_mat) -> float:
+    """An upper bound of ``trace(X)^(1/2)`` (0 where the enclosure of the trace reaches below 0)."""
+    if X.nrows() == 0:
+        return 0.0
+    tr = sum((X[i, i] for i in range(X.nrows())), arb(0))
+    return upper(arb(max(upper(tr), 0.0)).sqrt())
+
+
 def _left_over(Gvv: arb_mat, Y: arb_mat, W: arb_mat, T: arb_mat | None = None) -> float:
     """The L2 norm of what is left of functions v after their projection onto g: trace(Gvv - Y W Y')^(1/2).
 
@@ -223,24 +226,14 @@ def _left_over(Gvv: arb_mat, Y: arb_mat, W: arb_mat, T: arb_mat | None = None) -
     if Gvv.nrows() == 0:
         return 0.0
     R = Gvv - Y * W * Y.transpose()
-    if T is not None:
-        R = T * R * T.transpose()
-    tr = sum((R[i, i] for i in range(R.nrows())), arb(0))
-    return upper(arb(max(upper(tr), 0.0)).sqrt())
+    return _trace_sqrt(R if T is None else T * R * T.transpose())
 
 
 def _dropped_norm(C: arb_mat, Gn: arb_mat, width: int) -> float:
     """``sqrt(trace(C (Gn kron I_width) C'))``: the L2 norm of ``C ((fhat - S g) kron I)``."""
     if C.nrows() == 0 or width == 0 or Gn.nrows() == 0:
         return 0.0
-    GI = arb_mat(Gn.nrows() * width, Gn.ncols() * width)
-    for i in range(Gn.nrows()):
-        for j in range(Gn.ncols()):
-            for k in range(width):
-                GI[i * width + k, j * width + k] = Gn[i, j]
-    X = C * GI * C.transpose()
-    tr = sum((X[i, i] for i in range(X.nrows())), arb(0))
-    return upper(arb(max(upper(tr), 0.0)).sqrt())
+    return _trace_sqrt(C * B.kron_eye(Gn, width) * C.transpose())
 
 
 def segment_enclosure(seg, kernels: dict[str, Sequence[Sequence[Expr]]], K: np.ndarray) -> SegmentEnclosure:
@@ -252,9 +245,7 @@ def segment_enclosure(seg, kernels: dict[str, Sequence[Sequence[Expr]]], K: np.n
     ``[fhat; f' - M fhat; kernel - coeff (fhat kron I)]``: ``G``, ``W``, and the model residuals'
     projections onto g (added to the rows as balls) and what is left of them (orthogonal to g).
     """
-    from delaysyn.proof.balls import precision
-
-    with precision(DATA_PREC):
+    with B.precision(DATA_PREC):
         return _segment_enclosure(seg, kernels, K)
 
 
@@ -274,7 +265,7 @@ def _segment_enclosure(seg, kernels, K: np.ndarray) -> SegmentEnclosure:
     W = Gg.inv()
     s = Gg.nrows()
     Y = _sub(full, kappa, kappa + nres, 0, kappa) * L.transpose()  # int rho g' for every residual rho
-    I_k = arb_mat(kappa, kappa, [1 if i == j else 0 for i in range(kappa) for j in range(kappa)])
+    I_k = B.eye(kappa)
     N = I_k - S * L
     Gn = N * G * N.transpose()  # the dropped part fhat - S g (zero when S is square)
     Ym, row = _sub(Y, 0, d, 0, s), d
@@ -286,7 +277,7 @@ def _segment_enclosure(seg, kernels, K: np.ndarray) -> SegmentEnclosure:
             if rows
             else arb_mat(0, 0)
         )
-        model = C * _kron_eye(S, width) if rows and C.ncols() else arb_mat(rows, s * width)
+        model = C * B.kron_eye(S, width) if rows and C.ncols() else arb_mat(rows, s * width)
         blocks[name] = model + _block(Yk * W, rows, width, s)
         gram = _sub(full, kappa + row, kappa + row + len(es), kappa + row, kappa + row + len(es))
         left[name] = _left_over(gram, Yk, W) + _dropped_norm(C, Gn, width)
@@ -303,7 +294,6 @@ def _segment_enclosure(seg, kernels, K: np.ndarray) -> SegmentEnclosure:
     )
     F = E * G * E.transpose()
     Ft = T * F * T.transpose()
-    I_s = arb_mat(s, s, [1 if i == j else 0 for i in range(s) for j in range(s)])
     return SegmentEnclosure(
         G=G,
         W=W,
@@ -312,20 +302,5 @@ def _segment_enclosure(seg, kernels, K: np.ndarray) -> SegmentEnclosure:
         f_b=values_at(seg.f, seg.b),
         projection=Projection(f=E * S, df=Mb * S + Ym * W, kernels=blocks),
         residuals=residuals,
-        orthonormality=upper(frobenius2(Gg - I_s).sqrt()),
+        orthonormality=upper(frobenius2(Gg - B.eye(s)).sqrt()),
     )
-
-
-def _kron_eye(S: arb_mat, width: int) -> arb_mat:
-    """``S kron I_width``."""
-    out = arb_mat(S.nrows() * width, S.ncols() * width)
-    for i in range(S.nrows()):
-        for j in range(S.ncols()):
-            for k in range(width):
-                out[i * width + k, j * width + k] = S[i, j]
-    return out
-
-
-def _trace_sqrt(X: arb_mat) -> float:
-    tr = sum((X[i, i] for i in range(X.nrows())), arb(0))
-    return upper(arb(max(upper(tr), 0.0)).sqrt())

@@ -31,7 +31,7 @@ from delaysyn.proof import balls as B
 from delaysyn.proof.certificate_file import Certificate, CertSegment, check_problem
 from delaysyn.proof.closed_loop import build_loop
 from delaysyn.proof.conditions import conditions
-from delaysyn.proof.data import Residuals, SegmentEnclosure, segment_enclosure
+from delaysyn.proof.data import Residuals, SegmentEnclosure, frobenius2, segment_enclosure
 from delaysyn.proof.definite import lower_bound
 from delaysyn.proof.quadrature import QuadratureBudget
 from delaysyn.proof.residual import Norms, ResidualCheck, check
@@ -127,11 +127,8 @@ def _lam_R(lower: dict[str, float]) -> float:
 
 
 def _fro(X: arb_mat) -> float:
-    total = arb(0)
-    for i in range(X.nrows()):
-        for j in range(X.ncols()):
-            total += X[i, j] ** 2
-    return float(total.sqrt().upper()) if total.is_finite() else math.inf
+    """An upper bound of the Frobenius norm (and so of the spectral norm)."""
+    return B.up(frobenius2(X).sqrt())
 
 
 def _norms(problem: Problem, cert: Certificate, enc: list[SegmentEnclosure], weights: Any) -> Norms:
