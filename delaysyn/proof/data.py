@@ -26,7 +26,7 @@ import numpy as np
 from flint import acb, arb, arb_mat
 
 from delaysyn.expr import Cmp, Expr
-from delaysyn.proof import arb_expr, quadrature
+from delaysyn.proof import arb_expr, arb_real, quadrature
 from delaysyn.proof import balls as B
 
 #: Remainder allowed in each Gram integral, relative to ``(b - a) max |v|^2``.
@@ -95,7 +95,13 @@ class SegmentEnclosure:
 
 
 def _values(exprs: Sequence[Expr], length: int = 1):
+    real = [arb_real.compiled(e) for e in exprs] if length == 1 else None
+
     def values(z: acb, analytic: bool, over: dict[Cmp, int]) -> list[acb] | None:
+        if real is not None and not analytic and z.imag.is_zero():  # a node: real ball arithmetic
+            x = z.real
+            vals = [f(x, over) for f in real]
+            return None if any(v is None for v in vals) else vals
         out = []
         for e in exprs:
             s = arb_expr.evaluate(e, z, length=length, analytic=analytic, override=over)
