@@ -53,6 +53,7 @@ import scipy.linalg as sla
 
 from delaysyn.blas import numpy_single_thread, single_thread_blas
 from delaysyn.ipm_dual import _dual_bound, _dual_polish, _weighted_correction
+from delaysyn.ipm_krylov import SchurSolver
 from delaysyn.ipm_linalg import (
     _dense_solver,
     _gram_solve,
@@ -125,7 +126,7 @@ class Options:
     tol_feas: float = 1e-9
     tol_inaccurate: float = 1e-6  # below this gap the result is "optimal_inaccurate"
     tol_dual_bound: float = 1e-5  # dual iterates with a larger relative residual give no bound
-    refine: int = 4  # at most this many iterative-refinement steps of each Newton direction
+    refine: int = 12  # at most this many conjugate-gradient steps refining each Newton direction
     exact_slack: bool = True  # S = F(x) as soon as F(x) is positive definite
     init_s: float = 3.0  # initial slack: least-squares S + (init_s + shift) I  (docs/solvers.md)
     init_z: float = 3.0  # initial dual: least-squares Z + (init_z + shift) I
@@ -509,13 +510,13 @@ def _newton_system(
     return _Newton(lam, Rinv, rpt, P.structure, solve, r.rd, opt.refine, fallback, floor, correctors())
 
 
-def _structured(P: _Scaled, Rinv: list[np.ndarray], schur: Any) -> Any:
-    """``(Y, v) -> M^-1 (<R^-1 F_k R^-T, Y>_k - v)`` from the solver ``r -> M^-1 r``."""
+def _structured(P: _Scaled, Rinv: list[np.ndarray], schur: Any) -> SchurSolver:
+    """``(Y, v) -> M^-1 (<R^-1 F_k R^-T, Y>_k - v)`` and ``r -> M^-1 r`` from the solver ``schur``."""
 
     def solve(Y: list[np.ndarray], v: np.ndarray) -> np.ndarray:
         return schur(_scaled_adjoint(P.structure, Rinv, Y) - v)
 
-    return solve
+    return SchurSolver(solve, schur)
 
 
 def _single_newton(

@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 import scipy.linalg as sla
 
+from delaysyn.ipm_krylov import SchurSolver
 from delaysyn.sdp_structure import Structure
 
 
@@ -108,8 +109,8 @@ def _single_solver(M: np.ndarray, s: np.ndarray) -> Any:
     return solve
 
 
-def _dense_solver(structure: Structure, Rinv: list[np.ndarray]) -> Any:
-    """``(Y, v) -> M^-1 (B svec(Y) - v)``, ``M = B B'``, ``B_k = svec(R^-1 F_k R^-T)``, dense.
+def _dense_solver(structure: Structure, Rinv: list[np.ndarray]) -> SchurSolver:
+    """``(Y, v) -> M^-1 (B svec(Y) - v)`` and ``r -> M^-1 r``, ``M = B B'``, ``B_k = svec(R^-1 F_k R^-T)``.
 
     QR of ``B'`` (cond(B) instead of cond(B)^2), and where even that is singular the SVD of
     ``B'`` with the directions below ``1e-13 sigma_max`` dropped (the minimum-norm step): the
@@ -139,7 +140,7 @@ def _dense_solver(structure: Structure, Rinv: list[np.ndarray]) -> Any:
             qt, _, _ = sla.lapack.dormqr("L", "T", qr, tau, svec(Y)[:, None], lwork=64)
             return sla.solve_triangular(R, qt[:N, 0] - sla.solve_triangular(R, v, trans="T"))
 
-        return solve_qr
+        return SchurSolver(solve_qr, lambda r: _gram_solve(R, r))
     U, sv, Vt = np.linalg.svd(np.hstack(cols).T, full_matrices=False)  # (Bt was factored in place)
     keep = sv > 1e-13 * sv[0]
     U, sv, Vt = U[:, keep], sv[keep], Vt[keep]
@@ -148,4 +149,4 @@ def _dense_solver(structure: Structure, Rinv: list[np.ndarray]) -> Any:
         # B' = U s V'  ->  M = V s^2 V',  B r = V s U' r
         return Vt.T @ ((U.T @ svec(Y)) / sv - (Vt @ v) / sv**2)
 
-    return solve_svd
+    return SchurSolver(solve_svd, lambda r: Vt.T @ ((Vt @ r) / sv**2))

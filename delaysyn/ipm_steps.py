@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from delaysyn.ipm_krylov import SchurSolver, refine
 from delaysyn.ipm_linalg import _is_pd, _sym
 from delaysyn.sdp_structure import Structure
 
@@ -44,9 +45,9 @@ class _Newton:
     Rinv: list[np.ndarray]  # R^-1, per block
     rpt: list[np.ndarray]  # R^-1 rp R^-T, per block
     structure: Structure  # the coefficients: A(x) = sum_k x_k F_k and its adjoint
-    solve: Any  # (Y, v) -> M^-1 (<R^-1 F_k R^-T, Y>_k - v), from the structured M
+    solve: SchurSolver  # (Y, v) -> M^-1 (<R^-1 F_k R^-T, Y>_k - v) and r -> M^-1 r, from a factor of M
     rd: np.ndarray  # the dual residual c - A*(Z)
-    refine: int
+    refine: int  # at most this many conjugate-gradient steps of a direction
     accurate: Any = None  # () -> the same from the dense B (QR of B'): for an ill-conditioned M
     floor: float = 0.0  # an error of the dual equation below this is accepted
     correctors: int = 0  # at most this many centrality correctors (ipm_steps._centrality_corrector)
@@ -54,6 +55,10 @@ class _Newton:
 
     def scaled_adjoint(self, Y: list[np.ndarray]) -> np.ndarray:
         return _scaled_adjoint(self.structure, self.Rinv, Y)
+
+    def scaled_op(self, dx: np.ndarray) -> list[np.ndarray]:
+        """``R^-1 A(dx) R^-T``, per block."""
+        return [ri @ ds @ ri.T for ri, ds in zip(self.Rinv, self.structure.A(dx), strict=True)]
 
     def direction(self, rc: list[np.ndarray], optional: bool = False) -> tuple[np.ndarray, list, list] | None:
         """(dx, dS~, dZ~) for the complementarity right-hand side ``lam o (dS~ + dZ~) = rc``.
@@ -76,23 +81,13 @@ class _Newton:
         return out
 
     def _refined(self, Y: list[np.ndarray]) -> tuple[tuple[np.ndarray, list, list], float]:
-        """The direction for ``Y = dS~ + dZ~``, with iterative refinement while it gains; its error."""
-        dx = self.solve([y - r for y, r in zip(Y, self.rpt, strict=True)], self.rd)
-        best = None
-        for _ in range(self.refine + 1):
-            dS = self.structure.A(dx)
-            dSt = [ri @ ds @ ri.T + r for ri, ds, r in zip(self.Rinv, dS, self.rpt, strict=True)]
-            dZt = [y - s for y, s in zip(Y, dSt, strict=True)]
-            size = float(np.linalg.norm(self.rd - self.scaled_adjoint(dZt)))
-            if best is not None and size > 0.5 * best[0]:
-                if size > best[0]:
-                    return best[1], best[0]
-                break
-            best = (size, (dx, dSt, dZt))
-            if size <= 1e-3 * self.floor:
-                break
-            dx = dx + self.solve([-z for z in dZt], -self.rd)
-        return (dx, dSt, dZt), size
+        """The direction for ``Y = dS~ + dZ~``, refined by conjugate gradients; its error."""
+        dx = self.solve.first([y - r for y, r in zip(Y, self.rpt, strict=True)], self.rd)
+        out = refine(
+            self.scaled_op, self.scaled_adjoint, self.solve.precond, Y, self.rpt, self.rd, dx,
+            self.refine, 1e-3 * self.floor,
+        )
+        return (out.dx, out.dSt, out.dZt), out.error
 
     def steps(self, dSt: list, dZt: list) -> tuple[float, float]:
         """The largest a with diag(lam) + a dS~ in the cone, and the same for dZ~ (inf: none).

@@ -1,9 +1,9 @@
 """The single-precision factor of the Schur complement (delaysyn.ipm, ``Options.single_from``).
 
 From ``single_from`` unknowns on, M is first factored in single precision; the Newton
-directions are refined against the exact operators in double precision, and a direction that
-stays inaccurate is solved again with the double-precision factor, which serves the rest of
-the run.  The answers must be those of the double-precision method to its tolerances.
+directions are refined against the exact operators in double precision (conjugate gradients),
+and a direction that stays inaccurate is solved again with the double-precision factor, which
+serves the rest of the run.  The answers must be those of the double-precision method to its tolerances.
 """
 
 from __future__ import annotations
@@ -50,13 +50,16 @@ def test_the_single_precision_solver_solves_a_moderate_system_and_refuses_an_ind
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_single_precision_first_gives_the_double_precision_answer(seed: int, monkeypatch) -> None:
+    """Without the Krylov refinement (``refine=0``) the single-precision solves become too
+    inaccurate before the optimum: the run goes on with the double-precision factor (with it,
+    tests/test_ipm_krylov.py, the single-precision factor serves to the end)."""
     c, F0, F = _random_lmi(seed)
     ref = ipm.solve_lmi(c, F0, F)  # N = 10: double precision throughout
     calls: list[str] = []
     single, double = ipm._single_solver, ipm._schur_solver
     monkeypatch.setattr(ipm, "_single_solver", lambda M, s: calls.append("S") or single(M, s))
     monkeypatch.setattr(ipm, "_schur_solver", lambda M, r=None, s=None: calls.append("D") or double(M, r, s))
-    res = ipm.solve_lmi(c, F0, F, ipm.Options(single_from=0))
+    res = ipm.solve_lmi(c, F0, F, ipm.Options(single_from=0, refine=0))
     assert res.status == ref.status == "optimal"
     assert res.primal == pytest.approx(ref.primal, rel=1e-6, abs=1e-9)
     assert res.iterations <= ref.iterations + 2
