@@ -5,10 +5,15 @@ A direction solves the normal equations ``M dx = b`` of the Schur complement
 iteration is only as accurate as M's condition allows (single precision: ``cond(M) 6e-8``);
 the direction is refined by conjugate gradients on ``M dx = b`` with M applied exactly, through
 the sparse operators (``dx -> R^-1 A(dx) R^-T`` and its adjoint), and that factor's solve as the
-preconditioner (:func:`refine`).  Conjugate gradients reach in a few steps what iterative
-refinement (``dx += M^-1 (b - M dx)``, the same cost per step) reaches only while
-``cond(M^-1 M) < 2``: the few eigenvalues of the preconditioned M far from 1 (the directions the
-factor gets wrong) are taken out one per step.
+preconditioner (:func:`refine`).  Iterative refinement (``dx += P (b - M dx)``, the same cost
+per step) converges only while the eigenvalues of the preconditioned ``P M`` lie in (0, 2);
+conjugate gradients take out the few far from 1 (the directions the factor gets wrong) about
+one per step, whatever their size.  Where M is numerically singular (its factor regularised by
+``1e-8`` or more) neither reaches the dual equation's threshold, and the caller falls back to
+the dense QR of ``B'``.  Measured on Example 4.1 near the optimum: the structured M is off by up
+to ``1.5e-7`` of its diagonal (it is formed from ``W = R^-T R^-1``), the preconditioned M of
+``delta = 1e-6`` has 80 eigenvalues below 0.5 on [1.32, 1.59] and 169 at degree 3 on
+[0.98, 1.25], where 60 steps take the error from 1.2e-5 to 7e-6 against a threshold of 4e-8.
 """
 
 from __future__ import annotations
@@ -36,7 +41,7 @@ class Refined(NamedTuple):
     steps: int  # the conjugate-gradient steps taken
 
 
-#: Refinement ends after this many steps in a row that do not halve the least error so far.
+#: Refinement ends after this many steps in a row that do not lower the least error so far.
 PATIENCE = 6
 
 
@@ -53,10 +58,13 @@ def refine(
 ) -> Refined:
     """Preconditioned conjugate gradients on ``M dx = b`` from ``dx``; the best iterate by its error.
 
-    ``M = adjoint o op`` (symmetric positive definite), ``b = adjoint(Y - rpt) - rd``; the
-    residual ``b - M dx = adjoint(dZ~) - rd`` is formed from ``dZ~`` at every step (not by the
-    recurrence), so the error returned is the direction's own.  ``dS~`` and ``dZ~`` follow ``dx``
-    by the same steps (``op`` is linear), ``p' M p = ||op(p)||_F^2``.
+    ``M = adjoint o op`` (symmetric positive definite), ``b = adjoint(Y - rpt) - rd``.  M is
+    never applied as a matrix (CGLS's form of the method): ``dS~`` and ``dZ~`` follow ``dx`` by
+    the same steps (``op`` is linear), the residual ``b - M dx = adjoint(dZ~) - rd`` is formed
+    from ``dZ~`` at every step and ``p' M p = ||op(p)||_F^2``.  The best iterate's ``dS~``,
+    ``dZ~`` and error are formed again from its ``dx`` (the sum of the steps drifts from
+    ``op(dx)`` where dx cancels, and x and S take the same step), and it replaces the first
+    solve only when that error is the lower: the error returned is the direction's own.
 
     Parameters
     ----------

@@ -37,6 +37,10 @@ def _max_step(L: np.ndarray, D: np.ndarray) -> float:
     return np.inf if lam >= 0 else -1.0 / lam
 
 
+#: The refinement of a direction ends once its error is below this fraction of the threshold.
+TARGET = 1e-2
+
+
 @dataclass
 class _Newton:
     """The Newton system of one iteration in the scaled space (R^-1 . R^-T), for any right-hand side."""
@@ -56,6 +60,10 @@ class _Newton:
     def scaled_adjoint(self, Y: list[np.ndarray]) -> np.ndarray:
         return _scaled_adjoint(self.structure, self.Rinv, Y)
 
+    def threshold(self) -> float:
+        """The largest error of the dual equation a direction may have: 1% of ``rd``, or ``floor``."""
+        return max(1e-2 * float(np.linalg.norm(self.rd)), self.floor)
+
     def scaled_op(self, dx: np.ndarray) -> list[np.ndarray]:
         """``R^-1 A(dx) R^-T``, per block."""
         return [ri @ ds @ ri.T for ri, ds in zip(self.Rinv, self.structure.A(dx), strict=True)]
@@ -63,17 +71,19 @@ class _Newton:
     def direction(self, rc: list[np.ndarray], optional: bool = False) -> tuple[np.ndarray, list, list] | None:
         """(dx, dS~, dZ~) for the complementarity right-hand side ``lam o (dS~ + dZ~) = rc``.
 
-        The dual equation ``<F~_k, dZ~> = rd_k`` is refined against the exact operators; when
-        it is still off by more than 1% of ``rd`` and more than ``floor`` (an M too
-        ill-conditioned for its Cholesky factor), the direction is solved again through the
-        QR factorisation of the dense B' (from then on every direction is); an ``optional``
+        The direction is refined by conjugate gradients against the exact operators
+        (:func:`ipm_krylov.refine`); when its dual equation ``<F~_k, dZ~> = rd_k`` is still off
+        by more than 1% of ``rd`` and more than ``floor`` (an M too ill-conditioned for its
+        factor), the direction is solved again through the fallback: the QR factorisation of
+        the dense B' (from then on every direction is), or the double-precision factor of a
+        single-precision one; an ``optional``
         direction (a centrality corrector) is then None instead: measured, its own inaccuracy
         would otherwise switch the whole run to the dense QR early (n = 3: from none to 0.05 s).
         """
         # Y = dS~ + dZ~ from lam o Y = rc; then  M dx = <F~, Y - rp~> - rd
         Y = [r * (2 / (lb[:, None] + lb[None, :])) for r, lb in zip(rc, self.lam, strict=True)]
         out, err = self._refined(Y)
-        if self.accurate is not None and err > max(1e-2 * np.linalg.norm(self.rd), self.floor):
+        if self.accurate is not None and err > self.threshold():
             if optional:
                 return None
             self.solve, self.accurate = self.accurate(), None
@@ -85,7 +95,7 @@ class _Newton:
         dx = self.solve.first([y - r for y, r in zip(Y, self.rpt, strict=True)], self.rd)
         out = refine(
             self.scaled_op, self.scaled_adjoint, self.solve.precond, Y, self.rpt, self.rd, dx,
-            self.refine, 1e-3 * self.floor,
+            self.refine, TARGET * self.threshold(),
         )
         return (out.dx, out.dSt, out.dZt), out.error
 
