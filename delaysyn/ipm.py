@@ -23,7 +23,8 @@ Cholesky breakdown and returns gammas up to 7e-4 too large (measured in
   structure of the data (:mod:`delaysyn.sdp_structure`: sparse coefficients, and the
   Kronecker form of a symmetric matrix variable such as P, from small Gram matrices)
   and factored by Cholesky, Jacobi-scaled and, at a degenerate optimum, regularised;
-  each Newton direction is refined against the exact operators, and where it stays
+  each Newton direction is refined by conjugate gradients against the exact operators
+  (:mod:`delaysyn.ipm_krylov`), and where it stays
   inaccurate (and the problem is small enough) it is solved again through a QR
   factorisation of the dense ``B'``, ``B_k = svec(R^-1 F_k R^-T)`` (cond(B) instead
   of cond(B)^2), or an SVD, and so is every later direction of the run;
