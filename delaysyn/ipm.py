@@ -531,8 +531,9 @@ def _single_newton(
     the same M, and from then on the run factors M in double precision (``P.double``: M only
     grows more ill-conditioned towards the optimum); so it does once the single-precision factor
     breaks down, and then the scaling M got is returned instead, for the caller's factor.
-    Measured: the first 7 of 18 iterations at n = 6 and 6 of 11 at n = 8 (2837 unknowns), with
-    the iterations of the double-precision runs and their gammas to 1e-9; 6 of 12 at n = 10.
+    Measured, the directions refined by conjugate gradients: the first 7 of 11 iterations at
+    n = 8 (2837 unknowns) and 6 of 12 at n = 10, until ``spotrf`` breaks down (without the
+    refinement, ``refine = 0``: 6 and 5, the last with a double-precision factor too), gammas to 3e-9.
     """
     s = _jacobi(M)
     single = P.clock.time("factor", _single_solver, M, s)
