@@ -23,7 +23,8 @@ Cholesky breakdown and returns gammas up to 7e-4 too large (measured in
   structure of the data (:mod:`delaysyn.sdp_structure`: sparse coefficients, and the
   Kronecker form of a symmetric matrix variable such as P, from small Gram matrices)
   and factored by Cholesky, Jacobi-scaled and, at a degenerate optimum, regularised;
-  each Newton direction is refined against the exact operators, and where it stays
+  each Newton direction is refined by conjugate gradients against the exact operators
+  (:mod:`delaysyn.ipm_krylov`), and where it stays
   inaccurate (and the problem is small enough) it is solved again through a QR
   factorisation of the dense ``B'``, ``B_k = svec(R^-1 F_k R^-T)`` (cond(B) instead
   of cond(B)^2), or an SVD, and so is every later direction of the run;
@@ -53,6 +54,7 @@ import scipy.linalg as sla
 
 from delaysyn.blas import numpy_single_thread, single_thread_blas
 from delaysyn.ipm_dual import _dual_bound, _dual_polish, _weighted_correction
+from delaysyn.ipm_krylov import SchurSolver
 from delaysyn.ipm_linalg import (
     _dense_solver,
     _gram_solve,
@@ -125,7 +127,7 @@ class Options:
     tol_feas: float = 1e-9
     tol_inaccurate: float = 1e-6  # below this gap the result is "optimal_inaccurate"
     tol_dual_bound: float = 1e-5  # dual iterates with a larger relative residual give no bound
-    refine: int = 4  # at most this many iterative-refinement steps of each Newton direction
+    refine: int = 12  # at most this many conjugate-gradient steps refining each Newton direction
     exact_slack: bool = True  # S = F(x) as soon as F(x) is positive definite
     init_s: float = 3.0  # initial slack: least-squares S + (init_s + shift) I  (docs/solvers.md)
     init_z: float = 3.0  # initial dual: least-squares Z + (init_z + shift) I
@@ -509,13 +511,13 @@ def _newton_system(
     return _Newton(lam, Rinv, rpt, P.structure, solve, r.rd, opt.refine, fallback, floor, correctors())
 
 
-def _structured(P: _Scaled, Rinv: list[np.ndarray], schur: Any) -> Any:
-    """``(Y, v) -> M^-1 (<R^-1 F_k R^-T, Y>_k - v)`` from the solver ``r -> M^-1 r``."""
+def _structured(P: _Scaled, Rinv: list[np.ndarray], schur: Any) -> SchurSolver:
+    """``(Y, v) -> M^-1 (<R^-1 F_k R^-T, Y>_k - v)`` and ``r -> M^-1 r`` from the solver ``schur``."""
 
     def solve(Y: list[np.ndarray], v: np.ndarray) -> np.ndarray:
         return schur(_scaled_adjoint(P.structure, Rinv, Y) - v)
 
-    return solve
+    return SchurSolver(solve, schur)
 
 
 def _single_newton(
@@ -529,8 +531,9 @@ def _single_newton(
     the same M, and from then on the run factors M in double precision (``P.double``: M only
     grows more ill-conditioned towards the optimum); so it does once the single-precision factor
     breaks down, and then the scaling M got is returned instead, for the caller's factor.
-    Measured: the first 7 of 18 iterations at n = 6 and 6 of 11 at n = 8 (2837 unknowns), with
-    the iterations of the double-precision runs and their gammas to 1e-9; 6 of 12 at n = 10.
+    Measured, the directions refined by conjugate gradients: the first 7 of 11 iterations at
+    n = 8 (2837 unknowns) and 6 of 12 at n = 10, until ``spotrf`` breaks down (without the
+    refinement, ``refine = 0``: 6 and 5, the last with a double-precision factor too), gammas to 3e-9.
     """
     s = _jacobi(M)
     single = P.clock.time("factor", _single_solver, M, s)

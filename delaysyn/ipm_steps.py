@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from delaysyn.ipm_krylov import SchurSolver, refine
 from delaysyn.ipm_linalg import _is_pd, _sym
 from delaysyn.sdp_structure import Structure
 
@@ -36,6 +37,10 @@ def _max_step(L: np.ndarray, D: np.ndarray) -> float:
     return np.inf if lam >= 0 else -1.0 / lam
 
 
+#: The refinement of a direction ends once its error is below this fraction of the threshold.
+TARGET = 1e-2
+
+
 @dataclass
 class _Newton:
     """The Newton system of one iteration in the scaled space (R^-1 . R^-T), for any right-hand side."""
@@ -44,9 +49,9 @@ class _Newton:
     Rinv: list[np.ndarray]  # R^-1, per block
     rpt: list[np.ndarray]  # R^-1 rp R^-T, per block
     structure: Structure  # the coefficients: A(x) = sum_k x_k F_k and its adjoint
-    solve: Any  # (Y, v) -> M^-1 (<R^-1 F_k R^-T, Y>_k - v), from the structured M
+    solve: SchurSolver  # (Y, v) -> M^-1 (<R^-1 F_k R^-T, Y>_k - v) and r -> M^-1 r, from a factor of M
     rd: np.ndarray  # the dual residual c - A*(Z)
-    refine: int
+    refine: int  # at most this many conjugate-gradient steps of a direction
     accurate: Any = None  # () -> the same from the dense B (QR of B'): for an ill-conditioned M
     floor: float = 0.0  # an error of the dual equation below this is accepted
     correctors: int = 0  # at most this many centrality correctors (ipm_steps._centrality_corrector)
@@ -55,20 +60,30 @@ class _Newton:
     def scaled_adjoint(self, Y: list[np.ndarray]) -> np.ndarray:
         return _scaled_adjoint(self.structure, self.Rinv, Y)
 
+    def threshold(self) -> float:
+        """The largest error of the dual equation a direction may have: 1% of ``rd``, or ``floor``."""
+        return max(1e-2 * float(np.linalg.norm(self.rd)), self.floor)
+
+    def scaled_op(self, dx: np.ndarray) -> list[np.ndarray]:
+        """``R^-1 A(dx) R^-T``, per block."""
+        return [ri @ ds @ ri.T for ri, ds in zip(self.Rinv, self.structure.A(dx), strict=True)]
+
     def direction(self, rc: list[np.ndarray], optional: bool = False) -> tuple[np.ndarray, list, list] | None:
         """(dx, dS~, dZ~) for the complementarity right-hand side ``lam o (dS~ + dZ~) = rc``.
 
-        The dual equation ``<F~_k, dZ~> = rd_k`` is refined against the exact operators; when
-        it is still off by more than 1% of ``rd`` and more than ``floor`` (an M too
-        ill-conditioned for its Cholesky factor), the direction is solved again through the
-        QR factorisation of the dense B' (from then on every direction is); an ``optional``
+        The direction is refined by conjugate gradients against the exact operators
+        (:func:`ipm_krylov.refine`); when its dual equation ``<F~_k, dZ~> = rd_k`` is still off
+        by more than 1% of ``rd`` and more than ``floor`` (an M too ill-conditioned for its
+        factor), the direction is solved again through the fallback: the QR factorisation of
+        the dense B' (from then on every direction is), or the double-precision factor of a
+        single-precision one; an ``optional``
         direction (a centrality corrector) is then None instead: measured, its own inaccuracy
         would otherwise switch the whole run to the dense QR early (n = 3: from none to 0.05 s).
         """
         # Y = dS~ + dZ~ from lam o Y = rc; then  M dx = <F~, Y - rp~> - rd
         Y = [r * (2 / (lb[:, None] + lb[None, :])) for r, lb in zip(rc, self.lam, strict=True)]
         out, err = self._refined(Y)
-        if self.accurate is not None and err > max(1e-2 * np.linalg.norm(self.rd), self.floor):
+        if self.accurate is not None and err > self.threshold():
             if optional:
                 return None
             self.solve, self.accurate = self.accurate(), None
@@ -76,23 +91,13 @@ class _Newton:
         return out
 
     def _refined(self, Y: list[np.ndarray]) -> tuple[tuple[np.ndarray, list, list], float]:
-        """The direction for ``Y = dS~ + dZ~``, with iterative refinement while it gains; its error."""
-        dx = self.solve([y - r for y, r in zip(Y, self.rpt, strict=True)], self.rd)
-        best = None
-        for _ in range(self.refine + 1):
-            dS = self.structure.A(dx)
-            dSt = [ri @ ds @ ri.T + r for ri, ds, r in zip(self.Rinv, dS, self.rpt, strict=True)]
-            dZt = [y - s for y, s in zip(Y, dSt, strict=True)]
-            size = float(np.linalg.norm(self.rd - self.scaled_adjoint(dZt)))
-            if best is not None and size > 0.5 * best[0]:
-                if size > best[0]:
-                    return best[1], best[0]
-                break
-            best = (size, (dx, dSt, dZt))
-            if size <= 1e-3 * self.floor:
-                break
-            dx = dx + self.solve([-z for z in dZt], -self.rd)
-        return (dx, dSt, dZt), size
+        """The direction for ``Y = dS~ + dZ~``, refined by conjugate gradients; its error."""
+        dx = self.solve.first([y - r for y, r in zip(Y, self.rpt, strict=True)], self.rd)
+        out = refine(
+            self.scaled_op, self.scaled_adjoint, self.solve.precond, Y, self.rpt, self.rd, dx,
+            self.refine, TARGET * self.threshold(),
+        )
+        return (out.dx, out.dSt, out.dZt), out.error
 
     def steps(self, dSt: list, dZt: list) -> tuple[float, float]:
         """The largest a with diag(lam) + a dS~ in the cone, and the same for dZ~ (inf: none).
