@@ -21,8 +21,10 @@ def _sym(X: np.ndarray) -> np.ndarray:
 
 
 def _gram_solve(R0: np.ndarray, r: np.ndarray) -> np.ndarray:
-    """``(R0' R0)^-1 r``."""
-    return sla.solve_triangular(R0, sla.solve_triangular(R0, r, trans="T"))
+    """``(R0' R0)^-1 r``; R0 (finite, from its Cholesky factorisation) is not scanned at each call (156 MB
+    at N = 4416), and a non-finite r gives a non-finite answer."""
+    y = sla.solve_triangular(R0, r, trans="T", check_finite=False)
+    return sla.solve_triangular(R0, y, check_finite=False)
 
 
 def _is_pd(S: np.ndarray) -> bool:

@@ -494,14 +494,20 @@ def _cross(g: KronGroup, Z: np.ndarray) -> np.ndarray:
 
 
 def _add_cross(M: np.ndarray, g: KronGroup, dense: np.ndarray, cross: np.ndarray) -> None:
-    """Add the products of the group's unknowns with the block's others ``dense`` (both triangles).
+    """Add the products of the group's unknowns with the block's others ``dense`` to M's lower triangle.
 
-    ``cross`` is :func:`_cross` of ``(G W) F_j (G W)'`` for the unknowns j of ``dense``.
+    ``cross`` is :func:`_cross` of ``(G W) F_j (G W)'`` for the unknowns j of ``dense``.  An
+    unknown after the group adds a row, one before it a column (the mirror entries, in the
+    upper triangle, are never read: writing them cost as much again, in strided columns).
     """
     C = 2 * g.weight[None, :] * cross  # (len(dense), count)
     sl = slice(g.lo, g.lo + g.count)
-    M[dense, sl] += C
-    M[sl, dense] += C.T
+    after = dense > g.lo
+    if after.all():
+        M[dense, sl] += C
+        return
+    M[dense[after], sl] += C[after]
+    M[sl, dense[~after]] += C[~after].T
 
 
 def _congruence(Ri: np.ndarray, F: np.ndarray) -> np.ndarray:
@@ -528,23 +534,40 @@ def _touched_products(b: Block, W: np.ndarray, GW: np.ndarray | None) -> tuple[n
     Y = np.empty((n, b.used.size))
     cross = np.empty((n, g.count)) if GW is not None else None
     if n <= FEW_UNKNOWNS:  # (one product each costs less than the batches' indexing)
-        Z = np.empty((n, *((GW.shape[0],) * 2))) if GW is not None else None
         for j, (T, f) in enumerate(b.pieces()):
             WT = W[:, T]
             Y[j] = (WT @ f @ WT.T).ravel()[b.used]
             if GW is not None:
-                GT = GW[:, T]
-                Z[j] = GT @ f @ GT.T
-        return Y, (_cross(g, Z) if GW is not None else None)
+                cross[j] = _stacked_cross(g, GW, T[None], f[None], b)[0]
+        return Y, cross
     for j, T, f in b.batches():
         WT = np.ascontiguousarray(np.swapaxes(W[:, T], 0, 1))  # (count, k, t): W[:, T_j]
         WFW = np.matmul(WT @ f, np.swapaxes(WT, 1, 2), out=b.work((j.size, k, k)))
         Y[j] = WFW.reshape(j.size, -1)[:, b.used]
         if GW is not None:
-            GT = np.ascontiguousarray(np.swapaxes(GW[:, T], 0, 1))
-            m = GW.shape[0]
-            cross[j] = _cross(g, np.matmul(GT @ f, np.swapaxes(GT, 1, 2), out=b.work((j.size, m, m))))
+            cross[j] = _stacked_cross(g, GW, T, f, b)
     return Y, cross
+
+
+def _stacked_cross(g: KronGroup, GW: np.ndarray, T: np.ndarray, f: np.ndarray, b: Block) -> np.ndarray:
+    """:func:`_cross` of ``(G W)[:, T_j] F_j (G W)[:, T_j]'`` for a stack of unknowns j, ``(n, count)``.
+
+    Only the products of the rows ``s, t`` of G with ``psi_st != 0`` are formed, one of each pair
+    (``Z_ts = Z_st'``, F_j symmetric): for ``[[0, 1], [1, 0]]`` the p x p product of the rows h
+    with the rows d, a quarter of the whole ``(G W) F_j (G W)'``.
+    """
+    n, t = T.shape
+    p, q = g.p, g.q
+    ia, ib = g.triu()
+    rows = GW.reshape(p, q, -1)
+    side = [np.ascontiguousarray(np.swapaxes(rows[:, s][:, T], 0, 1)) for s in range(q)]  # (n, p, t)
+    out = np.zeros((n, ia.size))
+    for s, u in zip(*np.nonzero(np.triu(g.psi)), strict=True):
+        Z = np.matmul(side[s] @ f, np.swapaxes(side[u], 1, 2), out=b.work((n, p, p)))
+        out += g.psi[s, u] * Z[:, ia, ib]
+        if s != u:
+            out += g.psi[u, s] * Z[:, ib, ia]
+    return out
 
 
 def _gram_factors(g: KronGroup, K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -233,3 +233,57 @@ def test_the_symmetric_rows_are_the_same_in_any_chunks(monkeypatch) -> None:
         assert rows.has_sorted_indices and np.array_equal(rows.toarray(), sym)
         assert np.array_equal(np.diff(rows.indptr), np.count_nonzero(sym, axis=1))
     assert sdp_structure._symmetric_rows(np.zeros((0, 3, 3))).shape == (0, 9)
+
+
+def test_the_lower_schur_writes_the_group_and_the_others_products_once(ex41) -> None:
+    # (35)'s unknowns outside P all come after it: their products with P's unknowns are rows of
+    # M's lower triangle, and the mirror entries above the diagonal are never written
+    c, F0, F, groups = ex41
+    S = Structure(F, c.size, groups)
+    g = S.blocks[5].group
+    assert S.blocks[5].dense.min() >= g.lo + g.count
+    Rinv = _random_scalings(F, 12)
+    L = S.schur(Rinv, lower=True)
+    assert not np.any(L[g.lo : g.lo + g.count, g.lo + g.count :])
+    assert np.all(L[g.lo + g.count :, g.lo : g.lo + g.count].any(axis=1))
+    assert np.array_equal(np.tril(S.schur(Rinv)), np.tril(L))
+
+
+@pytest.mark.parametrize("stacked", [False, True])
+def test_an_unknown_before_the_group_and_a_signature_of_three(stacked, monkeypatch) -> None:
+    """t before X (its products with X's unknowns are columns of the lower triangle), and X with
+    the signature diag(1, 1, -1): the Schur complement is the dense one, by the small blocks'
+    path and by the stacked products (their cross terms from the pairs of rows of G)."""
+    if stacked:
+        monkeypatch.setattr(sdp_structure, "SMALL_BLOCK", 0)
+        monkeypatch.setattr(sdp_structure, "FEW_UNKNOWNS", 0)
+    rng = np.random.default_rng(13)
+    p, k = 6, 15
+    H, D, L, E = (rng.standard_normal((p, k)) for _ in range(4))
+    V, U = affine.variables({"t": ((), False), "X": ((p, p), True), "s": ((), False)})
+    X = V["X"]
+    both = (H.T @ X @ D) + (H.T @ X @ D).T + L.T @ X @ L + V["t"] * (E.T @ E) + V["s"] * (D.T @ D)
+    F = both.coeffs[1:]
+    S = Structure([F], U.count, sdp_structure.groups_of(U.shapes, U.offsets))
+    g = S.blocks[0].group
+    assert g is not None and g.q == 3 and g.lo == 1 and list(S.blocks[0].dense) == [0, U.count - 1]
+    Rinv = _random_scalings([F], 14, 1.0)
+    Md = _dense_schur([F], Rinv)
+    assert np.abs(S.schur(Rinv) - Md).max() <= 1e-11 * np.abs(Md).max()
+
+
+def test_the_stacked_cross_terms_are_products_of_p_rows(ex41, monkeypatch) -> None:
+    # psi = [[0, 1], [1, 0]]: the products of the rows h with the rows d of G W, p x p for each
+    # unknown, instead of the whole 2p x 2p (G W) F_j (G W)'
+    monkeypatch.setattr(sdp_structure, "FEW_UNKNOWNS", 0)
+    c, F0, F, groups = ex41
+    S = Structure(F, c.size, groups)
+    b = S.blocks[5]
+    shapes = []
+    work = sdp_structure.Block.work
+    monkeypatch.setattr(
+        sdp_structure.Block, "work", lambda self, shape: shapes.append(shape) or work(self, shape)
+    )
+    S.schur(_random_scalings(F, 15))
+    p = b.group.p
+    assert {s[1:] for s in shapes} == {(b.k, b.k), (p, p)}
