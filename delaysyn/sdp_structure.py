@@ -325,14 +325,42 @@ class Structure:
     def __init__(self, F: list[np.ndarray], N: int, groups: list[tuple[int, int]] = ()) -> None:
         self.N = N
         self.blocks = [self._block(f, groups) for f in F]
-        self._join()
+        self._joined: tuple = ()
 
-    def _join(self) -> None:
-        """Every block's coefficients side by side (one sparse product for all blocks)."""
-        sizes = [b.k * b.k for b in self.blocks]
-        self.offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
-        self.joined = sp.hstack([b.sparse for b in self.blocks], format="csr")  # (N, sum k^2)
-        self.joined_t = self.joined.T.tocsr()
+    @property
+    def joined(self) -> sp.csr_matrix:
+        """``(N, sum_b k_b^2)``: row k the ``vec(F_bk)`` side by side (made once, for ``At``)."""
+        return self._join()[0]
+
+    @property
+    def joined_t(self) -> sp.csr_matrix:
+        """``(sum_b k_b (k_b + 1) / 2, N)``: the upper triangles of the ``F_bk``, in CSR order (for ``A``)."""
+        return self._join()[1]
+
+    def _join(self) -> tuple:
+        """:attr:`joined`, :attr:`joined_t` and the places of every block's entries in the triangles.
+
+        The coefficients are symmetric: ``A(x)`` is formed on the upper triangles and copied to the
+        lower ones (the same sums, in the same order: half the nonzeros of the sparse product).
+        """
+        if not self._joined:
+            parts, full = [], []
+            o_up = 0
+            for b in self.blocks:
+                k = b.k
+                iu, ju = np.triu_indices(k)
+                tri = np.zeros((k, k), dtype=np.intp)
+                tri[iu, ju] = np.arange(iu.size)
+                tri[ju, iu] = tri[iu, ju]  # entry (i, j) of the block -> its place in the triangle
+                parts.append(_upper_rows(b.sparse, tri))
+                full.append(o_up + tri.ravel())
+                o_up += iu.size
+            joined = sp.hstack([b.sparse for b in self.blocks], format="csr")
+            upper = sp.hstack(parts, format="csr")
+            self._joined = (joined, upper.T.tocsr(), np.concatenate(full))
+            sizes = [b.k * b.k for b in self.blocks]
+            self.offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
+        return self._joined
 
     def rescale(self, d: np.ndarray) -> None:
         """Store ``d_k F_k`` instead of ``F_k`` (the IPM's column scaling)."""
@@ -342,7 +370,7 @@ class Structure:
             b.refresh()
             if b.group is not None:
                 b.group.weight = b.group.weight * d[b.group.lo : b.group.lo + b.group.count]
-        self._join()
+        self._joined = ()
 
     def _block(self, f: np.ndarray, groups: list[tuple[int, int]]) -> Block:
         k = f.shape[1]
@@ -364,13 +392,14 @@ class Structure:
     # -- the linear maps ---------------------------------------------------------------------
     def A(self, x: np.ndarray) -> list[np.ndarray]:
         """``sum_k x_k F_bk`` for every block b."""
-        v = _matvec(self.joined_t, x)
+        _, joined_t, full = self._join()
+        v = _matvec(joined_t, x)[full]
         o = self.offsets
         return [v[o[i] : o[i + 1]].reshape(b.k, b.k) for i, b in enumerate(self.blocks)]
 
     def At(self, Z: list[np.ndarray]) -> np.ndarray:
         """The adjoint: ``(sum_b <F_bk, Z_b>)_k``."""
-        return _matvec(self.joined, np.concatenate([z.ravel() for z in Z]))
+        return _matvec(self._join()[0], np.concatenate([z.ravel() for z in Z]))
 
     def quadratic(self, U: list[np.ndarray]) -> list[np.ndarray]:
         """``U_b' F_bk U_b`` for every unknown k and block b, as ``(N, r_b, r_b)`` stacks."""
@@ -452,6 +481,22 @@ def _matvec(A: sp.csr_matrix, x: np.ndarray) -> np.ndarray:
         return A @ x
     out = np.zeros(A.shape[0])
     sp._sparsetools.csr_matvec(A.shape[0], A.shape[1], A.indptr, A.indices, A.data, x, out)
+    return out
+
+
+def _upper_rows(rows: sp.csr_matrix, tri: np.ndarray) -> sp.csr_matrix:
+    """The entries ``(i, j)``, ``i <= j``, of the rows ``vec(F_j)`` (k x k), at their places ``tri[i, j]``.
+
+    ``rows`` is in CSR order, so the kept entries are in the same order within each row.
+    """
+    k = tri.shape[0]
+    keep = rows.indices // k <= rows.indices % k
+    row = np.repeat(np.arange(rows.shape[0]), np.diff(rows.indptr))
+    indptr = np.concatenate([[0], np.cumsum(np.bincount(row[keep], minlength=rows.shape[0]))])
+    out = sp.csr_matrix(
+        (rows.data[keep], tri.ravel()[rows.indices[keep]], indptr), shape=(rows.shape[0], k * (k + 1) // 2)
+    )
+    out.sort_indices()
     return out
 
 

@@ -287,3 +287,18 @@ def test_the_stacked_cross_terms_are_products_of_p_rows(ex41, monkeypatch) -> No
     S.schur(_random_scalings(F, 15))
     p = b.group.p
     assert {s[1:] for s in shapes} == {(b.k, b.k), (p, p)}
+
+
+def test_A_sums_the_upper_triangles_and_is_the_whole_product_to_the_bit(ex41) -> None:
+    c, F0, F, groups = ex41
+    S = Structure(F, c.size, groups)
+    S.rescale(np.random.default_rng(16).uniform(0.5, 2.0, c.size))
+    assert S.joined_t.shape == (sum(f.shape[1] * (f.shape[1] + 1) // 2 for f in F), c.size)
+    assert S.joined_t.nnz < 0.6 * S.joined.nnz  # (the symmetric entries once)
+    x = np.random.default_rng(17).standard_normal(c.size)
+    whole = S.joined.T @ x
+    o = 0
+    for a, f in zip(S.A(x), F, strict=True):
+        k = f.shape[1]
+        assert np.array_equal(a, whole[o : o + k * k].reshape(k, k))
+        o += k * k
