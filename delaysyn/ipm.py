@@ -267,7 +267,7 @@ def _scaled_problem(
     structure.rescale(d)
     cs = c * d
     # B0 B0' = R0' R0, B0 the stacked vec(F_k): full row rank (the unknowns are independent)
-    R0 = sla.cholesky(structure.schur([np.eye(f.shape[0]) for f in F0], lower=True), lower=True).T
+    R0 = sla.cholesky(structure.schur([np.eye(f.shape[0]) for f in F0], True), True, check_finite=False).T
     return _Scaled(
         c=cs,
         F0=F0,

@@ -177,23 +177,33 @@ class Block:
 
 
 def _signature_factors(Fdiag: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
-    """``(psi, Gh)`` with ``Fdiag[a] = Gh[a]' diag(psi) Gh[a]`` for every a, one signature for all."""
-    w, V = np.linalg.eigh(Fdiag)
-    scale = np.abs(w).max(1, keepdims=True)
-    if np.any(scale == 0):
-        return None
-    keep = np.abs(w) > 1e-12 * scale
-    q = int(keep[0].sum())
-    if q == 0 or q > 4 or np.any(keep.sum(1) != q):
-        return None
-    key = np.where(keep, (w < 0).astype(int), 2)  # positives, then negatives, then the null space
-    order = np.argsort(key, axis=1, kind="stable")[:, :q]
-    wq = np.take_along_axis(w, order, 1)
+    """``(psi, Gh)`` with ``Fdiag[a] = Gh[a]' diag(psi) Gh[a]`` for every a, one signature for all.
+
+    Each ``Fdiag[a]`` is decomposed on the rows it touches (121 of 195 at most at n = 8: a quarter
+    of the eigenvalue problem of the whole block); the rest of its eigenvalues are zero.
+    """
+    p, k, _ = Fdiag.shape
+    Vq = np.zeros((p, k, 4))
+    wq = []
+    for a, f in enumerate(Fdiag):
+        T = np.flatnonzero(np.abs(f).max(0) + np.abs(f).max(1))
+        if T.size == 0:
+            return None
+        w, V = np.linalg.eigh(f[np.ix_(T, T)])
+        keep = np.abs(w) > 1e-12 * np.abs(w).max()
+        q = int(keep.sum())
+        if q > 4 or q != (len(wq[0]) if wq else q):
+            return None
+        key = np.where(keep, (w < 0).astype(int), 2)  # positives, then negatives, then the null space
+        order = np.argsort(key, kind="stable")[:q]
+        wq.append(w[order])
+        Vq[a, T, :q] = V[:, order]
+    wq = np.stack(wq)
+    q = wq.shape[1]
     psi = np.sign(wq[0])
-    if np.any(np.sign(wq) != psi):
+    if q == 0 or np.any(np.sign(wq) != psi):
         return None
-    Vq = np.take_along_axis(V, order[:, None, :], 2)  # (p, k, q)
-    Gh = np.sqrt(np.abs(wq))[:, :, None] * np.swapaxes(Vq, 1, 2)  # (p, q, k)
+    Gh = np.sqrt(np.abs(wq))[:, :, None] * np.swapaxes(Vq[:, :, :q], 1, 2)  # (p, q, k)
     return psi, Gh
 
 
@@ -381,8 +391,10 @@ class Structure:
         if group is not None:
             touched[group.lo : group.lo + group.count] = False
         dense = np.nonzero(touched)[0]
-        Fd = (f[dense] + np.swapaxes(f[dense], 1, 2)) / 2
-        touched_rows = [np.nonzero(np.abs(fj).max(0) > 0)[0] for fj in Fd]
+        rows = scaled[dense]  # their symmetric parts, from the sparse rows: no pass over the dense f
+        Fd = rows.toarray().reshape(-1, k, k)
+        cols = np.split(rows.indices % k, rows.indptr[1:-1])  # (symmetric: the rows an unknown touches)
+        touched_rows = [np.unique(c) for c in cols]
         return Block(k=k, sparse=scaled, group=group, dense=dense, Fd=Fd, touched=touched_rows)
 
     def dense_cost(self) -> float:

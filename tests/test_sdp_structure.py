@@ -302,3 +302,20 @@ def test_A_sums_the_upper_triangles_and_is_the_whole_product_to_the_bit(ex41) ->
         k = f.shape[1]
         assert np.array_equal(a, whole[o : o + k * k].reshape(k, k))
         o += k * k
+
+
+def test_a_groups_factors_are_zero_off_the_rows_its_coefficients_touch(ex41) -> None:
+    # the diagonal coefficients of P are decomposed on the rows they touch: the rows (a, s) of G
+    # are exactly zero elsewhere (an eigen-decomposition of the whole block leaves rounding
+    # there, which makes every product with G dense)
+    c, F0, F, groups = ex41
+    for f, b in zip(F, Structure(F, c.size, groups).blocks, strict=True):
+        g = b.group
+        if g is None:
+            continue
+        ia, ib = g.triu()
+        for a in range(g.p):
+            fa = f[g.lo + np.flatnonzero((ia == a) & (ib == a))[0]]
+            off = ~(np.abs(fa).max(0) > 0)
+            assert off.any() or b.k == g.p
+            assert not np.any(g.G.reshape(g.p, g.q, b.k)[a][:, off])
