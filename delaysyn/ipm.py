@@ -49,12 +49,12 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-import scipy.linalg as sla
 
 from delaysyn.blas import numpy_single_thread, single_thread_blas
 from delaysyn.ipm_dual import _dual_bound, _dual_polish, _weighted_correction
 from delaysyn.ipm_linalg import (
     _dense_solver,
+    _gram_factor,
     _gram_solve,
     _is_pd,
     _jacobi,
@@ -192,7 +192,7 @@ class _Scaled:
     nu: int  # the order of the cone (sum of the block sizes)
     nF0: float  # ||F0||_F
     nc: float  # ||c * d||
-    R0: np.ndarray  # B0 B0' = R0' R0, B0 the stacked vec(F_k)
+    R0: Any  # the factor of B0 B0' (ipm_linalg._gram_factor), B0 the stacked vec(F_k)
     clock: _Clock = field(default_factory=_Clock)  # the time of each phase
     regularised: list[float] = field(default_factory=lambda: [0.0])  # the Cholesky's last delta
     dense: bool = False  # the dense fallback was needed: every later direction is solved by it
@@ -267,7 +267,7 @@ def _scaled_problem(
     structure.rescale(d)
     cs = c * d
     # B0 B0' = R0' R0, B0 the stacked vec(F_k): full row rank (the unknowns are independent)
-    R0 = sla.cholesky(structure.schur([np.eye(f.shape[0]) for f in F0], True), True, check_finite=False).T
+    R0 = _gram_factor(structure.schur([np.eye(f.shape[0]) for f in F0], lower=True))
     return _Scaled(
         c=cs,
         F0=F0,

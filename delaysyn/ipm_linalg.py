@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 import scipy.linalg as sla
+import scipy.sparse as sp
 
 from delaysyn.sdp_structure import Structure
 
@@ -20,9 +21,50 @@ def _sym(X: np.ndarray) -> np.ndarray:
     return (X + X.swapaxes(-1, -2)) * 0.5  # (the same bits as / 2)
 
 
-def _gram_solve(R0: np.ndarray, r: np.ndarray) -> np.ndarray:
-    """``(R0' R0)^-1 r``; R0 (finite, from its Cholesky factorisation) is not scanned at each call (156 MB
-    at N = 4416), and a non-finite r gives a non-finite answer."""
+#: The Gram matrix ``B0 B0'`` of this many unknowns or more is factored as a sparse matrix ...
+GRAM_SPARSE_FROM = 1000
+#: ... when at most this fraction of its lower triangle is nonzero (14% at n = 8 states).
+GRAM_SPARSE_DENSITY = 0.3
+
+
+def _gram_factor(M0: np.ndarray) -> Any:
+    """The factor of the Gram matrix ``M0 = B0 B0'`` of the coefficients, for :func:`_gram_solve`.
+
+    Only M0's lower triangle is read.  Upper triangular ``R0`` with ``R0' R0 = M0`` (Cholesky);
+    for a large sparse M0 (few unknowns share entries with each other) its sparse LU
+    factorisation without pivoting, in a fill-reducing symmetric order (SuperLU: at n = 8, 2837
+    unknowns, 0.14 s with the conversion against 0.24 s, and a quarter of the solve), kept only
+    when every pivot is positive (then M0 is positive definite, as for the Cholesky factor).
+
+    Raises
+    ------
+    numpy.linalg.LinAlgError
+        When M0 is not numerically positive definite.
+    """
+    N = M0.shape[0]
+    if N >= GRAM_SPARSE_FROM:
+        L = sp.tril(sp.csr_matrix(M0), format="csc")  # (M0 by rows: C order)
+        if L.nnz <= GRAM_SPARSE_DENSITY * N * (N + 1) / 2:
+            import scipy.sparse.linalg as spl  # (large problems only: 40 ms to import)
+
+            S = (L + sp.tril(L, -1, format="csc").T).tocsc()
+            try:
+                lu = spl.splu(S, "MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
+            except RuntimeError:  # (exactly singular)
+                lu = None
+            if lu is not None and np.array_equal(lu.perm_r, lu.perm_c) and np.all(lu.U.diagonal() > 0):
+                return lu
+    return sla.cholesky(M0, lower=True, check_finite=False).T  # (the backend checked the data)
+
+
+def _gram_solve(R0: Any, r: np.ndarray) -> np.ndarray:
+    """``M0^-1 r`` from the factor :func:`_gram_factor` gave.
+
+    A triangular R0 (finite, from its Cholesky factorisation) is not scanned at each call (156 MB
+    at N = 4416), and a non-finite r gives a non-finite answer.
+    """
+    if not isinstance(R0, np.ndarray):
+        return R0.solve(np.asarray(r, dtype=float))
     y = sla.solve_triangular(R0, r, trans="T", check_finite=False)
     return sla.solve_triangular(R0, y, check_finite=False)
 

@@ -6,6 +6,7 @@ Each test counts a quantity (calls, passes over the data), never a time.
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from delaysyn import ipm_linalg
 
@@ -26,3 +27,33 @@ def test_the_gram_solve_does_not_scan_its_factor(monkeypatch) -> None:
     assert scans == []
     assert np.allclose(R0.T @ (R0 @ y), r, rtol=0, atol=1e-12)
     assert not np.all(np.isfinite(ipm_linalg._gram_solve(R0, np.full(30, np.nan))))
+
+
+def _banded(N: int, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    B = np.zeros((N, N))
+    for d in range(4):
+        B += np.diag(rng.standard_normal(N - d), -d)
+    return B @ B.T + 0.1 * np.eye(N)
+
+
+def test_a_large_sparse_gram_matrix_is_factored_sparse() -> None:
+    N = ipm_linalg.GRAM_SPARSE_FROM
+    M0 = _banded(N, 1)
+    r = np.random.default_rng(2).standard_normal(N)
+    R0 = ipm_linalg._gram_factor(np.tril(M0) + 7.0 * np.triu(np.ones((N, N)), 1))  # (the upper: not read)
+    assert not isinstance(R0, np.ndarray)
+    y = ipm_linalg._gram_solve(R0, r)
+    assert np.linalg.norm(M0 @ y - r) <= 1e-10 * np.linalg.norm(r)
+    # dense, or small: the Cholesky factor
+    dense = M0 + 0.5
+    assert isinstance(ipm_linalg._gram_factor(dense.copy()), np.ndarray)
+    assert isinstance(ipm_linalg._gram_factor(_banded(N - 1, 3)), np.ndarray)
+
+
+def test_a_gram_matrix_not_positive_definite_is_refused() -> None:
+    N = ipm_linalg.GRAM_SPARSE_FROM
+    M0 = _banded(N, 4)
+    M0[N // 2, N // 2] = -1.0
+    with pytest.raises(np.linalg.LinAlgError):
+        ipm_linalg._gram_factor(M0)
