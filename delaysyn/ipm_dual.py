@@ -15,6 +15,9 @@ import numpy as np
 from delaysyn.ipm_linalg import _eigen_solver, _gram_solve, _schur_solver, _sym
 from delaysyn.sdp_structure import Structure
 
+#: A dual guess from complementarity with a relative residual above this is not tried (_dual_polish).
+NO_GUESS = 1.0
+
 
 def _dual_polish(P: Any, x: np.ndarray) -> list[list]:
     """Dual guesses from complementarity at the primal point ``x`` (for :func:`_dual_bound`).
@@ -23,7 +26,10 @@ def _dual_polish(P: Any, x: np.ndarray) -> list[list]:
     ``S = F(x)``.  ``W`` is found by least squares from ``<F_k, U W U'> = c_k`` and projected
     onto the PSD cone; one guess for each threshold of "near-null" (1e-6 ... 1e-3 of the
     block's largest eigenvalue) that selects another subspace (near the optimum most select the
-    same one: it is tried once).
+    same one: it is tried once).  A guess whose dual residual ``||c - A*(Z)||`` is larger than
+    ``NO_GUESS (1 + ||c||)`` is left out: its correction would be the bound (measured: the widest
+    subspace's, at n = 8 and 10, residuals of 3e3-1e4 and bounds of -1e3 against 0.05, each
+    correction 36-80 ms).
     """
     out, seen = [], set()
     S = [f0 + ax for f0, ax in zip(P.F0, P.A(x), strict=True)]
@@ -49,7 +55,8 @@ def _dual_polish(P: Any, x: np.ndarray) -> list[list]:
             W = W + np.triu(W, 1).T
             lam, V = np.linalg.eigh(W)
             Z.append(U @ ((V * np.maximum(lam, 0)) @ V.T) @ U.T)
-        out.append(Z)
+        if np.linalg.norm(P.c - P.At(Z)) <= NO_GUESS * (1 + np.linalg.norm(P.c)):
+            out.append(Z)
     return out
 
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from delaysyn import ipm_linalg
+from delaysyn import ipm, ipm_dual, ipm_linalg
 
 
 def test_the_gram_solve_does_not_scan_its_factor(monkeypatch) -> None:
@@ -57,3 +57,28 @@ def test_a_gram_matrix_not_positive_definite_is_refused() -> None:
     M0[N // 2, N // 2] = -1.0
     with pytest.raises(np.linalg.LinAlgError):
         ipm_linalg._gram_factor(M0)
+
+
+def _polish_point():
+    """The scaled problem of Example 4.1's Theorem 1 and the primal point its first polish starts from."""
+    from tests.test_sdp_structure import _theorem1_data
+
+    c, F0, F, groups = _theorem1_data()
+    seen = []
+    polish = ipm._dual_polish
+    try:
+        ipm._dual_polish = lambda P, x: seen.append((P, x.copy())) or polish(P, x)
+        ipm.solve_lmi(c, F0, F, ipm.Options(), groups)
+    finally:
+        ipm._dual_polish = polish
+    return seen[0]
+
+
+def test_a_dual_guess_with_a_residual_above_c_is_not_tried(monkeypatch) -> None:
+    P, x = _polish_point()
+    every = ipm_dual._dual_polish(P, x)
+    assert every and all(
+        np.linalg.norm(P.c - P.At(Z)) <= ipm_dual.NO_GUESS * (1 + np.linalg.norm(P.c)) for Z in every
+    )
+    monkeypatch.setattr(ipm_dual, "NO_GUESS", 1e-12)  # (every guess of Example 4.1 is above that)
+    assert ipm_dual._dual_polish(P, x) == []
