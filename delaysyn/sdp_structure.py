@@ -124,6 +124,7 @@ class Block:
     Fd: np.ndarray  # (len(dense), k, k): their coefficients
     touched: list[np.ndarray]  # the rows each of them touches
     sparse_dense: sp.csr_matrix | None = None  # the rows of ``dense``, at their nonzero columns ``used``
+    rows_dense: sp.csr_matrix | None = None  # the same, at their columns of ``sparse``
     used: np.ndarray | None = None  # the entries (columns of ``sparse``) where any of ``dense`` is nonzero
     _stack: np.ndarray | None = field(default=None, repr=False)  # sparse as a dense stack, once made
     _pieces: list | None = field(default=None, repr=False)  # (T, F_j[T, T]) per unknown of ``dense``
@@ -138,7 +139,10 @@ class Block:
         """The derived matrices of :attr:`sparse` and :attr:`Fd` (made once: per-call set-up is not free)."""
         rows = self.sparse[self.dense].tocsr()
         self.used = np.unique(rows.indices)
-        self.sparse_dense = rows[:, self.used].tocsr()
+        self.sparse_dense = S = rows[:, self.used].tocsr()
+        self.rows_dense = sp.csr_matrix(
+            (S.data, self.used[S.indices], S.indptr), shape=rows.shape
+        )  # S's order
         self.dense_ix = np.ix_(self.dense, self.dense)
         self._stack = None
         self._pieces = None
@@ -470,9 +474,9 @@ class Structure:
             W = ri.T @ ri
             g = b.group
             GW = None if g is None else g.G @ W
-            Y, cross = _touched_products(b, W, GW)
+            Md, cross = _touched_products(b, W, GW)
             if b.dense.size:
-                M[b.dense_ix] += b.sparse_dense @ Y.T
+                M[b.dense_ix] += Md
             if g is not None:
                 factors.setdefault(g.lo, [g]).append(_gram_factors(g, GW @ g.G.T))
                 if b.dense.size:
@@ -575,35 +579,45 @@ def _congruence(Ri: np.ndarray, F: np.ndarray) -> np.ndarray:
 
 
 def _touched_products(b: Block, W: np.ndarray, GW: np.ndarray | None) -> tuple[np.ndarray, np.ndarray | None]:
-    """``vec(W F_j W)`` at the entries :attr:`Block.used`, ``(n, used)``, and :func:`_cross` of
-    ``(G W) F_j (G W)'``, ``(n, count)`` (None without a group).
+    """``<F_i, W F_j W>`` for the unknowns i, j of :attr:`Block.dense`, ``(n, n)``, and :func:`_cross`
+    of ``(G W) F_j (G W)'``, ``(n, count)`` (None without a group).
 
-    The ``F_j`` are the block's unknowns outside its group (:attr:`Block.dense`).  Each touches
-    few rows T: ``W F_j W = W[:, T] F_j[T, T] W[T, :]``, formed for all the unknowns that touch
-    as many rows at once (:meth:`Block.batches`: one stacked product instead of one per unknown),
-    in a work array kept by the block, of which only the entries that are used are kept.
+    The ``F_j`` are the block's unknowns outside its group.  Each touches few rows T:
+    ``W F_j W = W[:, T] F_j[T, T] W[T, :]``, formed for all the unknowns that touch as many rows
+    at once (:meth:`Block.batches`: one stacked product instead of one per unknown), in a work
+    array kept by the block; row j of the result is the sparse product of the coefficients with
+    ``vec(W F_j W)`` where it lies, so that no ``(n, used)`` matrix is gathered and transposed
+    (at n = 10, 321 x 24801: a copy of 64 MB per Schur complement).  The sums are those of
+    ``S Y'``, ``S`` the coefficients at their entries, ``Y_j = vec(W F_j W)`` there, to the bit.
     """
     Fd, g = b.Fd, b.group
     n, k, _ = Fd.shape
     if k <= SMALL_BLOCK or n == 0:
         Y = (W @ Fd @ W).reshape(n, k * k)[:, b.used]
-        return Y, (_cross(g, GW @ Fd @ GW.T) if GW is not None else None)
-    Y = np.empty((n, b.used.size))
+        return b.sparse_dense @ Y.T, (_cross(g, GW @ Fd @ GW.T) if GW is not None else None)
+    R = np.zeros((n, n))  # R[j, i] = <F_i, W F_j W>
+    rows = b.rows_dense
     cross = np.empty((n, g.count)) if GW is not None else None
     if n <= FEW_UNKNOWNS:  # (one product each costs less than the batches' indexing)
         for j, (T, f) in enumerate(b.pieces()):
             WT = W[:, T]
-            Y[j] = (WT @ f @ WT.T).ravel()[b.used]
+            _csr_matvec(rows, np.ascontiguousarray(WT @ f @ WT.T).ravel(), R[j])
             if GW is not None:
                 cross[j] = _stacked_cross(g, GW, T[None], f[None], b)[0]
-        return Y, cross
+        return R.T, cross
     for j, T, f in b.batches():
         WT = np.ascontiguousarray(np.swapaxes(W[:, T], 0, 1))  # (count, k, t): W[:, T_j]
-        WFW = np.matmul(WT @ f, np.swapaxes(WT, 1, 2), out=b.work((j.size, k, k)))
-        Y[j] = WFW.reshape(j.size, -1)[:, b.used]
+        WFW = np.matmul(WT @ f, np.swapaxes(WT, 1, 2), out=b.work((j.size, k, k))).reshape(j.size, -1)
+        for i, v in zip(j, WFW, strict=True):
+            _csr_matvec(rows, v, R[i])
         if GW is not None:
             cross[j] = _stacked_cross(g, GW, T, f, b)
-    return Y, cross
+    return R.T, cross
+
+
+def _csr_matvec(A: sp.csr_matrix, x: np.ndarray, out: np.ndarray) -> None:
+    """``out = A @ x`` by scipy's CSR kernel, ``x`` and ``out`` contiguous (out zero on entry)."""
+    sp._sparsetools.csr_matvec(A.shape[0], A.shape[1], A.indptr, A.indices, A.data, x, out)
 
 
 def _stacked_cross(g: KronGroup, GW: np.ndarray, T: np.ndarray, f: np.ndarray, b: Block) -> np.ndarray:

@@ -319,3 +319,22 @@ def test_a_groups_factors_are_zero_off_the_rows_its_coefficients_touch(ex41) -> 
             off = ~(np.abs(fa).max(0) > 0)
             assert off.any() or b.k == g.p
             assert not np.any(g.G.reshape(g.p, g.q, b.k)[a][:, off])
+
+
+@pytest.mark.parametrize("few", [32, 0])
+def test_a_large_blocks_products_of_the_other_unknowns_are_not_gathered(ex41, few, monkeypatch) -> None:
+    # (35)'s block (51 rows): <F_i, W F_j W> from the sparse rows and vec(W F_j W) itself, without
+    # the (n, used) matrix of W F_j W at the used entries; the same sums as S Y', to the bit
+    monkeypatch.setattr(sdp_structure, "FEW_UNKNOWNS", few)
+    c, F0, F, groups = ex41
+    Rinv = _random_scalings(F, 18, 1.0)
+    S = Structure(F, c.size, groups)
+    b = S.blocks[5]
+    assert b.k > sdp_structure.SMALL_BLOCK
+    W = Rinv[5].T @ Rinv[5]
+    Y = np.stack([(W @ f @ W).ravel()[b.used] for f in b.Fd])
+    Md, _ = sdp_structure._touched_products(b, W, b.group.G @ W)
+    assert np.array_equal(Md, b.sparse_dense @ Y.T)
+    M = S.schur(Rinv)
+    b.sparse_dense = None  # (not needed by a block of more than SMALL_BLOCK rows)
+    assert np.array_equal(S.schur(Rinv), M)
