@@ -121,32 +121,62 @@ class Block:
     sparse: sp.csr_matrix  # (N, k*k): row j is vec(F_bj)
     group: KronGroup | None  # the Kronecker group in this block, if one was found
     dense: np.ndarray  # the other unknowns with a nonzero coefficient in this block
-    Fd: np.ndarray  # (len(dense), k, k): their coefficients
     touched: list[np.ndarray]  # the rows each of them touches
-    sparse_dense: sp.csr_matrix | None = None  # the rows of ``dense``, at their nonzero columns ``used``
-    rows_dense: sp.csr_matrix | None = None  # the same, at their columns of ``sparse``
-    used: np.ndarray | None = None  # the entries (columns of ``sparse``) where any of ``dense`` is nonzero
+    _derived: dict = field(default_factory=dict, repr=False)  # the matrices made from ``sparse`` (once)
     _stack: np.ndarray | None = field(default=None, repr=False)  # sparse as a dense stack, once made
     _pieces: list | None = field(default=None, repr=False)  # (T, F_j[T, T]) per unknown of ``dense``
     _batches: list | None = field(default=None, repr=False)  # the pieces stacked by the size of T
     _work: np.ndarray | None = field(default=None, repr=False)  # (Block.work)
-    dense_ix: tuple = ()  # ``np.ix_(dense, dense)``
-
-    def __post_init__(self) -> None:
-        self.refresh()
 
     def refresh(self) -> None:
-        """The derived matrices of :attr:`sparse` and :attr:`Fd` (made once: per-call set-up is not free)."""
-        rows = self.sparse[self.dense].tocsr()
-        self.used = np.unique(rows.indices)
-        self.sparse_dense = S = rows[:, self.used].tocsr()
-        self.rows_dense = sp.csr_matrix(
-            (S.data, self.used[S.indices], S.indptr), shape=rows.shape
-        )  # S's order
-        self.dense_ix = np.ix_(self.dense, self.dense)
+        """Forget the matrices made from :attr:`sparse` (after it changed): they are made again when used."""
+        self._derived = {}
         self._stack = None
         self._pieces = None
         self._batches = None
+
+    def _derive(self) -> dict:
+        """The matrices of :attr:`dense`'s coefficients (made once, when first used: per-call set-up is
+        not free, and the IPM scales the coefficients before it uses them)."""
+        if not self._derived:
+            rows = self.sparse[self.dense].tocsr()
+            used = np.unique(rows.indices)
+            S = rows[:, used].tocsr()
+            self._derived = {
+                "used": used,
+                "sparse_dense": S,
+                "rows_dense": sp.csr_matrix(
+                    (S.data, used[S.indices], S.indptr), shape=rows.shape
+                ),  # S's order
+                "Fd": rows.toarray().reshape(-1, self.k, self.k),
+                "dense_ix": np.ix_(self.dense, self.dense),
+            }
+        return self._derived
+
+    @property
+    def Fd(self) -> np.ndarray:
+        """``(len(dense), k, k)``: the coefficients of :attr:`dense`."""
+        return self._derive()["Fd"]
+
+    @property
+    def used(self) -> np.ndarray:
+        """The entries (columns of ``sparse``) where any of :attr:`dense` is nonzero."""
+        return self._derive()["used"]
+
+    @property
+    def sparse_dense(self) -> sp.csr_matrix:
+        """The rows of :attr:`dense`, at the columns :attr:`used`."""
+        return self._derive()["sparse_dense"]
+
+    @property
+    def rows_dense(self) -> sp.csr_matrix:
+        """The same entries at their columns of :attr:`sparse`."""
+        return self._derive()["rows_dense"]
+
+    @property
+    def dense_ix(self) -> tuple:
+        """``np.ix_(dense, dense)``."""
+        return self._derive()["dense_ix"]
 
     def pieces(self) -> list[tuple[np.ndarray, np.ndarray]]:
         """``(T, F_j[T, T])`` for each unknown j of :attr:`dense`, T the rows it touches (made once)."""
@@ -379,8 +409,8 @@ class Structure:
     def rescale(self, d: np.ndarray) -> None:
         """Store ``d_k F_k`` instead of ``F_k`` (the IPM's column scaling)."""
         for b in self.blocks:
-            b.sparse = sp.csr_matrix(sp.diags(d) @ b.sparse)
-            b.Fd = b.Fd * d[b.dense, None, None]
+            b.sparse = b.sparse.copy()
+            b.sparse.data *= np.repeat(d, np.diff(b.sparse.indptr))
             b.refresh()
             if b.group is not None:
                 b.group.weight = b.group.weight * d[b.group.lo : b.group.lo + b.group.count]
@@ -396,10 +426,9 @@ class Structure:
             touched[group.lo : group.lo + group.count] = False
         dense = np.nonzero(touched)[0]
         rows = scaled[dense]  # their symmetric parts, from the sparse rows: no pass over the dense f
-        Fd = rows.toarray().reshape(-1, k, k)
         cols = np.split(rows.indices % k, rows.indptr[1:-1])  # (symmetric: the rows an unknown touches)
         touched_rows = [np.unique(c) for c in cols]
-        return Block(k=k, sparse=scaled, group=group, dense=dense, Fd=Fd, touched=touched_rows)
+        return Block(k=k, sparse=scaled, group=group, dense=dense, touched=touched_rows)
 
     def dense_cost(self) -> float:
         """``N^2 m``, ``m = sum_b k_b (k_b + 1) / 2``: the flops of a QR of the dense ``B'``."""

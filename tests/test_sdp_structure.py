@@ -336,5 +336,7 @@ def test_a_large_blocks_products_of_the_other_unknowns_are_not_gathered(ex41, fe
     Md, _ = sdp_structure._touched_products(b, W, b.group.G @ W)
     assert np.array_equal(Md, b.sparse_dense @ Y.T)
     M = S.schur(Rinv)
-    b.sparse_dense = None  # (not needed by a block of more than SMALL_BLOCK rows)
+    # (not needed by a block of more than SMALL_BLOCK rows)
+    real = sdp_structure.Block.sparse_dense.fget
+    monkeypatch.setattr(sdp_structure.Block, "sparse_dense", property(lambda s: 1 / 0 if s is b else real(s)))
     assert np.array_equal(S.schur(Rinv), M)
