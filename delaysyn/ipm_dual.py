@@ -107,10 +107,9 @@ def _weighted_correction(S_ref: list[np.ndarray], structure: Structure, delta: f
         w = np.maximum(w, 0.0) + delta * max(abs(w[-1]), 1e-300)
         Wih.append((V / np.sqrt(w)) @ V.T)
         Winv.append((V / w) @ V.T)
-    M = structure.schur(Wih, lower=True)
-    solve = _schur_solver(M.copy())  # (it scales its argument in place)
-    if solve is None:  # singular at the optimum: the least-squares solution
-        solve = _eigen_solver(M)
+    solve = _schur_solver(structure.schur(Wih, lower=True))  # (it scales M in place: no copy of 156 MB)
+    if solve is None:  # singular at the optimum: the least-squares solution, from M formed again
+        solve = _eigen_solver(structure.schur(Wih, lower=True))
 
     def correct(rd: np.ndarray) -> list[np.ndarray]:
         y = solve(rd)

@@ -82,3 +82,17 @@ def test_a_dual_guess_with_a_residual_above_c_is_not_tried(monkeypatch) -> None:
     )
     monkeypatch.setattr(ipm_dual, "NO_GUESS", 1e-12)  # (every guess of Example 4.1 is above that)
     assert ipm_dual._dual_polish(P, x) == []
+
+
+def test_the_weighted_correction_solves_its_system_also_by_the_eigen_fallback(monkeypatch) -> None:
+    # M is factored in place (no copy); where its Cholesky factor fails, M is formed again for
+    # the eigen-decomposition, unscaled: both corrections have A*(dZ) = rd
+    P, _ = _polish_point()
+    rng = np.random.default_rng(5)
+    S = [np.eye(f0.shape[0]) + 0.1 * np.diag(rng.random(f0.shape[0])) for f0 in P.F0]  # (well conditioned)
+    rd = rng.standard_normal(P.c.size) * 1e-6
+    for broken in (False, True):
+        if broken:
+            monkeypatch.setattr(ipm_dual, "_schur_solver", lambda M: None)
+        dZ = ipm_dual._weighted_correction(S, P.structure)(rd)
+        assert np.linalg.norm(P.At(dZ) - rd) <= 1e-6 * np.linalg.norm(rd)
