@@ -46,6 +46,9 @@ WHOLE_TENSOR_SIDE = 24
 SMALL_BLOCK = 32
 #: Blocks with at most this many unknowns outside the group form their products one at a time.
 FEW_UNKNOWNS = 32
+#: ``At`` sums the upper triangles from this many nonzeros of the coefficients (n = 4 states has 0.5M;
+#: below, the gathers cost about what the halved product saves: 0.067 against 0.079 ms at n = 2).
+TRIANGLES_FROM = 500_000
 #: Entries of the coefficients symmetrised at a time when they are stored (8 MB of doubles).
 SYMMETRIC_CHUNK = 1 << 20
 
@@ -386,10 +389,12 @@ class Structure:
 
         The coefficients are symmetric: ``A(x)`` is formed on the upper triangles and copied to the
         lower ones (the same sums, in the same order: half the nonzeros of the sparse product).
+        With :data:`TRIANGLES_FROM` nonzeros or more, so is ``At``: ``<F_k, Z> = sum_(i <= j)
+        F_k,ij (Z_ij + Z_ji)`` (``Z_ii`` once).
         """
         if not self._joined:
-            parts, full = [], []
-            o_up = 0
+            parts, full, upper_at, lower_at, diag = [], [], [], [], []
+            o_full = o_up = 0
             for b in self.blocks:
                 k = b.k
                 iu, ju = np.triu_indices(k)
@@ -398,10 +403,16 @@ class Structure:
                 tri[ju, iu] = tri[iu, ju]  # entry (i, j) of the block -> its place in the triangle
                 parts.append(_upper_rows(b.sparse, tri))
                 full.append(o_up + tri.ravel())
-                o_up += iu.size
+                upper_at.append(o_full + iu * k + ju)
+                lower_at.append(o_full + ju * k + iu)
+                diag.append(o_up + np.flatnonzero(iu == ju))
+                o_full, o_up = o_full + k * k, o_up + iu.size
             joined = sp.hstack([b.sparse for b in self.blocks], format="csr")
             upper = sp.hstack(parts, format="csr")
-            self._joined = (joined, upper.T.tocsr(), np.concatenate(full))
+            halves = None
+            if joined.nnz >= TRIANGLES_FROM:
+                halves = (upper, *(np.concatenate(v).astype(np.intp) for v in (upper_at, lower_at, diag)))
+            self._joined = (joined, upper.T.tocsr(), np.concatenate(full), halves)
             sizes = [b.k * b.k for b in self.blocks]
             self.offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
         return self._joined
@@ -437,14 +448,22 @@ class Structure:
     # -- the linear maps ---------------------------------------------------------------------
     def A(self, x: np.ndarray) -> list[np.ndarray]:
         """``sum_k x_k F_bk`` for every block b."""
-        _, joined_t, full = self._join()
+        _, joined_t, full, _ = self._join()
         v = _matvec(joined_t, x)[full]
         o = self.offsets
         return [v[o[i] : o[i + 1]].reshape(b.k, b.k) for i, b in enumerate(self.blocks)]
 
     def At(self, Z: list[np.ndarray]) -> np.ndarray:
         """The adjoint: ``(sum_b <F_bk, Z_b>)_k``."""
-        return _matvec(self._join()[0], np.concatenate([z.ravel() for z in Z]))
+        joined, _, _, halves = self._join()
+        z = np.concatenate([z.ravel() for z in Z])
+        if halves is None:
+            return _matvec(joined, z)
+        upper, upper_at, lower_at, diag = halves
+        zu = np.take(z, upper_at)
+        zu += np.take(z, lower_at)
+        zu[diag] *= 0.5  # ((Z_ii + Z_ii) / 2: exact)
+        return _matvec(upper, zu)
 
     def quadratic(self, U: list[np.ndarray]) -> list[np.ndarray]:
         """``U_b' F_bk U_b`` for every unknown k and block b, as ``(N, r_b, r_b)`` stacks."""

@@ -340,3 +340,18 @@ def test_a_large_blocks_products_of_the_other_unknowns_are_not_gathered(ex41, fe
     real = sdp_structure.Block.sparse_dense.fget
     monkeypatch.setattr(sdp_structure.Block, "sparse_dense", property(lambda s: 1 / 0 if s is b else real(s)))
     assert np.array_equal(S.schur(Rinv), M)
+
+
+@pytest.mark.parametrize("triangles", [False, True])
+def test_At_sums_the_upper_triangles_of_large_data(ex41, triangles, monkeypatch) -> None:
+    monkeypatch.setattr(sdp_structure, "TRIANGLES_FROM", 0 if triangles else 10**12)
+    c, F0, F, groups = ex41
+    S = Structure(F, c.size, groups)
+    halves = S._join()[3]
+    assert (halves is not None) == triangles
+    if triangles:
+        assert halves[0].shape == (c.size, S.joined_t.shape[0]) and halves[0].nnz < 0.6 * S.joined.nnz
+    rng = np.random.default_rng(19)
+    Z = [rng.standard_normal(f.shape[1:]) for f in F]  # (not symmetric: Z_ij + Z_ji)
+    whole = S.joined @ np.concatenate([z.ravel() for z in Z])
+    assert np.allclose(S.At(Z), whole, rtol=0, atol=1e-13 * np.abs(whole).max())
