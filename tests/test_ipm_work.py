@@ -96,3 +96,27 @@ def test_the_weighted_correction_solves_its_system_also_by_the_eigen_fallback(mo
             monkeypatch.setattr(ipm_dual, "_schur_solver", lambda M: None)
         dZ = ipm_dual._weighted_correction(S, P.structure)(rd)
         assert np.linalg.norm(P.At(dZ) - rd) <= 1e-6 * np.linalg.norm(rd)
+
+
+def test_a_large_blocks_step_takes_its_least_eigenvalue_alone(monkeypatch) -> None:
+    import scipy.linalg as sla
+
+    from delaysyn import ipm_steps
+
+    rng = np.random.default_rng(6)
+    k = ipm_steps.LEAST_FROM + 20
+    L = rng.uniform(0.5, 2.0, k)
+    A = rng.standard_normal((k, k))
+    D = (A + A.T) / 2
+    calls = []
+    evr = sla.lapack.dsyevr
+    monkeypatch.setattr(sla.lapack, "dsyevr", lambda *a, **kw: calls.append(kw.get("range")) or evr(*a, **kw))
+    s = 1 / np.sqrt(L)
+    lam = np.linalg.eigvalsh(s[:, None] * D * s[None, :])[0]
+    assert ipm_steps._max_step(L, D) == pytest.approx(-1 / lam, rel=1e-12)
+    assert calls == ["I"]
+    assert ipm_steps._max_step(L, D @ D.T) == np.inf  # (positive semidefinite: no boundary)
+    assert ipm_steps._max_step(L[:20], D[:20, :20]) == pytest.approx(
+        -1 / np.linalg.eigvalsh(s[:20, None] * D[:20, :20] * s[None, :20])[0], rel=1e-12
+    )
+    assert calls == ["I", "I"]  # (a small block: all its eigenvalues, as before)
