@@ -420,8 +420,7 @@ class Structure:
     def rescale(self, d: np.ndarray) -> None:
         """Store ``d_k F_k`` instead of ``F_k`` (the IPM's column scaling)."""
         for b in self.blocks:
-            b.sparse = b.sparse.copy()
-            b.sparse.data *= np.repeat(d, np.diff(b.sparse.indptr))
+            b.sparse = sp.csr_matrix(sp.diags(d) @ b.sparse)  # (its order of the entries: At's sums)
             b.refresh()
             if b.group is not None:
                 b.group.weight = b.group.weight * d[b.group.lo : b.group.lo + b.group.count]
