@@ -217,28 +217,30 @@ def _signature_factors(Fdiag: np.ndarray) -> tuple[np.ndarray, np.ndarray] | Non
     """``(psi, Gh)`` with ``Fdiag[a] = Gh[a]' diag(psi) Gh[a]`` for every a, one signature for all.
 
     Each ``Fdiag[a]`` is decomposed on the rows it touches (121 of 195 at most at n = 8: a quarter
-    of the eigenvalue problem of the whole block); the rest of its eigenvalues are zero.
+    of the eigenvalue problem of the whole block), those that touch as many in one stacked call;
+    the rest of its eigenvalues are zero.
     """
     p, k, _ = Fdiag.shape
-    Vq = np.zeros((p, k, 4))
-    wq = []
-    for a, f in enumerate(Fdiag):
-        T = np.flatnonzero(np.abs(f).max(0) + np.abs(f).max(1))
-        if T.size == 0:
-            return None
-        w, V = np.linalg.eigh(f[np.ix_(T, T)])
-        keep = np.abs(w) > 1e-12 * np.abs(w).max()
-        q = int(keep.sum())
-        if q > 4 or q != (len(wq[0]) if wq else q):
+    touched = [np.flatnonzero(np.abs(f).max(0) + np.abs(f).max(1)) for f in Fdiag]
+    sizes = np.array([T.size for T in touched])
+    if np.any(sizes == 0):
+        return None
+    wq, Vq, q = np.zeros((p, 4)), np.zeros((p, k, 4)), None
+    for t in np.unique(sizes):
+        a = np.flatnonzero(sizes == t)
+        T = np.stack([touched[i] for i in a])  # (na, t)
+        w, V = np.linalg.eigh(Fdiag[a[:, None, None], T[:, :, None], T[:, None, :]])
+        keep = np.abs(w) > 1e-12 * np.abs(w).max(1, keepdims=True)
+        q = int(keep[0].sum()) if q is None else q
+        if q == 0 or q > 4 or np.any(keep.sum(1) != q):
             return None
         key = np.where(keep, (w < 0).astype(int), 2)  # positives, then negatives, then the null space
-        order = np.argsort(key, kind="stable")[:q]
-        wq.append(w[order])
-        Vq[a, T, :q] = V[:, order]
-    wq = np.stack(wq)
-    q = wq.shape[1]
+        order = np.argsort(key, axis=1, kind="stable")[:, :q]
+        wq[a, :q] = np.take_along_axis(w, order, 1)
+        Vq[a[:, None], T, :q] = np.take_along_axis(V, order[:, None, :], 2)
+    wq = wq[:, :q]
     psi = np.sign(wq[0])
-    if q == 0 or np.any(np.sign(wq) != psi):
+    if np.any(np.sign(wq) != psi):
         return None
     Gh = np.sqrt(np.abs(wq))[:, :, None] * np.swapaxes(Vq[:, :, :q], 1, 2)  # (p, q, k)
     return psi, Gh
@@ -635,23 +637,32 @@ def _touched_products(b: Block, W: np.ndarray, GW: np.ndarray | None) -> tuple[n
     array kept by the block; row j of the result is the sparse product of the coefficients with
     ``vec(W F_j W)`` where it lies, so that no ``(n, used)`` matrix is gathered and transposed
     (at n = 10, 321 x 24801: a copy of 64 MB per Schur complement).  The sums are those of
-    ``S Y'``, ``S`` the coefficients at their entries, ``Y_j = vec(W F_j W)`` there, to the bit.
+    ``S Y'``, ``S`` the coefficients at their entries, ``Y_j = vec(W F_j W)`` there, to the bit,
+    which is how up to :data:`FEW_UNKNOWNS` of them (one product each) are summed.
     """
     Fd, g = b.Fd, b.group
     n, k, _ = Fd.shape
     if k <= SMALL_BLOCK or n == 0:
         Y = (W @ Fd @ W).reshape(n, k * k)[:, b.used]
         return b.sparse_dense @ Y.T, (_cross(g, GW @ Fd @ GW.T) if GW is not None else None)
+    if n <= FEW_UNKNOWNS:  # (one product each costs less than the batches' indexing)
+        used = b.used
+        Y = np.empty((n, used.size))
+        Z = np.empty((n, *((GW.shape[0],) * 2))) if GW is not None else None
+        for j, (T, f) in enumerate(b.pieces()):
+            WT = W[:, T]
+            Y[j] = (WT @ f @ WT.T).ravel()[used]
+            if GW is not None:
+                GT = GW[:, T]
+                Z[j] = GT @ f @ GT.T
+        if GW is None:
+            return b.sparse_dense @ Y.T, None
+        pairs = _pairs(g)
+        Z5 = Z.reshape(n, g.p, g.q, g.p, g.q)
+        return b.sparse_dense @ Y.T, _pair_cross(g, pairs, [Z5[:, :, s, :, u] for s, u in pairs])
     R = np.zeros((n, n))  # R[j, i] = <F_i, W F_j W>
     rows = b.rows_dense
     cross = np.empty((n, g.count)) if GW is not None else None
-    if n <= FEW_UNKNOWNS:  # (one product each costs less than the batches' indexing)
-        for j, (T, f) in enumerate(b.pieces()):
-            WT = W[:, T]
-            _csr_matvec(rows, np.ascontiguousarray(WT @ f @ WT.T).ravel(), R[j])
-            if GW is not None:
-                cross[j] = _stacked_cross(g, GW, T[None], f[None], b)[0]
-        return R.T, cross
     for j, T, f in b.batches():
         WT = np.ascontiguousarray(np.swapaxes(W[:, T], 0, 1))  # (count, k, t): W[:, T_j]
         WFW = np.matmul(WT @ f, np.swapaxes(WT, 1, 2), out=b.work((j.size, k, k))).reshape(j.size, -1)
@@ -667,20 +678,35 @@ def _csr_matvec(A: sp.csr_matrix, x: np.ndarray, out: np.ndarray) -> None:
     sp._sparsetools.csr_matvec(A.shape[0], A.shape[1], A.indptr, A.indices, A.data, x, out)
 
 
-def _stacked_cross(g: KronGroup, GW: np.ndarray, T: np.ndarray, f: np.ndarray, b: Block) -> np.ndarray:
-    """:func:`_cross` of ``(G W)[:, T_j] F_j (G W)[:, T_j]'`` for a stack of unknowns j, ``(n, count)``.
+def _pairs(g: KronGroup) -> list[tuple[int, int]]:
+    """The rows ``(s, u)``, ``s <= u``, of G with ``psi_su != 0``."""
+    return [(int(s), int(u)) for s, u in zip(*np.nonzero(np.triu(g.psi)), strict=True)]
 
-    Only the products of the rows ``s, t`` of G with ``psi_st != 0`` are formed, one of each pair
-    (``Z_ts = Z_st'``, F_j symmetric): for ``[[0, 1], [1, 0]]`` the p x p product of the rows h
+
+def _pair_cross(g: KronGroup, pairs: list[tuple[int, int]], Zs: list[np.ndarray]) -> np.ndarray:
+    """:func:`_cross` from the products ``Z_su = (G_s W)_T F_j (G_u W)_T'`` of the :func:`_pairs` alone.
+
+    ``Z_us = Z_su'`` (F_j symmetric): for ``[[0, 1], [1, 0]]`` the p x p product of the rows h
     with the rows d, a quarter of the whole ``(G W) F_j (G W)'``.
     """
+    ia, ib = g.triu()
+    out = np.zeros((Zs[0].shape[0] if Zs else 0, ia.size))
+    for Z, (s, u) in zip(Zs, pairs, strict=True):
+        out += g.psi[s, u] * Z[:, ia, ib]
+        if s != u:
+            out += g.psi[u, s] * Z[:, ib, ia]
+    return out
+
+
+def _stacked_cross(g: KronGroup, GW: np.ndarray, T: np.ndarray, f: np.ndarray, b: Block) -> np.ndarray:
+    """:func:`_pair_cross` of a stack of unknowns j that touch as many rows, ``(n, count)``."""
     n, t = T.shape
     p, q = g.p, g.q
     ia, ib = g.triu()
     rows = GW.reshape(p, q, -1)
     side = [np.ascontiguousarray(np.swapaxes(rows[:, s][:, T], 0, 1)) for s in range(q)]  # (n, p, t)
     out = np.zeros((n, ia.size))
-    for s, u in zip(*np.nonzero(np.triu(g.psi)), strict=True):
+    for s, u in _pairs(g):
         Z = np.matmul(side[s] @ f, np.swapaxes(side[u], 1, 2), out=b.work((n, p, p)))
         out += g.psi[s, u] * Z[:, ia, ib]
         if s != u:

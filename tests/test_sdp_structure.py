@@ -323,8 +323,8 @@ def test_a_groups_factors_are_zero_off_the_rows_its_coefficients_touch(ex41) -> 
 
 @pytest.mark.parametrize("few", [32, 0])
 def test_a_large_blocks_products_of_the_other_unknowns_are_not_gathered(ex41, few, monkeypatch) -> None:
-    # (35)'s block (51 rows): <F_i, W F_j W> from the sparse rows and vec(W F_j W) itself, without
-    # the (n, used) matrix of W F_j W at the used entries; the same sums as S Y', to the bit
+    # (35)'s block (51 rows): stacked, <F_i, W F_j W> from the sparse rows and vec(W F_j W) itself,
+    # without the (n, used) matrix of W F_j W at the used entries; the same sums as S Y', to the bit
     monkeypatch.setattr(sdp_structure, "FEW_UNKNOWNS", few)
     c, F0, F, groups = ex41
     Rinv = _random_scalings(F, 18, 1.0)
@@ -336,7 +336,9 @@ def test_a_large_blocks_products_of_the_other_unknowns_are_not_gathered(ex41, fe
     Md, _ = sdp_structure._touched_products(b, W, b.group.G @ W)
     assert np.array_equal(Md, b.sparse_dense @ Y.T)
     M = S.schur(Rinv)
-    # (not needed by a block of more than SMALL_BLOCK rows)
+    if few:
+        return
+    # (not needed by the stacked products of a block of more than SMALL_BLOCK rows)
     real = sdp_structure.Block.sparse_dense.fget
     monkeypatch.setattr(sdp_structure.Block, "sparse_dense", property(lambda s: 1 / 0 if s is b else real(s)))
     assert np.array_equal(S.schur(Rinv), M)
