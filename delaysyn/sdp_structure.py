@@ -46,6 +46,9 @@ WHOLE_TENSOR_SIDE = 24
 SMALL_BLOCK = 32
 #: Blocks with at most this many unknowns outside the group form their products one at a time.
 FEW_UNKNOWNS = 32
+#: ``At`` sums the upper triangles from this many nonzeros of the coefficients (n = 4 states has 0.5M;
+#: below, the gathers cost about what the halved product saves: 0.067 against 0.079 ms at n = 2).
+TRIANGLES_FROM = 500_000
 #: Entries of the coefficients symmetrised at a time when they are stored (8 MB of doubles).
 SYMMETRIC_CHUNK = 1 << 20
 
@@ -121,28 +124,62 @@ class Block:
     sparse: sp.csr_matrix  # (N, k*k): row j is vec(F_bj)
     group: KronGroup | None  # the Kronecker group in this block, if one was found
     dense: np.ndarray  # the other unknowns with a nonzero coefficient in this block
-    Fd: np.ndarray  # (len(dense), k, k): their coefficients
     touched: list[np.ndarray]  # the rows each of them touches
-    sparse_dense: sp.csr_matrix | None = None  # the rows of ``dense``, at their nonzero columns ``used``
-    used: np.ndarray | None = None  # the entries (columns of ``sparse``) where any of ``dense`` is nonzero
+    _derived: dict = field(default_factory=dict, repr=False)  # the matrices made from ``sparse`` (once)
     _stack: np.ndarray | None = field(default=None, repr=False)  # sparse as a dense stack, once made
     _pieces: list | None = field(default=None, repr=False)  # (T, F_j[T, T]) per unknown of ``dense``
     _batches: list | None = field(default=None, repr=False)  # the pieces stacked by the size of T
     _work: np.ndarray | None = field(default=None, repr=False)  # (Block.work)
-    dense_ix: tuple = ()  # ``np.ix_(dense, dense)``
-
-    def __post_init__(self) -> None:
-        self.refresh()
 
     def refresh(self) -> None:
-        """The derived matrices of :attr:`sparse` and :attr:`Fd` (made once: per-call set-up is not free)."""
-        rows = self.sparse[self.dense].tocsr()
-        self.used = np.unique(rows.indices)
-        self.sparse_dense = rows[:, self.used].tocsr()
-        self.dense_ix = np.ix_(self.dense, self.dense)
+        """Forget the matrices made from :attr:`sparse` (after it changed): they are made again when used."""
+        self._derived = {}
         self._stack = None
         self._pieces = None
         self._batches = None
+
+    def _derive(self) -> dict:
+        """The matrices of :attr:`dense`'s coefficients (made once, when first used: per-call set-up is
+        not free, and the IPM scales the coefficients before it uses them)."""
+        if not self._derived:
+            rows = self.sparse[self.dense].tocsr()
+            used = np.unique(rows.indices)
+            S = rows[:, used].tocsr()
+            self._derived = {
+                "used": used,
+                "sparse_dense": S,
+                "rows_dense": sp.csr_matrix(
+                    (S.data, used[S.indices], S.indptr), shape=rows.shape
+                ),  # S's order
+                "Fd": rows.toarray().reshape(-1, self.k, self.k),
+                "dense_ix": np.ix_(self.dense, self.dense),
+            }
+        return self._derived
+
+    @property
+    def Fd(self) -> np.ndarray:
+        """``(len(dense), k, k)``: the coefficients of :attr:`dense`."""
+        return self._derive()["Fd"]
+
+    @property
+    def used(self) -> np.ndarray:
+        """The entries (columns of ``sparse``) where any of :attr:`dense` is nonzero."""
+        return self._derive()["used"]
+
+    @property
+    def sparse_dense(self) -> sp.csr_matrix:
+        """The rows of :attr:`dense`, at the columns :attr:`used`."""
+        return self._derive()["sparse_dense"]
+
+    @property
+    def rows_dense(self) -> sp.csr_matrix:
+        """The same entries at their columns of :attr:`sparse`."""
+        return self._derive()["rows_dense"]
+
+    @property
+    def dense_ix(self) -> tuple:
+        """``np.ix_(dense, dense)``."""
+        return self._derive()["dense_ix"]
 
     def pieces(self) -> list[tuple[np.ndarray, np.ndarray]]:
         """``(T, F_j[T, T])`` for each unknown j of :attr:`dense`, T the rows it touches (made once)."""
@@ -177,23 +214,35 @@ class Block:
 
 
 def _signature_factors(Fdiag: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
-    """``(psi, Gh)`` with ``Fdiag[a] = Gh[a]' diag(psi) Gh[a]`` for every a, one signature for all."""
-    w, V = np.linalg.eigh(Fdiag)
-    scale = np.abs(w).max(1, keepdims=True)
-    if np.any(scale == 0):
+    """``(psi, Gh)`` with ``Fdiag[a] = Gh[a]' diag(psi) Gh[a]`` for every a, one signature for all.
+
+    Each ``Fdiag[a]`` is decomposed on the rows it touches (121 of 195 at most at n = 8: a quarter
+    of the eigenvalue problem of the whole block), those that touch as many in one stacked call;
+    the rest of its eigenvalues are zero.
+    """
+    p, k, _ = Fdiag.shape
+    touched = [np.flatnonzero(np.abs(f).max(0) + np.abs(f).max(1)) for f in Fdiag]
+    sizes = np.array([T.size for T in touched])
+    if np.any(sizes == 0):
         return None
-    keep = np.abs(w) > 1e-12 * scale
-    q = int(keep[0].sum())
-    if q == 0 or q > 4 or np.any(keep.sum(1) != q):
-        return None
-    key = np.where(keep, (w < 0).astype(int), 2)  # positives, then negatives, then the null space
-    order = np.argsort(key, axis=1, kind="stable")[:, :q]
-    wq = np.take_along_axis(w, order, 1)
+    wq, Vq, q = np.zeros((p, 4)), np.zeros((p, k, 4)), None
+    for t in np.unique(sizes):
+        a = np.flatnonzero(sizes == t)
+        T = np.stack([touched[i] for i in a])  # (na, t)
+        w, V = np.linalg.eigh(Fdiag[a[:, None, None], T[:, :, None], T[:, None, :]])
+        keep = np.abs(w) > 1e-12 * np.abs(w).max(1, keepdims=True)
+        q = int(keep[0].sum()) if q is None else q
+        if q == 0 or q > 4 or np.any(keep.sum(1) != q):
+            return None
+        key = np.where(keep, (w < 0).astype(int), 2)  # positives, then negatives, then the null space
+        order = np.argsort(key, axis=1, kind="stable")[:, :q]
+        wq[a, :q] = np.take_along_axis(w, order, 1)
+        Vq[a[:, None], T, :q] = np.take_along_axis(V, order[:, None, :], 2)
+    wq = wq[:, :q]
     psi = np.sign(wq[0])
     if np.any(np.sign(wq) != psi):
         return None
-    Vq = np.take_along_axis(V, order[:, None, :], 2)  # (p, k, q)
-    Gh = np.sqrt(np.abs(wq))[:, :, None] * np.swapaxes(Vq, 1, 2)  # (p, q, k)
+    Gh = np.sqrt(np.abs(wq))[:, :, None] * np.swapaxes(Vq[:, :, :q], 1, 2)  # (p, q, k)
     return psi, Gh
 
 
@@ -325,24 +374,59 @@ class Structure:
     def __init__(self, F: list[np.ndarray], N: int, groups: list[tuple[int, int]] = ()) -> None:
         self.N = N
         self.blocks = [self._block(f, groups) for f in F]
-        self._join()
+        self._joined: tuple = ()
 
-    def _join(self) -> None:
-        """Every block's coefficients side by side (one sparse product for all blocks)."""
-        sizes = [b.k * b.k for b in self.blocks]
-        self.offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
-        self.joined = sp.hstack([b.sparse for b in self.blocks], format="csr")  # (N, sum k^2)
-        self.joined_t = self.joined.T.tocsr()
+    @property
+    def joined(self) -> sp.csr_matrix:
+        """``(N, sum_b k_b^2)``: row k the ``vec(F_bk)`` side by side (made once, for ``At``)."""
+        return self._join()[0]
+
+    @property
+    def joined_t(self) -> sp.csr_matrix:
+        """``(sum_b k_b (k_b + 1) / 2, N)``: the upper triangles of the ``F_bk``, in CSR order (for ``A``)."""
+        return self._join()[1]
+
+    def _join(self) -> tuple:
+        """:attr:`joined`, :attr:`joined_t` and the places of every block's entries in the triangles.
+
+        The coefficients are symmetric: ``A(x)`` is formed on the upper triangles and copied to the
+        lower ones (the same sums, in the same order: half the nonzeros of the sparse product).
+        With :data:`TRIANGLES_FROM` nonzeros or more, so is ``At``: ``<F_k, Z> = sum_(i <= j)
+        F_k,ij (Z_ij + Z_ji)`` (``Z_ii`` once).
+        """
+        if not self._joined:
+            parts, full, upper_at, lower_at, diag = [], [], [], [], []
+            o_full = o_up = 0
+            for b in self.blocks:
+                k = b.k
+                iu, ju = np.triu_indices(k)
+                tri = np.zeros((k, k), dtype=np.intp)
+                tri[iu, ju] = np.arange(iu.size)
+                tri[ju, iu] = tri[iu, ju]  # entry (i, j) of the block -> its place in the triangle
+                parts.append(_upper_rows(b.sparse, tri))
+                full.append(o_up + tri.ravel())
+                upper_at.append(o_full + iu * k + ju)
+                lower_at.append(o_full + ju * k + iu)
+                diag.append(o_up + np.flatnonzero(iu == ju))
+                o_full, o_up = o_full + k * k, o_up + iu.size
+            joined = sp.hstack([b.sparse for b in self.blocks], format="csr")
+            upper = sp.hstack(parts, format="csr")
+            halves = None
+            if joined.nnz >= TRIANGLES_FROM:
+                halves = (upper, *(np.concatenate(v).astype(np.intp) for v in (upper_at, lower_at, diag)))
+            self._joined = (joined, upper.T.tocsr(), np.concatenate(full), halves)
+            sizes = [b.k * b.k for b in self.blocks]
+            self.offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
+        return self._joined
 
     def rescale(self, d: np.ndarray) -> None:
         """Store ``d_k F_k`` instead of ``F_k`` (the IPM's column scaling)."""
         for b in self.blocks:
-            b.sparse = sp.csr_matrix(sp.diags(d) @ b.sparse)
-            b.Fd = b.Fd * d[b.dense, None, None]
+            b.sparse = sp.csr_matrix(sp.diags(d) @ b.sparse)  # (its order of the entries: At's sums)
             b.refresh()
             if b.group is not None:
                 b.group.weight = b.group.weight * d[b.group.lo : b.group.lo + b.group.count]
-        self._join()
+        self._joined = ()
 
     def _block(self, f: np.ndarray, groups: list[tuple[int, int]]) -> Block:
         k = f.shape[1]
@@ -353,9 +437,10 @@ class Structure:
         if group is not None:
             touched[group.lo : group.lo + group.count] = False
         dense = np.nonzero(touched)[0]
-        Fd = (f[dense] + np.swapaxes(f[dense], 1, 2)) / 2
-        touched_rows = [np.nonzero(np.abs(fj).max(0) > 0)[0] for fj in Fd]
-        return Block(k=k, sparse=scaled, group=group, dense=dense, Fd=Fd, touched=touched_rows)
+        rows = scaled[dense]  # their symmetric parts, from the sparse rows: no pass over the dense f
+        cols = np.split(rows.indices % k, rows.indptr[1:-1])  # (symmetric: the rows an unknown touches)
+        touched_rows = [np.unique(c) for c in cols]
+        return Block(k=k, sparse=scaled, group=group, dense=dense, touched=touched_rows)
 
     def dense_cost(self) -> float:
         """``N^2 m``, ``m = sum_b k_b (k_b + 1) / 2``: the flops of a QR of the dense ``B'``."""
@@ -364,13 +449,22 @@ class Structure:
     # -- the linear maps ---------------------------------------------------------------------
     def A(self, x: np.ndarray) -> list[np.ndarray]:
         """``sum_k x_k F_bk`` for every block b."""
-        v = _matvec(self.joined_t, x)
+        _, joined_t, full, _ = self._join()
+        v = _matvec(joined_t, x)[full]
         o = self.offsets
         return [v[o[i] : o[i + 1]].reshape(b.k, b.k) for i, b in enumerate(self.blocks)]
 
     def At(self, Z: list[np.ndarray]) -> np.ndarray:
         """The adjoint: ``(sum_b <F_bk, Z_b>)_k``."""
-        return _matvec(self.joined, np.concatenate([z.ravel() for z in Z]))
+        joined, _, _, halves = self._join()
+        z = np.concatenate([z.ravel() for z in Z])
+        if halves is None:
+            return _matvec(joined, z)
+        upper, upper_at, lower_at, diag = halves
+        zu = np.take(z, upper_at)
+        zu += np.take(z, lower_at)
+        zu[diag] *= 0.5  # ((Z_ii + Z_ii) / 2: exact)
+        return _matvec(upper, zu)
 
     def quadratic(self, U: list[np.ndarray]) -> list[np.ndarray]:
         """``U_b' F_bk U_b`` for every unknown k and block b, as ``(N, r_b, r_b)`` stacks."""
@@ -429,9 +523,9 @@ class Structure:
             W = ri.T @ ri
             g = b.group
             GW = None if g is None else g.G @ W
-            Y, cross = _touched_products(b, W, GW)
+            Md, cross = _touched_products(b, W, GW)
             if b.dense.size:
-                M[b.dense_ix] += b.sparse_dense @ Y.T
+                M[b.dense_ix] += Md
             if g is not None:
                 factors.setdefault(g.lo, [g]).append(_gram_factors(g, GW @ g.G.T))
                 if b.dense.size:
@@ -452,6 +546,22 @@ def _matvec(A: sp.csr_matrix, x: np.ndarray) -> np.ndarray:
         return A @ x
     out = np.zeros(A.shape[0])
     sp._sparsetools.csr_matvec(A.shape[0], A.shape[1], A.indptr, A.indices, A.data, x, out)
+    return out
+
+
+def _upper_rows(rows: sp.csr_matrix, tri: np.ndarray) -> sp.csr_matrix:
+    """The entries ``(i, j)``, ``i <= j``, of the rows ``vec(F_j)`` (k x k), at their places ``tri[i, j]``.
+
+    ``rows`` is in CSR order, so the kept entries are in the same order within each row.
+    """
+    k = tri.shape[0]
+    keep = rows.indices // k <= rows.indices % k
+    row = np.repeat(np.arange(rows.shape[0]), np.diff(rows.indptr))
+    indptr = np.concatenate([[0], np.cumsum(np.bincount(row[keep], minlength=rows.shape[0]))])
+    out = sp.csr_matrix(
+        (rows.data[keep], tri.ravel()[rows.indices[keep]], indptr), shape=(rows.shape[0], k * (k + 1) // 2)
+    )
+    out.sort_indices()
     return out
 
 
@@ -494,14 +604,20 @@ def _cross(g: KronGroup, Z: np.ndarray) -> np.ndarray:
 
 
 def _add_cross(M: np.ndarray, g: KronGroup, dense: np.ndarray, cross: np.ndarray) -> None:
-    """Add the products of the group's unknowns with the block's others ``dense`` (both triangles).
+    """Add the products of the group's unknowns with the block's others ``dense`` to M's lower triangle.
 
-    ``cross`` is :func:`_cross` of ``(G W) F_j (G W)'`` for the unknowns j of ``dense``.
+    ``cross`` is :func:`_cross` of ``(G W) F_j (G W)'`` for the unknowns j of ``dense``.  An
+    unknown after the group adds a row, one before it a column (the mirror entries, in the
+    upper triangle, are never read: writing them cost as much again, in strided columns).
     """
     C = 2 * g.weight[None, :] * cross  # (len(dense), count)
     sl = slice(g.lo, g.lo + g.count)
-    M[dense, sl] += C
-    M[sl, dense] += C.T
+    after = dense > g.lo
+    if after.all():
+        M[dense, sl] += C
+        return
+    M[dense[after], sl] += C[after]
+    M[sl, dense[~after]] += C[~after].T
 
 
 def _congruence(Ri: np.ndarray, F: np.ndarray) -> np.ndarray:
@@ -512,39 +628,90 @@ def _congruence(Ri: np.ndarray, F: np.ndarray) -> np.ndarray:
 
 
 def _touched_products(b: Block, W: np.ndarray, GW: np.ndarray | None) -> tuple[np.ndarray, np.ndarray | None]:
-    """``vec(W F_j W)`` at the entries :attr:`Block.used`, ``(n, used)``, and :func:`_cross` of
-    ``(G W) F_j (G W)'``, ``(n, count)`` (None without a group).
+    """``<F_i, W F_j W>`` for the unknowns i, j of :attr:`Block.dense`, ``(n, n)``, and :func:`_cross`
+    of ``(G W) F_j (G W)'``, ``(n, count)`` (None without a group).
 
-    The ``F_j`` are the block's unknowns outside its group (:attr:`Block.dense`).  Each touches
-    few rows T: ``W F_j W = W[:, T] F_j[T, T] W[T, :]``, formed for all the unknowns that touch
-    as many rows at once (:meth:`Block.batches`: one stacked product instead of one per unknown),
-    in a work array kept by the block, of which only the entries that are used are kept.
+    The ``F_j`` are the block's unknowns outside its group.  Each touches few rows T:
+    ``W F_j W = W[:, T] F_j[T, T] W[T, :]``, formed for all the unknowns that touch as many rows
+    at once (:meth:`Block.batches`: one stacked product instead of one per unknown), in a work
+    array kept by the block; row j of the result is the sparse product of the coefficients with
+    ``vec(W F_j W)`` where it lies, so that no ``(n, used)`` matrix is gathered and transposed
+    (at n = 10, 321 x 24801: a copy of 64 MB per Schur complement).  The sums are those of
+    ``S Y'``, ``S`` the coefficients at their entries, ``Y_j = vec(W F_j W)`` there, to the bit,
+    which is how up to :data:`FEW_UNKNOWNS` of them (one product each) are summed.
     """
     Fd, g = b.Fd, b.group
     n, k, _ = Fd.shape
     if k <= SMALL_BLOCK or n == 0:
         Y = (W @ Fd @ W).reshape(n, k * k)[:, b.used]
-        return Y, (_cross(g, GW @ Fd @ GW.T) if GW is not None else None)
-    Y = np.empty((n, b.used.size))
-    cross = np.empty((n, g.count)) if GW is not None else None
+        return b.sparse_dense @ Y.T, (_cross(g, GW @ Fd @ GW.T) if GW is not None else None)
     if n <= FEW_UNKNOWNS:  # (one product each costs less than the batches' indexing)
+        used = b.used
+        Y = np.empty((n, used.size))
         Z = np.empty((n, *((GW.shape[0],) * 2))) if GW is not None else None
         for j, (T, f) in enumerate(b.pieces()):
             WT = W[:, T]
-            Y[j] = (WT @ f @ WT.T).ravel()[b.used]
+            Y[j] = (WT @ f @ WT.T).ravel()[used]
             if GW is not None:
                 GT = GW[:, T]
                 Z[j] = GT @ f @ GT.T
-        return Y, (_cross(g, Z) if GW is not None else None)
+        if GW is None:
+            return b.sparse_dense @ Y.T, None
+        pairs = _pairs(g)
+        Z5 = Z.reshape(n, g.p, g.q, g.p, g.q)
+        return b.sparse_dense @ Y.T, _pair_cross(g, pairs, [Z5[:, :, s, :, u] for s, u in pairs])
+    R = np.zeros((n, n))  # R[j, i] = <F_i, W F_j W>
+    rows = b.rows_dense
+    cross = np.empty((n, g.count)) if GW is not None else None
     for j, T, f in b.batches():
         WT = np.ascontiguousarray(np.swapaxes(W[:, T], 0, 1))  # (count, k, t): W[:, T_j]
-        WFW = np.matmul(WT @ f, np.swapaxes(WT, 1, 2), out=b.work((j.size, k, k)))
-        Y[j] = WFW.reshape(j.size, -1)[:, b.used]
+        WFW = np.matmul(WT @ f, np.swapaxes(WT, 1, 2), out=b.work((j.size, k, k))).reshape(j.size, -1)
+        for i, v in zip(j, WFW, strict=True):
+            _csr_matvec(rows, v, R[i])
         if GW is not None:
-            GT = np.ascontiguousarray(np.swapaxes(GW[:, T], 0, 1))
-            m = GW.shape[0]
-            cross[j] = _cross(g, np.matmul(GT @ f, np.swapaxes(GT, 1, 2), out=b.work((j.size, m, m))))
-    return Y, cross
+            cross[j] = _stacked_cross(g, GW, T, f, b)
+    return R.T, cross
+
+
+def _csr_matvec(A: sp.csr_matrix, x: np.ndarray, out: np.ndarray) -> None:
+    """``out = A @ x`` by scipy's CSR kernel, ``x`` and ``out`` contiguous (out zero on entry)."""
+    sp._sparsetools.csr_matvec(A.shape[0], A.shape[1], A.indptr, A.indices, A.data, x, out)
+
+
+def _pairs(g: KronGroup) -> list[tuple[int, int]]:
+    """The rows ``(s, u)``, ``s <= u``, of G with ``psi_su != 0``."""
+    return [(int(s), int(u)) for s, u in zip(*np.nonzero(np.triu(g.psi)), strict=True)]
+
+
+def _pair_cross(g: KronGroup, pairs: list[tuple[int, int]], Zs: list[np.ndarray]) -> np.ndarray:
+    """:func:`_cross` from the products ``Z_su = (G_s W)_T F_j (G_u W)_T'`` of the :func:`_pairs` alone.
+
+    ``Z_us = Z_su'`` (F_j symmetric): for ``[[0, 1], [1, 0]]`` the p x p product of the rows h
+    with the rows d, a quarter of the whole ``(G W) F_j (G W)'``.
+    """
+    ia, ib = g.triu()
+    out = np.zeros((Zs[0].shape[0] if Zs else 0, ia.size))
+    for Z, (s, u) in zip(Zs, pairs, strict=True):
+        out += g.psi[s, u] * Z[:, ia, ib]
+        if s != u:
+            out += g.psi[u, s] * Z[:, ib, ia]
+    return out
+
+
+def _stacked_cross(g: KronGroup, GW: np.ndarray, T: np.ndarray, f: np.ndarray, b: Block) -> np.ndarray:
+    """:func:`_pair_cross` of a stack of unknowns j that touch as many rows, ``(n, count)``."""
+    n, t = T.shape
+    p, q = g.p, g.q
+    ia, ib = g.triu()
+    rows = GW.reshape(p, q, -1)
+    side = [np.ascontiguousarray(np.swapaxes(rows[:, s][:, T], 0, 1)) for s in range(q)]  # (n, p, t)
+    out = np.zeros((n, ia.size))
+    for s, u in _pairs(g):
+        Z = np.matmul(side[s] @ f, np.swapaxes(side[u], 1, 2), out=b.work((n, p, p)))
+        out += g.psi[s, u] * Z[:, ia, ib]
+        if s != u:
+            out += g.psi[u, s] * Z[:, ib, ia]
+    return out
 
 
 def _gram_factors(g: KronGroup, K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -233,3 +233,127 @@ def test_the_symmetric_rows_are_the_same_in_any_chunks(monkeypatch) -> None:
         assert rows.has_sorted_indices and np.array_equal(rows.toarray(), sym)
         assert np.array_equal(np.diff(rows.indptr), np.count_nonzero(sym, axis=1))
     assert sdp_structure._symmetric_rows(np.zeros((0, 3, 3))).shape == (0, 9)
+
+
+def test_the_lower_schur_writes_the_group_and_the_others_products_once(ex41) -> None:
+    # (35)'s unknowns outside P all come after it: their products with P's unknowns are rows of
+    # M's lower triangle, and the mirror entries above the diagonal are never written
+    c, F0, F, groups = ex41
+    S = Structure(F, c.size, groups)
+    g = S.blocks[5].group
+    assert S.blocks[5].dense.min() >= g.lo + g.count
+    Rinv = _random_scalings(F, 12)
+    L = S.schur(Rinv, lower=True)
+    assert not np.any(L[g.lo : g.lo + g.count, g.lo + g.count :])
+    assert np.all(L[g.lo + g.count :, g.lo : g.lo + g.count].any(axis=1))
+    assert np.array_equal(np.tril(S.schur(Rinv)), np.tril(L))
+
+
+@pytest.mark.parametrize("stacked", [False, True])
+def test_an_unknown_before_the_group_and_a_signature_of_three(stacked, monkeypatch) -> None:
+    """t before X (its products with X's unknowns are columns of the lower triangle), and X with
+    the signature diag(1, 1, -1): the Schur complement is the dense one, by the small blocks'
+    path and by the stacked products (their cross terms from the pairs of rows of G)."""
+    if stacked:
+        monkeypatch.setattr(sdp_structure, "SMALL_BLOCK", 0)
+        monkeypatch.setattr(sdp_structure, "FEW_UNKNOWNS", 0)
+    rng = np.random.default_rng(13)
+    p, k = 6, 15
+    H, D, L, E = (rng.standard_normal((p, k)) for _ in range(4))
+    V, U = affine.variables({"t": ((), False), "X": ((p, p), True), "s": ((), False)})
+    X = V["X"]
+    both = (H.T @ X @ D) + (H.T @ X @ D).T + L.T @ X @ L + V["t"] * (E.T @ E) + V["s"] * (D.T @ D)
+    F = both.coeffs[1:]
+    S = Structure([F], U.count, sdp_structure.groups_of(U.shapes, U.offsets))
+    g = S.blocks[0].group
+    assert g is not None and g.q == 3 and g.lo == 1 and list(S.blocks[0].dense) == [0, U.count - 1]
+    Rinv = _random_scalings([F], 14, 1.0)
+    Md = _dense_schur([F], Rinv)
+    assert np.abs(S.schur(Rinv) - Md).max() <= 1e-11 * np.abs(Md).max()
+
+
+def test_the_stacked_cross_terms_are_products_of_p_rows(ex41, monkeypatch) -> None:
+    # psi = [[0, 1], [1, 0]]: the products of the rows h with the rows d of G W, p x p for each
+    # unknown, instead of the whole 2p x 2p (G W) F_j (G W)'
+    monkeypatch.setattr(sdp_structure, "FEW_UNKNOWNS", 0)
+    c, F0, F, groups = ex41
+    S = Structure(F, c.size, groups)
+    b = S.blocks[5]
+    shapes = []
+    work = sdp_structure.Block.work
+    monkeypatch.setattr(
+        sdp_structure.Block, "work", lambda self, shape: shapes.append(shape) or work(self, shape)
+    )
+    S.schur(_random_scalings(F, 15))
+    p = b.group.p
+    assert {s[1:] for s in shapes} == {(b.k, b.k), (p, p)}
+
+
+def test_A_sums_the_upper_triangles_and_is_the_whole_product_to_the_bit(ex41) -> None:
+    c, F0, F, groups = ex41
+    S = Structure(F, c.size, groups)
+    S.rescale(np.random.default_rng(16).uniform(0.5, 2.0, c.size))
+    assert S.joined_t.shape == (sum(f.shape[1] * (f.shape[1] + 1) // 2 for f in F), c.size)
+    assert S.joined_t.nnz < 0.6 * S.joined.nnz  # (the symmetric entries once)
+    x = np.random.default_rng(17).standard_normal(c.size)
+    whole = S.joined.T @ x
+    o = 0
+    for a, f in zip(S.A(x), F, strict=True):
+        k = f.shape[1]
+        assert np.array_equal(a, whole[o : o + k * k].reshape(k, k))
+        o += k * k
+
+
+def test_a_groups_factors_are_zero_off_the_rows_its_coefficients_touch(ex41) -> None:
+    # the diagonal coefficients of P are decomposed on the rows they touch: the rows (a, s) of G
+    # are exactly zero elsewhere (an eigen-decomposition of the whole block leaves rounding
+    # there, which makes every product with G dense)
+    c, F0, F, groups = ex41
+    for f, b in zip(F, Structure(F, c.size, groups).blocks, strict=True):
+        g = b.group
+        if g is None:
+            continue
+        ia, ib = g.triu()
+        for a in range(g.p):
+            fa = f[g.lo + np.flatnonzero((ia == a) & (ib == a))[0]]
+            off = ~(np.abs(fa).max(0) > 0)
+            assert off.any() or b.k == g.p
+            assert not np.any(g.G.reshape(g.p, g.q, b.k)[a][:, off])
+
+
+@pytest.mark.parametrize("few", [32, 0])
+def test_a_large_blocks_products_of_the_other_unknowns_are_not_gathered(ex41, few, monkeypatch) -> None:
+    # (35)'s block (51 rows): stacked, <F_i, W F_j W> from the sparse rows and vec(W F_j W) itself,
+    # without the (n, used) matrix of W F_j W at the used entries; the same sums as S Y', to the bit
+    monkeypatch.setattr(sdp_structure, "FEW_UNKNOWNS", few)
+    c, F0, F, groups = ex41
+    Rinv = _random_scalings(F, 18, 1.0)
+    S = Structure(F, c.size, groups)
+    b = S.blocks[5]
+    assert b.k > sdp_structure.SMALL_BLOCK
+    W = Rinv[5].T @ Rinv[5]
+    Y = np.stack([(W @ f @ W).ravel()[b.used] for f in b.Fd])
+    Md, _ = sdp_structure._touched_products(b, W, b.group.G @ W)
+    assert np.array_equal(Md, b.sparse_dense @ Y.T)
+    M = S.schur(Rinv)
+    if few:
+        return
+    # (not needed by the stacked products of a block of more than SMALL_BLOCK rows)
+    real = sdp_structure.Block.sparse_dense.fget
+    monkeypatch.setattr(sdp_structure.Block, "sparse_dense", property(lambda s: 1 / 0 if s is b else real(s)))
+    assert np.array_equal(S.schur(Rinv), M)
+
+
+@pytest.mark.parametrize("triangles", [False, True])
+def test_At_sums_the_upper_triangles_of_large_data(ex41, triangles, monkeypatch) -> None:
+    monkeypatch.setattr(sdp_structure, "TRIANGLES_FROM", 0 if triangles else 10**12)
+    c, F0, F, groups = ex41
+    S = Structure(F, c.size, groups)
+    halves = S._join()[3]
+    assert (halves is not None) == triangles
+    if triangles:
+        assert halves[0].shape == (c.size, S.joined_t.shape[0]) and halves[0].nnz < 0.6 * S.joined.nnz
+    rng = np.random.default_rng(19)
+    Z = [rng.standard_normal(f.shape[1:]) for f in F]  # (not symmetric: Z_ij + Z_ji)
+    whole = S.joined @ np.concatenate([z.ravel() for z in Z])
+    assert np.allclose(S.At(Z), whole, rtol=0, atol=1e-13 * np.abs(whole).max())
