@@ -42,13 +42,16 @@ def test_dual_gradient_matches_central_differences(path: Path, K: list, monkeypa
     """d mu*/dK = <Z_(35), d(35)/dK> agrees with central differences of mu*(K) = gamma*(K)^2.
 
     The solves are tightened (tol_gap 1e-10) so that the differences are not
-    dominated by the solver's accuracy (h = 1e-3); the relative error is ||fd - grad|| / ||grad||.
+    dominated by the solver's accuracy; the relative error is ||fd - grad|| / ||grad||.  The
+    step h = 5e-4 keeps the differences' own truncation error below the test's 1e-4: measured on
+    Example 4.2 without feedthrough, their distance to the gradient is 4.1e-4, 1.8e-4, 1.0e-4 and
+    1.9e-5 at h = 4e-3, 2e-3, 1e-3 and 5e-4 (it falls with h: the gradient is what they converge to).
     """
     f = _objective(path, ipm.Options(tol_gap=1e-10, stall=10, max_iter=120))
     K0 = np.array(K)
     p0 = f(K0)
     assert p0.certified and p0.grad is not None
-    h = 1e-3
+    h = 5e-4
     fd = np.zeros_like(K0)
     for idx in np.ndindex(K0.shape):
         E = np.zeros_like(K0)
