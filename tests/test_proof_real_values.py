@@ -75,3 +75,11 @@ def _cmps(e):
 
     walk(e)
     return out
+
+
+def test_the_compiled_cache_stays_bounded(monkeypatch) -> None:
+    monkeypatch.setattr(arb_real, "CACHE_LIMIT", 5)
+    arb_real._COMPILED.clear()
+    for k in range(12):
+        assert float(arb_real.real_value(parse(f"tau + {k}"), arb(1)).mid()) == 1 + k
+        assert len(arb_real._COMPILED) <= 5

@@ -25,6 +25,8 @@ from delaysyn.expr import Add, Cmp, Const, Expr, Func, Mul, Pow, Var
 Compiled = Callable[[arb, Mapping[Cmp, int]], "arb | None"]
 
 _COMPILED: dict[Expr, Compiled] = {}
+#: The cache is emptied when it reaches this many expressions (a long batch run of many problems).
+CACHE_LIMIT = 20000
 
 
 def real_value(e: Expr, x: arb, override: Mapping[Cmp, int] | None = None) -> arb | None:
@@ -33,9 +35,12 @@ def real_value(e: Expr, x: arb, override: Mapping[Cmp, int] | None = None) -> ar
 
 
 def compiled(e: Expr) -> Compiled:
-    """``e`` compiled (once per process: the expressions are immutable and compare by value)."""
+    """``e`` compiled, once per process while the cache holds it (expressions are immutable and
+    compare by value; the cache is bounded by :data:`CACHE_LIMIT`)."""
     fn = _COMPILED.get(e)
     if fn is None:
+        if len(_COMPILED) >= CACHE_LIMIT:
+            _COMPILED.clear()
         fn = _COMPILED[e] = _compile(e)
     return fn
 
