@@ -29,7 +29,7 @@ from delaysyn.provenance import provenance, system_hash
 from delaysyn.results import AnalysisResult, SolverReport, Timing
 from delaysyn.solvers.base import NonFiniteData
 from delaysyn.solvers.chain import ChainResult
-from delaysyn.status import Status
+from delaysyn.status import UNPROVEN, Status
 
 
 def analyse(
@@ -157,7 +157,7 @@ def _proven(problem: Problem, result: AnalysisResult, dec: Decomposition) -> Ana
     if p.proven:
         return dataclasses.replace(result, proof=p.to_dict(), timing=timing)
     return dataclasses.replace(
-        result, status=Status.UNVERIFIED, gamma=None, unproven=f"not proven in ball arithmetic: {p.reason}",
+        result, status=Status.UNVERIFIED, gamma=None, unproven=f"{UNPROVEN}: {p.reason}",
         proof=p.to_dict(), timing=timing,
     )  # fmt: skip
 

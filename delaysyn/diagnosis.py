@@ -36,7 +36,7 @@ from delaysyn.errors import DelaysynError
 from delaysyn.model import Problem, check_gain
 from delaysyn.rerun import Rerun
 from delaysyn.results import Diagnosis
-from delaysyn.status import Status
+from delaysyn.status import UNPROVEN, Status
 
 #: Constant delays checked across [r1, r2] (both ends included).
 POINTS = 5
@@ -235,6 +235,24 @@ def _solver_failed(status: str, run: Rerun) -> Diagnosis:
                      run.command(margin=margin))  # fmt: skip
 
 
+def proof_failed(run: Rerun) -> Diagnosis:
+    """A ``solver`` diagnosis for a proof that failed where the floating-point certificate held.
+
+    The solver's point passed the floating-point test, so another solver is not what is missing:
+    the proof's last step compares what the LMIs leave out with their reserve, which a larger
+    margin widens (``unproven`` in the result says which step failed).
+    """
+    from delaysyn.solvers import DEFAULT_MARGIN
+
+    margin = MORE * (DEFAULT_MARGIN if run.margin is None else run.margin)
+    msg = (
+        "the floating-point certificate holds but its proof in ball arithmetic does not (the status "
+        f"says which step): try a {MORE}x larger --margin ({margin:g}), which widens the reserve the "
+        "proof needs"
+    )
+    return Diagnosis(SOLVER, msg, run.command(margin=margin))
+
+
 def refined(
     diagnosis: Diagnosis,
     degrees: list[int],
@@ -289,7 +307,13 @@ def refined(
 def diagnose_result(
     problem: Problem, res: Any, *, file: str | None = None, run: Rerun | None = None
 ) -> Diagnosis:
-    """:func:`diagnose` for the result ``res``; :func:`size_bound_cause` comes before ``basis``."""
+    """:func:`diagnose` for the result ``res``; :func:`size_bound_cause` comes before ``basis``.
+
+    An ``unverified`` result whose floating-point certificate held and whose proof in ball
+    arithmetic did not (:data:`UNPROVEN`) is :func:`proof_failed`'s: its solver did decide the LMIs.
+    """
+    if res.status == Status.UNVERIFIED and str(getattr(res, "unproven", "")).startswith(UNPROVEN):
+        return proof_failed(run if run is not None else Rerun.of(problem, file))
     diag = diagnose(problem, res.status, res.r1, res.r2, res.K, file=file, run=run)
     return (size_bound_cause(problem, res, diag) or diag) if diag.kind == BASIS else diag
 

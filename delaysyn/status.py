@@ -25,6 +25,11 @@ class Status(StrEnum):
     ERROR = "error"  # the input could not be analysed (a sweep row or a batch entry)
 
 
+#: The start of ``unproven`` when the floating-point certificate held and its proof in ball
+#: arithmetic did not (the rest names the step that failed).
+UNPROVEN = "not proven in ball arithmetic"
+
+
 class SolverStatus(StrEnum):
     """A backend's answer, in one vocabulary (each backend maps its own words onto these)."""
 

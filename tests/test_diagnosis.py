@@ -65,6 +65,27 @@ def test_a_solver_failure_is_not_blamed_on_the_system(status: str) -> None:
     assert d.abscissae == ()
 
 
+def test_a_failed_proof_is_not_called_a_solver_that_did_not_decide() -> None:
+    """Unverified by the proof (the floating-point test passed): the margin, not another solver."""
+    import dataclasses
+
+    from delaysyn.diagnosis import diagnose_result
+    from delaysyn.rerun import Rerun
+    from delaysyn.status import Status
+
+    pb = delaysyn.load_problem(ROOT / "problems" / "gu_constant_kernel.yaml")
+    res = delaysyn.analysis.analyse(pb)
+    why = "not proven in ball arithmetic: the kernels the LMIs leave out are not covered"
+    res = dataclasses.replace(res, status=Status.UNVERIFIED, gamma=None, unproven=why)
+    d = diagnose_result(pb, res, run=Rerun("gu.yaml"))
+    assert d.kind == SOLVER
+    assert "did not decide" not in d.message and "CLARABEL" not in d.message
+    assert "floating-point certificate holds" in d.message and "--margin" in d.next
+    plain = diagnose_result(pb, dataclasses.replace(res, unproven="(35) has a negative eigenvalue"),
+                            run=Rerun("gu.yaml"))  # fmt: skip
+    assert "did not decide" in plain.message
+
+
 # --- the diagnosis in results and on the command line, the automatic refinement ---
 
 NEWCOMER_YAML = """\
@@ -213,3 +234,20 @@ def test_no_alpha_search_keeps_the_given_alpha(tmp_path: Path) -> None:
     assert res.exit_code == 1, res.output
     assert "alpha3 = -1: unverified" in res.output
     assert "--alpha-search" in res.output  # the hint
+
+
+def test_a_synthesis_whose_proof_failed_suggests_the_margin() -> None:
+    """The synthesis' best start, unverified by its proof: a margin, not another solver, in both words."""
+    import dataclasses
+    from types import SimpleNamespace
+
+    from delaysyn.status import UNPROVEN, Status
+    from delaysyn.synthesis_stages import _best_diagnosis
+
+    pb = delaysyn.load_problem(ROOT / "problems" / "gu_constant_kernel.yaml")
+    an = dataclasses.replace(delaysyn.analysis.analyse(pb), status=Status.UNVERIFIED, gamma=None,
+                             unproven=f"{UNPROVEN}: the kernels the LMIs leave out are not covered")  # fmt: skip
+    ctx = SimpleNamespace(file="gu.yaml", problem=pb, r1=pb.r1, r2=pb.r2, degree=0, margin=1e-7, max_gain=None)
+    diag, _, said = _best_diagnosis(ctx, [("lqr", an)])
+    assert "floating-point certificate holds" in diag.message and "CLARABEL" not in said
+    assert diag.next == "delaysyn synthesise gu.yaml --margin 1e-06"

@@ -111,3 +111,22 @@ def test_bound_and_decompose_print_a_bracketed_name(stable: Path) -> None:
     out = _run("bound", str(stable), "--budget", "1", "--iterations", "1", "--horizon", "1")
     assert f"{NAME}: worst-case L2 gain" in out
     assert f"{NAME}: delay [0.5, 1]" in _run("decompose", str(stable))
+
+
+def test_an_unverified_result_prints_why_it_is_not_certified(monkeypatch, capsys, stable: Path) -> None:
+    """The status row says what failed: the proof's step, or the floating-point test's (``unproven``)."""
+    import dataclasses
+
+    import delaysyn
+    from delaysyn.commands.analyse import _print_analysis
+    from delaysyn.status import Status
+
+    monkeypatch.setenv("COLUMNS", "400")
+    res = delaysyn.analysis.analyse(delaysyn.load_problem(stable))
+    why = "not proven in ball arithmetic: the kernels the LMIs leave out are not covered"
+    _print_analysis(dataclasses.replace(res, status=Status.UNVERIFIED, gamma=None, unproven=why))
+    out = capsys.readouterr().out
+    assert f"unverified: {why}" in out
+    assert "violates an LMI" not in out
+    _print_analysis(dataclasses.replace(res, status=Status.UNVERIFIED, gamma=None, unproven=""))
+    assert "unverified: the solver's answer violates an LMI when re-checked" in capsys.readouterr().out

@@ -396,7 +396,10 @@ def _print_analysis(res: Any) -> None:
     from rich.table import Table
 
     t = Table(title=f"{res.problem}: Theorem 1", show_header=False)
-    t.add_row("status", coloured(*_VERDICTS[res.status]))
+    word, colour, rest = _VERDICTS[res.status]
+    if res.status == "unverified" and res.unproven:  # what failed: the proof's step or the float test
+        rest = f": {res.unproven}"
+    t.add_row("status", coloured(word, colour, rest))
     t.add_row("gamma", _fmt(res.gamma))
     t.add_row("delay", f"[{res.r1:g}, {res.r2:g}] ({res.case})")
     b = res.basis
