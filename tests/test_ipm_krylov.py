@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from delaysyn import ipm, ipm_krylov, ipm_linalg
-from tests.test_ipm_single import _random_lmi
+from tests.test_ipm_single import _random_lmi, counted_factors
 
 
 def _operators(seed: int, N: int = 8, k: int = 6):
@@ -71,10 +71,7 @@ def test_the_single_precision_factor_serves_to_the_end_where_the_refinement_conv
 ) -> None:
     c, F0, F = _random_lmi(seed)
     ref = ipm.solve_lmi(c, F0, F)  # N = 10: double precision throughout
-    calls: list[str] = []
-    single, double = ipm._single_solver, ipm._schur_solver
-    monkeypatch.setattr(ipm, "_single_solver", lambda M, s: calls.append("S") or single(M, s))
-    monkeypatch.setattr(ipm, "_schur_solver", lambda M, r=None, s=None: calls.append("D") or double(M, r, s))
+    calls = counted_factors(monkeypatch)
     res = ipm.solve_lmi(c, F0, F, ipm.Options(single_from=0))
     assert res.status == ref.status == "optimal"
     assert res.primal == pytest.approx(ref.primal, rel=1e-9)

@@ -48,6 +48,15 @@ def test_the_single_precision_solver_solves_a_moderate_system_and_refuses_an_ind
     assert ipm_linalg._single_solver(bad, np.ones(3)) is None
 
 
+def counted_factors(monkeypatch) -> list[str]:
+    """The factorisations of M in the runs that follow, in order: "S" single precision, "D" double."""
+    calls: list[str] = []
+    single, double = ipm._single_solver, ipm._schur_solver
+    monkeypatch.setattr(ipm, "_single_solver", lambda M, s: calls.append("S") or single(M, s))
+    monkeypatch.setattr(ipm, "_schur_solver", lambda M, r=None, s=None: calls.append("D") or double(M, r, s))
+    return calls
+
+
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_single_precision_first_gives_the_double_precision_answer(seed: int, monkeypatch) -> None:
     """Without the Krylov refinement (``refine=0``) the single-precision solves become too
@@ -55,10 +64,7 @@ def test_single_precision_first_gives_the_double_precision_answer(seed: int, mon
     tests/test_ipm_krylov.py, the single-precision factor serves to the end)."""
     c, F0, F = _random_lmi(seed)
     ref = ipm.solve_lmi(c, F0, F)  # N = 10: double precision throughout
-    calls: list[str] = []
-    single, double = ipm._single_solver, ipm._schur_solver
-    monkeypatch.setattr(ipm, "_single_solver", lambda M, s: calls.append("S") or single(M, s))
-    monkeypatch.setattr(ipm, "_schur_solver", lambda M, r=None, s=None: calls.append("D") or double(M, r, s))
+    calls = counted_factors(monkeypatch)
     res = ipm.solve_lmi(c, F0, F, ipm.Options(single_from=0, refine=0))
     assert res.status == ref.status == "optimal"
     assert res.primal == pytest.approx(ref.primal, rel=1e-6, abs=1e-9)
