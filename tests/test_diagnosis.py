@@ -246,7 +246,8 @@ def test_a_synthesis_whose_proof_failed_suggests_the_margin() -> None:
 
     pb = delaysyn.load_problem(ROOT / "problems" / "gu_constant_kernel.yaml")
     why = f"{UNPROVEN}: the kernels the LMIs leave out are not covered"
-    an = dataclasses.replace(delaysyn.analysis.analyse(pb), status=Status.UNVERIFIED, gamma=None, unproven=why)
+    res = delaysyn.analysis.analyse(pb)
+    an = dataclasses.replace(res, status=Status.UNVERIFIED, gamma=None, unproven=why)
     ctx = SimpleNamespace(file="gu.yaml", problem=pb, r1=pb.r1, r2=pb.r2, degree=0, margin=1e-7,
                           max_gain=None)  # fmt: skip
     diag, _, said = _best_diagnosis(ctx, [("lqr", an)])
