@@ -235,6 +235,11 @@ def _solver_failed(status: str, run: Rerun) -> Diagnosis:
                      run.command(margin=margin))  # fmt: skip
 
 
+def proof_refused(res: Any) -> bool:
+    """Whether ``res`` is unverified by its proof alone (its floating-point certificate held)."""
+    return res.status == Status.UNVERIFIED and str(getattr(res, "unproven", "")).startswith(UNPROVEN)
+
+
 def proof_failed(run: Rerun) -> Diagnosis:
     """A ``solver`` diagnosis for a proof that failed where the floating-point certificate held.
 
@@ -312,7 +317,7 @@ def diagnose_result(
     An ``unverified`` result whose floating-point certificate held and whose proof in ball
     arithmetic did not (:data:`UNPROVEN`) is :func:`proof_failed`'s: its solver did decide the LMIs.
     """
-    if res.status == Status.UNVERIFIED and str(getattr(res, "unproven", "")).startswith(UNPROVEN):
+    if proof_refused(res):
         return proof_failed(run if run is not None else Rerun.of(problem, file))
     diag = diagnose(problem, res.status, res.r1, res.r2, res.K, file=file, run=run)
     return (size_bound_cause(problem, res, diag) or diag) if diag.kind == BASIS else diag

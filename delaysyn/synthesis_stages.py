@@ -30,7 +30,7 @@ from delaysyn.programs import SupplySetup, supply_setup, theorem2_gamma, theorem
 from delaysyn.provenance import provenance
 from delaysyn.results import AnalysisResult, Diagnosis, jsonable
 from delaysyn.solvers import SolverOptions
-from delaysyn.status import UNPROVEN, Status
+from delaysyn.status import Status
 
 #: alpha_{3hat} values tried by ``alpha_search`` (Remark 7), in this order after the given one.
 ALPHA_GRID = (0.1, 0.2, 0.5, 1.0, 2.0, 5.0)
@@ -601,7 +601,7 @@ def infeasible_result(
 
 def _best_diagnosis(ctx: Context, tried: Any) -> tuple[Any, dict[str, Any] | None, str]:
     """The diagnosis of the best start (see :func:`infeasible_result`), with a ``next`` for synthesis."""
-    from delaysyn.diagnosis import BASIS, diagnose, proof_failed
+    from delaysyn.diagnosis import BASIS, diagnose, proof_failed, proof_refused
     from delaysyn.rerun import Rerun
 
     found = [(s, an) for s, an in tried if an is not None]
@@ -610,7 +610,7 @@ def _best_diagnosis(ctx: Context, tried: Any) -> tuple[Any, dict[str, Any] | Non
     for _, an in found:
         if an.diagnosis is None:
             name = ctx.file or f"{ctx.problem.name}.yaml"
-            if an.status == Status.UNVERIFIED and an.unproven.startswith(UNPROVEN):
+            if proof_refused(an):
                 an.diagnosis = proof_failed(Rerun.of(ctx.problem, name, margin=ctx.margin))
             else:
                 an.diagnosis = diagnose(ctx.problem, an.status, ctx.r1, ctx.r2, an.K, file=name)
@@ -621,7 +621,7 @@ def _best_diagnosis(ctx: Context, tried: Any) -> tuple[Any, dict[str, Any] | Non
 
 def _synthesis_next(ctx: Context, an: AnalysisResult) -> str:
     """A ``delaysyn synthesise`` command worth running after an uncertified synthesis."""
-    from delaysyn.diagnosis import BASIS, SOLVER
+    from delaysyn.diagnosis import BASIS, SOLVER, proof_refused
     from delaysyn.refine import DEGREE_LIMIT
 
     name = ctx.file or f"{ctx.problem.name}.yaml"
@@ -629,7 +629,7 @@ def _synthesis_next(ctx: Context, an: AnalysisResult) -> str:
     kind = an.diagnosis.kind
     if kind == BASIS and degree < DEGREE_LIMIT:
         return f"delaysyn synthesise {name} --degree {degree + 1}"
-    if kind == SOLVER and an.status == Status.UNVERIFIED and an.unproven.startswith(UNPROVEN):
+    if kind == SOLVER and proof_refused(an):
         from delaysyn.diagnosis import MORE
 
         return f"delaysyn synthesise {name} --margin {MORE * ctx.margin:g}"  # (the proof's reserve)
