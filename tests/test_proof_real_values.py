@@ -6,8 +6,8 @@ import mpmath as mp
 import pytest
 from flint import acb, arb
 
-from delaysyn.expr import Cmp, parse
-from delaysyn.proof import arb_expr, arb_real
+from delaysyn.expr import parse
+from delaysyn.proof import arb_expr, arb_real, quadrature
 
 FORMULAS = [
     "exp(-3*tau) * sin(2*tau) + tau^3 - 0.25",
@@ -50,7 +50,7 @@ def test_comparisons_are_decided_overridden_or_the_unit_ball() -> None:
     assert float(arb_real.real_value(e, arb(0.1)).mid()) == 1.0
     undecided = arb_real.real_value(e, arb(0.25, 1e-6))
     assert undecided.contains(arb(1.0)) and undecided.contains(arb(1.25))
-    cmp = next(c for c in _cmps(e) if c.op == ">")
+    cmp = next(c for c in quadrature.comparisons([e]) if c.op == ">")
     assert float(arb_real.real_value(e, arb(0.25, 1e-6), {cmp: 1}).mid()) == pytest.approx(1.25, abs=1e-5)
 
 
@@ -58,23 +58,6 @@ def test_undefined_real_values_are_not_finite_or_none() -> None:
     for text in ("sqrt(tau)", "log(tau)", "tau^(-1)", "tau^tau"):
         v = arb_real.real_value(parse(text), arb(0, 0.5))
         assert v is None or not v.is_finite()
-
-
-def _cmps(e):
-    out = []
-
-    def walk(x):
-        if isinstance(x, Cmp):
-            out.append(x)
-        for child in getattr(x, "__dict__", {}).values():
-            if isinstance(child, tuple):
-                for c in child:
-                    walk(c)
-            elif hasattr(child, "__dataclass_fields__"):
-                walk(child)
-
-    walk(e)
-    return out
 
 
 def test_the_compiled_cache_stays_bounded(monkeypatch) -> None:
